@@ -1,0 +1,173 @@
+"""Clustering reduced columns (Hašan, Pellacini, Bala 2007, §4 of the MRCS paper; DESIGN.md §5).
+
+Each light j has a reduced column ρ_j ∈ R^{3r} (its contribution to the r sampled rows, RGB stacked).
+The cost of a cluster C is
+
+    cost(C) = Σ_{i,j ∈ C} ‖ρ_i‖‖ρ_j‖ ‖ρ̂_i − ρ̂_j‖²  =  2 (W² − ‖Σ_{i∈C} ρ_i‖²),   W = Σ_{i∈C} ‖ρ_i‖,
+
+twice the variance of the cluster's one-sample estimate on the sampled rows. All sums are float64
+and costs are clamped at 0 (they are differences of nearly equal squares).
+
+``cluster_columns`` runs the paper's two phases: a sampling phase (⌊2c/3⌋ centres drawn ∝ α) and a
+splitting phase (the costliest cluster is split along a random line at the split point minimising
+the children's cost, found in O(1) per point from prefix sums).
+"""
+from __future__ import annotations
+
+import heapq
+
+import numpy as np
+
+CHUNK = 4096
+
+
+def column_norms(rho: np.ndarray) -> np.ndarray:
+    """‖ρ_j‖ for reduced columns rho (n, D) → (n,) float64."""
+    out = np.empty(len(rho))
+    for a in range(0, len(rho), CHUNK):
+        blk = rho[a:a + CHUNK].astype(np.float64)
+        out[a:a + CHUNK] = np.sqrt(np.einsum("ij,ij->i", blk, blk))
+    return out
+
+
+def cluster_cost(rho: np.ndarray, norms: np.ndarray | None = None) -> float:
+    """cost(C) = 2 (W² − ‖Σρ‖²) ≥ 0 for the columns rho (n, D) of one cluster."""
+    if norms is None:
+        norms = column_norms(rho)
+    w = float(np.sum(norms))
+    s = rho.astype(np.float64).sum(0)
+    return max(0.0, 2.0 * (w * w - float(s @ s)))
+
+
+def pairwise_cost(rho: np.ndarray) -> float:
+    """The definition, Σ over ordered pairs ‖ρ_i‖‖ρ_j‖‖ρ̂_i − ρ̂_j‖² (O(n²); for tests)."""
+    rho = rho.astype(np.float64)
+    n = np.linalg.norm(rho, axis=1)
+    keep = n > 0
+    x = rho[keep] / n[keep, None]
+    w = n[keep]
+    diff = x[:, None, :] - x[None, :, :]
+    return float(np.sum(w[:, None] * w[None, :] * np.sum(diff * diff, -1)))
+
+
+def sampling_phase(rho: np.ndarray, norms: np.ndarray, n_draws: int, rng: np.random.Generator) -> np.ndarray:
+    """Labels (n,) int64 from the sampling phase.
+
+    α_i = ‖ρ_i‖ Σ_j‖ρ_j‖ − ρ_i · Σ_j ρ_j; n_draws centres are drawn ∝ α with replacement, each
+    distinct centre k weighted w_k = Σ over its draws of 1/p_k, and every column i joins
+    argmin_k w_k (‖ρ_k‖‖ρ_i‖ − ρ_k·ρ_i) (ties → the lowest centre index)."""
+    n = len(rho)
+    total = np.zeros(rho.shape[1])
+    for a in range(0, n, CHUNK):
+        total += rho[a:a + CHUNK].astype(np.float64).sum(0)
+    W = float(norms.sum())
+    alpha = np.empty(n)
+    for a in range(0, n, CHUNK):
+        alpha[a:a + CHUNK] = norms[a:a + CHUNK] * W - rho[a:a + CHUNK].astype(np.float64) @ total
+    np.maximum(alpha, 0, out=alpha)
+    if not alpha.sum() > 0 or n_draws < 1:
+        return np.zeros(n, np.int64)
+    p = alpha / alpha.sum()
+    draws = rng.choice(n, size=n_draws, replace=True, p=p)
+    centres, counts = np.unique(draws, return_counts=True)
+    weight = counts / (p[centres] * n_draws)
+    crho = rho[centres].astype(np.float64)
+    cnorm = norms[centres]
+    labels = np.empty(n, np.int64)
+    for a in range(0, n, CHUNK):
+        blk = rho[a:a + CHUNK].astype(np.float64)
+        dist = weight[None, :] * (norms[a:a + CHUNK, None] * cnorm[None, :] - blk @ crho.T)
+        labels[a:a + CHUNK] = np.argmin(dist, axis=1)
+    # a centre always belongs to its own cluster (distance 0, unless tied with an identical centre)
+    labels[centres] = np.arange(len(centres))
+    return labels
+
+
+def best_split(rho: np.ndarray, norms: np.ndarray, rng: np.random.Generator):
+    """Split one cluster's columns rho (n, D), n ≥ 2, in two.
+
+    Projects the normalised columns on the line through two norm-sampled columns (a random
+    direction if those coincide), sorts, and picks the split point minimising cost(left) +
+    cost(right) from prefix sums of W and Σρ. Falls back to a median split when all projections
+    are equal. Returns (left mask (n,) bool, cost_left, cost_right)."""
+    n = len(rho)
+    x = rho.astype(np.float64) / np.maximum(norms, 1e-300)[:, None]
+    proj = None
+    for attempt in range(4):
+        if attempt == 0:
+            a, b = rng.choice(n, size=2, replace=True, p=norms / norms.sum())
+            line = x[a] - x[b]
+        else:
+            line = rng.standard_normal(x.shape[1])
+        if not np.linalg.norm(line) > 1e-12:
+            continue
+        proj = x @ line
+        if np.ptp(proj) > 1e-12 * max(1.0, float(np.abs(proj).max())):
+            break
+        proj = None
+    if proj is None:
+        order = np.arange(n)
+        cut = n // 2 - 1
+    else:
+        order = np.argsort(proj, kind="stable")
+    r = rho[order].astype(np.float64)
+    wl = np.cumsum(norms[order])[:-1]
+    sl = np.cumsum(r, axis=0)[:-1]
+    W, S = float(norms.sum()), r.sum(0)
+    sr = S[None, :] - sl
+    cost_l = np.maximum(0.0, 2.0 * (wl * wl - np.einsum("ij,ij->i", sl, sl)))
+    cost_r = np.maximum(0.0, 2.0 * ((W - wl) ** 2 - np.einsum("ij,ij->i", sr, sr)))
+    if proj is not None:
+        cut = int(np.argmin(cost_l + cost_r))
+    left = np.zeros(n, bool)
+    left[order[:cut + 1]] = True
+    return left, float(cost_l[cut]), float(cost_r[cut])
+
+
+def splitting_phase(rho: np.ndarray, norms: np.ndarray, labels: np.ndarray, n_clusters: int,
+                    rng: np.random.Generator) -> np.ndarray:
+    """Split the costliest cluster until there are n_clusters (or every cost is 0).
+    labels: (n,) int64 initial clusters 0..k−1. Returns new labels (n,) int64."""
+    labels = labels.copy()
+    members = [np.flatnonzero(labels == k) for k in range(int(labels.max()) + 1 if len(labels) else 0)]
+    members = [m for m in members if len(m)]
+    heap = []
+    for k, m in enumerate(members):
+        heapq.heappush(heap, (-cluster_cost(rho[m], norms[m]), k))
+    while len(members) < n_clusters and heap:
+        neg_cost, k = heapq.heappop(heap)
+        m = members[k]
+        if -neg_cost <= 0 or len(m) < 2:
+            break
+        left, cl, cr = best_split(rho[m], norms[m], rng)
+        members[k] = m[left]
+        members.append(m[~left])
+        heapq.heappush(heap, (-cl, k))
+        heapq.heappush(heap, (-cr, len(members) - 1))
+    out = np.empty(len(labels), np.int64)
+    for k, m in enumerate(members):
+        out[m] = k
+    return out
+
+
+def cluster_columns(rho: np.ndarray, n_clusters: int, rng: np.random.Generator,
+                    norms: np.ndarray | None = None) -> np.ndarray:
+    """Labels (n,) int64 in 0..k−1, k ≤ n_clusters: sampling phase with ⌊2c/3⌋ draws, then
+    splitting to c. Columns must have non-zero norm."""
+    n = len(rho)
+    if norms is None:
+        norms = column_norms(rho)
+    if n_clusters >= n:
+        return np.arange(n, dtype=np.int64)
+    labels = sampling_phase(rho, norms, (2 * n_clusters) // 3, rng)
+    labels = splitting_phase(rho, norms, labels, n_clusters, rng)
+    return labels
+
+
+def total_cost(rho: np.ndarray, labels: np.ndarray, norms: np.ndarray | None = None) -> float:
+    """Σ_C cost(C) over the clusters given by labels."""
+    if norms is None:
+        norms = column_norms(rho)
+    order = np.argsort(labels, kind="stable")
+    bounds = np.flatnonzero(np.diff(labels[order])) + 1
+    return float(sum(cluster_cost(rho[g], norms[g]) for g in np.split(order, bounds)))

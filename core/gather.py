@@ -1,0 +1,210 @@
+"""Camera rays → gather points (the matrix rows) and the film they are averaged into.
+
+Each pixel of the render window gets N×N gather points (``pixel_samples`` = N): stratified,
+jittered sub-pixel positions mapped through the inverse CDF of Cycles' Blackman–Harris pixel filter
+(filter importance sampling, separable in x and y, so every sample has weight 1/N²). N = 1 is the
+pixel centre. Camera rays that miss take the world colour; hits on camera-visible emitters add their
+emission; only hits on reflecting surfaces become gather points.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .scene import Scene
+
+
+@dataclass
+class Window:
+    """The rendered rectangle of the full frame, in pixels, row 0 at the bottom."""
+    x0: int
+    y0: int
+    width: int
+    height: int
+
+    @property
+    def pixels(self) -> int:
+        return self.width * self.height
+
+    def as_tuple(self):
+        return (self.x0, self.y0, self.width, self.height)
+
+
+def render_window(scene: Scene) -> Window:
+    """The border rectangle (as Blender rounds it) or the whole frame."""
+    w, h = scene.resolution
+    if scene.border is None:
+        return Window(0, 0, w, h)
+    bx0, by0, bx1, by1 = (float(np.clip(b, 0.0, 1.0)) for b in scene.border)
+    x0, x1 = int(round(bx0 * w)), int(round(bx1 * w))
+    y0, y1 = int(round(by0 * h)), int(round(by1 * h))
+    return Window(x0, y0, max(0, x1 - x0), max(0, y1 - y0))
+
+
+def blackman_harris_inverse_cdf(width: float, table_size: int = 1024):
+    """Return f(u) mapping u in [0, 1) to a pixel offset in [−width, width] distributed as Cycles'
+    Blackman–Harris filter of the given width (Cycles doubles the window for this filter)."""
+    half = max(float(width), 1e-3)
+    x = np.linspace(-half, half, table_size)
+    v = 2 * np.pi * (x / (2 * half) + 0.5)
+    pdf = 0.35875 - 0.48829 * np.cos(v) + 0.14128 * np.cos(2 * v) - 0.01168 * np.cos(3 * v)
+    cdf = np.concatenate([[0.0], np.cumsum(0.5 * (pdf[1:] + pdf[:-1]) * np.diff(x))])
+    cdf /= cdf[-1]
+
+    def inverse(u):
+        return np.interp(u, cdf, x)
+
+    return inverse
+
+
+@dataclass
+class GatherPoints:
+    """m reflecting camera-ray hits.
+
+    position: (m, 3) float32, world [m]
+    normal: (m, 3) float32, unit shading normal on the camera's side
+    offset_normal: (m, 3) float32, unit geometric normal on the camera's side (ray offsets)
+    albedo: (m, 3) float32, Lambert ρ (the BRDF is ρ/π)
+    pixel: (m,) int64, index into the window's pixels (row-major, row 0 at the bottom)
+    weight: float, film weight of one gather point (1/N²)
+    """
+    position: np.ndarray
+    normal: np.ndarray
+    offset_normal: np.ndarray
+    albedo: np.ndarray
+    pixel: np.ndarray
+    weight: float
+
+    def __len__(self):
+        return len(self.position)
+
+    def subset(self, index) -> "GatherPoints":
+        return GatherPoints(self.position[index], self.normal[index], self.offset_normal[index],
+                            self.albedo[index], self.pixel[index], self.weight)
+
+
+@dataclass
+class Film:
+    """What camera rays alone decide, per window pixel (p = width · height).
+
+    radiance: (p, 3) float64, background and directly seen emission, already filter-weighted
+    alpha: (p,) float32, coverage (1 - fraction of background samples when film is transparent)
+    depth: (p,) float32, camera Z distance of the nearest hit, 1e10 for background
+    normal: (p, 3) float32, average shading normal (0 for background)
+    """
+    window: Window
+    radiance: np.ndarray
+    alpha: np.ndarray
+    depth: np.ndarray
+    normal: np.ndarray
+
+
+def camera_rays(scene: Scene, px: np.ndarray, py: np.ndarray):
+    """World-space rays through full-frame pixel coordinates px, py (float, 0..width, y up).
+
+    Returns (origins (n, 3) float32, directions (n, 3) float32 unit, depth_scale (n,) float32):
+    camera-space Z depth = t · depth_scale + depth_offset (ortho), see ``gather``."""
+    cam = scene.camera
+    w, h = scene.resolution
+    xmin, xmax, ymin, ymax = (float(c) for c in cam.viewplane)
+    x = xmin + (px / w) * (xmax - xmin)
+    y = ymin + (py / h) * (ymax - ymin)
+    m = cam.matrix.astype(np.float64)
+    rot = m[:3, :3] / np.maximum(np.linalg.norm(m[:3, :3], axis=0), 1e-30)
+    eye = m[:3, 3]
+    n = len(x)
+    if cam.ortho:
+        local_o = np.stack([x, y, np.zeros(n)], 1)
+        local_d = np.tile([0.0, 0.0, -1.0], (n, 1))
+        origins = local_o @ rot.T + eye
+        depth_scale = np.ones(n)
+    else:
+        local_d = np.stack([x, y, -np.ones(n)], 1)
+        norm = np.linalg.norm(local_d, axis=1, keepdims=True)
+        local_d /= norm
+        origins = np.tile(eye, (n, 1))
+        depth_scale = -local_d[:, 2]
+    dirs = local_d @ rot.T
+    return origins, dirs, depth_scale
+
+
+def gather(scene: Scene, tracer, pixel_samples: int, rng: np.random.Generator, camera_triangles=None):
+    """Trace camera rays for the render window.
+
+    tracer: a RayTracer over the camera-visible triangles; camera_triangles: (t_cam,) int indices
+    mapping its primitive ids to ``scene.triangles`` (None = identity).
+    Returns (GatherPoints, Film)."""
+    win = render_window(scene)
+    n_side = max(1, int(pixel_samples))
+    spp = n_side * n_side
+    P = win.pixels
+    iy, ix = np.divmod(np.arange(P, dtype=np.int64), win.width) if win.width else (np.zeros(0, np.int64),) * 2
+    inv = blackman_harris_inverse_cdf(scene.filter_width)
+    radiance = np.zeros((P, 3))
+    alpha = np.zeros(P, np.float32)
+    depth = np.full(P, 1e10, np.float32)
+    normal_sum = np.zeros((P, 3), np.float32)
+    world = scene.world_color.astype(np.float64)
+    emission = scene.materials.emission.astype(np.float64)
+    albedo_m = scene.materials.albedo
+    verts = scene.vertices
+    tris = scene.triangles
+    cam = scene.camera
+    parts = []
+    for s in range(spp):
+        sx, sy = divmod(s, n_side)
+        if n_side == 1:
+            ox = oy = np.zeros(P)
+        else:
+            ox = inv((sx + rng.random(P)) / n_side)
+            oy = inv((sy + rng.random(P)) / n_side)
+        o, d, dscale = camera_rays(scene, win.x0 + ix + 0.5 + ox, win.y0 + iy + 0.5 + oy)
+        o = o + d * float(cam.clip_start)
+        prim, t, u, v = tracer.intersect(o.astype(np.float32), d.astype(np.float32))
+        hit = (prim >= 0) & (t + cam.clip_start <= cam.clip_end)
+        miss = ~hit
+        radiance[miss] += world / spp
+        alpha += np.where(miss, 0.0 if scene.film_transparent else 1.0, 1.0).astype(np.float32) / spp
+        hp = np.flatnonzero(hit)
+        if not len(hp):
+            continue
+        tri = prim[hp].astype(np.int64)
+        if camera_triangles is not None:
+            tri = camera_triangles[tri]
+        b1 = u[hp].astype(np.float64)[:, None]
+        b2 = v[hp].astype(np.float64)[:, None]
+        b0 = 1.0 - b1 - b2
+        corners = tris[tri]
+        p0, p1, p2 = (verts[corners[:, c]].astype(np.float64) for c in range(3))
+        pos = b0 * p0 + b1 * p1 + b2 * p2
+        ng = np.cross(p1 - p0, p2 - p0)
+        ng /= np.maximum(np.linalg.norm(ng, axis=1, keepdims=True), 1e-30)
+        if scene.corner_normals is not None:
+            cn = scene.corner_normals[tri].astype(np.float64)
+            ns = b0 * cn[:, 0] + b1 * cn[:, 1] + b2 * cn[:, 2]
+            ln = np.linalg.norm(ns, axis=1, keepdims=True)
+            ns = np.where(ln > 1e-12, ns / np.maximum(ln, 1e-30), ng)
+        else:
+            ns = ng
+        side = np.where(np.sum(ng * d[hp], 1) > 0, -1.0, 1.0)[:, None]
+        ng *= side
+        ns *= side
+        mat = scene.material_index[tri]
+        radiance[hp] += emission[mat] / spp
+        z = (t[hp] + cam.clip_start) * dscale[hp]
+        depth[hp] = np.minimum(depth[hp], z.astype(np.float32))
+        normal_sum[hp] += ns.astype(np.float32)
+        alb = albedo_m[mat]
+        refl = np.flatnonzero(np.any(alb > 0, 1))
+        parts.append((pos[refl], ns[refl], ng[refl], alb[refl], hp[refl]))
+    if parts:
+        pos, ns, ng, alb, pix = (np.concatenate(c) for c in zip(*parts))
+    else:
+        pos = ns = ng = alb = np.zeros((0, 3))
+        pix = np.zeros(0, np.int64)
+    gp = GatherPoints(pos.astype(np.float32), ns.astype(np.float32), ng.astype(np.float32),
+                      np.asarray(alb, np.float32), pix.astype(np.int64), 1.0 / spp)
+    nl = np.linalg.norm(normal_sum, axis=1, keepdims=True)
+    film = Film(win, radiance, alpha, depth, np.where(nl > 0, normal_sum / np.maximum(nl, 1e-30), 0).astype(np.float32))
+    return gp, film

@@ -1,0 +1,250 @@
+"""The light set: every emitter of a scene turned into point-like lights (the matrix columns).
+
+Three kinds of point-like light (DESIGN.md §4):
+
+- ``OMNI``: a point with radiant intensity I [W/sr], optionally a spot cone;
+  element = f · I · spot(ω) · max(0, n·ω) / d²
+- ``ORIENTED``: a small emitting patch (area-light, sphere-light or mesh-light sample) with
+  Φ [W/sr at normal incidence] = radiance × patch area;
+  element = f · Φ · max(0, n_j·(−ω)) · max(0, n·ω) / max(d², d2_min)
+- ``DIRECTIONAL``: a direction with irradiance E [W/m²] at normal incidence;
+  element = f · E · max(0, n·ω), visibility tested toward infinity.
+
+Units follow Cycles (DESIGN.md §3); K, the light budget, is the number of samples per area light,
+sphere light, sun disc, emissive material and world.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import sampling
+from .scene import AREA_DISK, AREA_ELLIPSE, Scene
+
+OMNI, ORIENTED, DIRECTIONAL = 0, 1, 2
+NO_SPOT = -2.0  # spot_cos for lights without a cone
+
+LUMINANCE = np.array([0.2126, 0.7152, 0.0722])
+
+
+@dataclass
+class LightSet:
+    """n point-like lights.
+
+    kind: (n,) int8, OMNI / ORIENTED / DIRECTIONAL
+    position: (n, 3) float32, world position [m]; for DIRECTIONAL the unit vector toward the light
+    normal: (n, 3) float32, ORIENTED: unit emitting normal; else 0
+    spot_axis: (n, 3) float32, unit cone axis where spot_cos > NO_SPOT; else 0
+    intensity: (n, 3) float64, I [W/sr] (OMNI), Φ [W/sr] (ORIENTED), E [W/m²] (DIRECTIONAL)
+    spot_cos: (n,) float32, cos of the cone's half angle, NO_SPOT without a cone
+    spot_smooth: (n,) float32, (1 − spot_cos) · blend, the smoothstep width in cos
+    d2_min: (n,) float32, lower clamp on d² [m²] (the sample spacing² of a split emitter)
+    two_sided: (n,) bool, ORIENTED emitters that emit from both faces (mesh lights)
+    """
+    kind: np.ndarray
+    position: np.ndarray
+    normal: np.ndarray
+    spot_axis: np.ndarray
+    intensity: np.ndarray
+    spot_cos: np.ndarray
+    spot_smooth: np.ndarray
+    d2_min: np.ndarray
+    two_sided: np.ndarray
+
+    def __len__(self):
+        return len(self.kind)
+
+    @staticmethod
+    def empty() -> "LightSet":
+        return LightSet(np.zeros(0, np.int8), np.zeros((0, 3), np.float32), np.zeros((0, 3), np.float32),
+                        np.zeros((0, 3), np.float32), np.zeros((0, 3)), np.zeros(0, np.float32), np.zeros(0, np.float32),
+                        np.zeros(0, np.float32), np.zeros(0, bool))
+
+    @staticmethod
+    def make(kind, position, intensity, normal=None, spot_axis=None, spot_cos=None, spot_smooth=None,
+             d2_min=None, two_sided=None) -> "LightSet":
+        n = len(position)
+
+        def vec(a):
+            return np.zeros((n, 3), np.float32) if a is None else np.asarray(a, np.float32).reshape(n, 3)
+
+        return LightSet(
+            kind=np.full(n, kind, np.int8) if np.ndim(kind) == 0 else np.asarray(kind, np.int8),
+            position=np.asarray(position, np.float32).reshape(n, 3),
+            normal=vec(normal),
+            spot_axis=vec(spot_axis),
+            intensity=np.asarray(intensity, np.float64).reshape(n, 3),
+            spot_cos=np.full(n, NO_SPOT, np.float32) if spot_cos is None else np.asarray(spot_cos, np.float32),
+            spot_smooth=np.zeros(n, np.float32) if spot_smooth is None else np.asarray(spot_smooth, np.float32),
+            d2_min=np.zeros(n, np.float32) if d2_min is None else np.asarray(d2_min, np.float32),
+            two_sided=np.zeros(n, bool) if two_sided is None else np.asarray(two_sided, bool))
+
+    def subset(self, index) -> "LightSet":
+        """The lights at ``index`` (int array or slice), same order."""
+        return LightSet(*(getattr(self, f)[index] for f in self.__dataclass_fields__))
+
+    def scaled(self, index, weight) -> "LightSet":
+        """Lights at ``index`` with intensities multiplied by ``weight`` (len(index),)."""
+        out = self.subset(index)
+        out.intensity = out.intensity * np.asarray(weight, np.float64)[:, None]
+        return out
+
+    @staticmethod
+    def concatenate(sets) -> "LightSet":
+        sets = [s for s in sets if len(s)]
+        if not sets:
+            return LightSet.empty()
+        return LightSet(*(np.concatenate([getattr(s, f) for s in sets])
+                          for f in LightSet.__dataclass_fields__))
+
+    def power_luminance(self) -> np.ndarray:
+        """(n,) float64, a positive size of each light for ordering (luminance of intensity)."""
+        return np.abs(self.intensity) @ LUMINANCE
+
+
+def _point_lights(scene: Scene, k: int, rng) -> list[LightSet]:
+    pl = scene.point_lights
+    if not len(pl):
+        return []
+    power = pl.power.astype(np.float64)
+    is_spot = pl.spot_size < np.pi
+    cos_half = np.where(is_spot, np.cos(np.minimum(pl.spot_size, np.pi) / 2), NO_SPOT).astype(np.float32)
+    smooth = np.where(is_spot, (1.0 - cos_half) * np.clip(pl.spot_blend, 0, 1), 0.0).astype(np.float32)
+    axis = pl.direction.astype(np.float64)
+    axis /= np.maximum(np.linalg.norm(axis, axis=1, keepdims=True), 1e-30)
+    out = []
+    ideal = pl.radius <= 0
+    if np.any(ideal):
+        out.append(LightSet.make(OMNI, pl.position[ideal], power[ideal] / (4 * np.pi), spot_axis=axis[ideal],
+                                 spot_cos=cos_half[ideal], spot_smooth=smooth[ideal]))
+    sph = np.flatnonzero(~ideal)
+    if len(sph):
+        # A sphere of radius r and power P has radiance L = P / (4π² r²); each of K samples covers
+        # 4πr²/K of its surface, so Φ = L · 4πr² / K = P / (π K). A surface point is visible from x
+        # exactly when x is in front of its tangent plane, which the ORIENTED cosine term encodes.
+        dirs = np.concatenate([sampling.uniform_sphere(sampling.stratified_square(k, rng)) for _ in sph])
+        r = np.repeat(pl.radius[sph].astype(np.float64), k)[:, None]
+        centre = np.repeat(pl.position[sph].astype(np.float64), k, 0)
+        # a spot sphere keeps its cone, evaluated around the spot axis at each sample
+        out.append(LightSet.make(
+            ORIENTED, centre + r * dirs, np.repeat(power[sph] / (np.pi * k), k, 0), dirs,
+            spot_axis=np.repeat(axis[sph], k, 0), spot_cos=np.repeat(cos_half[sph], k),
+            spot_smooth=np.repeat(smooth[sph], k), d2_min=(4 * np.pi * r[:, 0] ** 2 / k)))
+    return out
+
+
+def _sun_lights(scene: Scene, k: int, rng) -> list[LightSet]:
+    sl = scene.sun_lights
+    if not len(sl):
+        return []
+    out = []
+    toward = -sl.direction.astype(np.float64)
+    toward /= np.maximum(np.linalg.norm(toward, axis=1, keepdims=True), 1e-30)
+    strength = sl.strength.astype(np.float64)
+    hard = sl.angle <= 0
+    if np.any(hard):
+        out.append(LightSet.make(DIRECTIONAL, toward[hard], strength[hard]))
+    for i in np.flatnonzero(~hard):
+        local = sampling.uniform_cap(sampling.stratified_square(k, rng), np.cos(min(sl.angle[i], np.pi) / 2))
+        t, s = sampling.orthonormal_basis(toward[i:i + 1])
+        dirs = local[:, :1] * t + local[:, 1:2] * s + local[:, 2:3] * toward[i:i + 1]
+        out.append(LightSet.make(DIRECTIONAL, dirs, np.repeat(strength[i:i + 1] / k, k, 0)))
+    return out
+
+
+def _area_lights(scene: Scene, k: int, rng) -> list[LightSet]:
+    al = scene.area_lights
+    out = []
+    for i in range(len(al)):
+        m = al.matrix[i].astype(np.float64)
+        ax, ay, az = m[:3, 0], m[:3, 1], m[:3, 2]
+        sx, sy = float(al.size[i, 0]), float(al.size[i, 1])
+        shape = int(al.shape[i])
+        if shape in (0, 2):  # square, disk: size_y follows size
+            sy = sx
+        u = sampling.stratified_square(k, rng)
+        if shape in (AREA_DISK, AREA_ELLIPSE):
+            local = sampling.concentric_disk(u) * 0.5
+            area = np.pi / 4 * sx * sy * np.linalg.norm(ax) * np.linalg.norm(ay)
+        else:
+            local = u - 0.5
+            area = sx * sy * np.linalg.norm(ax) * np.linalg.norm(ay)
+        if not area > 0:
+            continue
+        pos = m[:3, 3] + local[:, :1] * sx * ax + local[:, 1:2] * sy * ay
+        normal = -az / np.linalg.norm(az)
+        # radiance L = P / (π A); each of k samples: Φ = L · A / k = P / (π k)
+        out.append(LightSet.make(ORIENTED, pos, np.repeat(al.power[i:i + 1].astype(np.float64) / (np.pi * k), k, 0),
+                                 np.repeat(normal[None], k, 0), d2_min=np.full(k, area / k)))
+    return out
+
+
+def emissive_triangles(scene: Scene) -> np.ndarray:
+    """Indices (e,) of triangles whose material emits."""
+    if not len(scene.triangles):
+        return np.zeros(0, np.int64)
+    emits = np.any(scene.materials.emission > 0, axis=1)
+    return np.flatnonzero(emits[scene.material_index])
+
+
+def _mesh_lights(scene: Scene, k: int, rng) -> list[LightSet]:
+    tri = emissive_triangles(scene)
+    if not len(tri):
+        return []
+    v = scene.vertices.astype(np.float64)
+    p0, p1, p2 = (v[scene.triangles[tri, c]] for c in range(3))
+    cross = np.cross(p1 - p0, p2 - p0)
+    area = 0.5 * np.linalg.norm(cross, axis=1)
+    ok = area > 0
+    tri, p0, p1, p2, cross, area = tri[ok], p0[ok], p1[ok], p2[ok], cross[ok], area[ok]
+    if not len(tri):
+        return []
+    radiance = scene.materials.emission[scene.material_index[tri]].astype(np.float64)
+    n_mats = len(np.unique(scene.material_index[tri]))
+    total = k * n_mats
+    # power-proportional, systematic (stratified) choice of triangles
+    weight = (radiance @ LUMINANCE) * area
+    if not weight.sum() > 0:
+        return []
+    cdf = np.cumsum(weight) / weight.sum()
+    picks = np.searchsorted(cdf, (np.arange(total) + rng.random()) / total, side="right")
+    picks = np.minimum(picks, len(tri) - 1)
+    # stratify samples inside each triangle with a Hammersley pattern over its own samples
+    order = np.argsort(picks, kind="stable")
+    picks = picks[order]
+    counts = np.bincount(picks, minlength=len(tri))
+    start = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    rank = np.arange(total) - start[picks]
+    m = counts[picks].astype(np.float64)
+    # a randomly shifted Hammersley set per triangle: (rank + ½)/m and the radical inverse of rank
+    shift = rng.random((len(tri), 2))[picks]
+    u = np.mod(np.stack([(rank + 0.5) / m, sampling.radical_inverse(rank)], 1) + shift, 1.0)
+    pos = sampling.triangle_points(u, p0[picks], p1[picks], p2[picks])
+    normal = cross[picks] / np.linalg.norm(cross[picks], axis=1, keepdims=True)
+    p_tri = weight[picks] / weight.sum()
+    # each sample stands for area/(total·p) of the emitter: Φ = L · A / (total · p)
+    per_sample_area = area[picks] / (total * p_tri)
+    return [LightSet.make(ORIENTED, pos, radiance[picks] * per_sample_area[:, None], normal,
+                          d2_min=per_sample_area, two_sided=np.ones(total, bool))]
+
+
+def _world_lights(scene: Scene, k: int, rng) -> list[LightSet]:
+    L = scene.world_color.astype(np.float64)
+    if not np.any(L > 0):
+        return []
+    dirs = sampling.uniform_sphere(sampling.stratified_square(k, rng))
+    # each direction stands for 4π/k sr of a uniform sky: E = L · 4π / k
+    return [LightSet.make(DIRECTIONAL, dirs, np.repeat(L[None] * (4 * np.pi / k), k, 0))]
+
+
+def build_light_set(scene: Scene, light_budget: int, rng: np.random.Generator) -> LightSet:
+    """All emitters of ``scene`` as one LightSet (order: point/spot, sun, area, mesh, world).
+
+    Lights with zero or non-finite intensity are dropped."""
+    k = max(1, int(light_budget))
+    parts = (_point_lights(scene, k, rng) + _sun_lights(scene, k, rng) + _area_lights(scene, k, rng)
+             + _mesh_lights(scene, k, rng) + _world_lights(scene, k, rng))
+    ls = LightSet.concatenate(parts)
+    keep = np.all(np.isfinite(ls.intensity), 1) & np.any(ls.intensity > 0, 1) & np.all(np.isfinite(ls.position), 1)
+    return ls if np.all(keep) else ls.subset(keep)

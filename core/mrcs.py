@@ -1,0 +1,125 @@
+"""Matrix row-column sampling (Hašan, Pellacini, Bala 2007; DESIGN.md §5).
+
+1. Rows: the image is split into ≈ r tiles and one random gather point per tile is picked.
+2. Those rows are computed with visibility: reduced columns ρ_j ∈ R^{3r} (RGB stacked); columns
+   with ‖ρ_j‖ = 0 are dropped.
+3. The reduced columns are clustered into c clusters (``clustering.cluster_columns``).
+4. Per cluster a representative k is drawn with probability ‖ρ_k‖/W and its full column, scaled by
+   W/‖ρ_k‖, is added to the image — an unbiased estimate of the cluster's sum given the clustering.
+
+Step 4 is a brute-force pass over the c scaled representatives, so columns are the same batched
+occlusion queries as everything else.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import clustering, matrix
+from .gather import GatherPoints, Window
+from .lights import LightSet
+
+
+@dataclass
+class MRCSResult:
+    """radiance: (m, 3) float64 per gather point; representatives: the scaled LightSet used;
+    labels: (n,) int64 cluster of every light, −1 for lights dropped (zero reduced column);
+    cost: Σ cluster costs on the sampled rows (an estimate of the squared error there)."""
+    radiance: np.ndarray
+    rows: np.ndarray
+    representatives: LightSet
+    labels: np.ndarray
+    cost: float
+
+
+def pick_rows(gp: GatherPoints, window: Window, n_rows: int, rng: np.random.Generator) -> np.ndarray:
+    """Indices (≤ n_rows,) of gather points, one random point in each of ≈ n_rows image tiles
+    (tiles without a gather point are skipped)."""
+    if len(gp) == 0:
+        return np.zeros(0, np.int64)
+    w, h = max(window.width, 1), max(window.height, 1)
+    nx = max(1, int(round(np.sqrt(n_rows * w / h))))
+    ny = max(1, int(round(n_rows / nx)))
+    py, px = np.divmod(gp.pixel, w)
+    tile = (py * ny // h) * nx + (px * nx // w)
+    # a random key per gather point; the smallest key of each tile wins
+    key = rng.random(len(gp))
+    order = np.lexsort((key, tile))
+    first = np.ones(len(order), bool)
+    first[1:] = tile[order][1:] != tile[order][:-1]
+    return np.sort(order[first])
+
+
+def representatives(lights: LightSet, labels: np.ndarray, norms: np.ndarray, rng: np.random.Generator):
+    """One light per cluster drawn ∝ ‖ρ_k‖, with weight W_C/‖ρ_k‖.
+    labels (n,) int64 over 0..k−1 (−1 = not clustered). Returns (indices (k,), weights (k,))."""
+    valid = labels >= 0
+    idx = np.flatnonzero(valid)
+    lab = labels[idx]
+    order = np.lexsort((idx, lab))
+    idx, lab = idx[order], lab[order]
+    starts = np.flatnonzero(np.r_[True, lab[1:] != lab[:-1]])
+    ends = np.r_[starts[1:], len(idx)]
+    nrm = norms[idx]
+    csum = np.cumsum(nrm)
+    base = np.r_[0.0, csum][starts]
+    W = csum[ends - 1] - base
+    u = rng.random(len(starts))
+    # inverse CDF inside each cluster's segment of the cumulative norms
+    target = base + u * W
+    pick = np.searchsorted(csum, target, side="right")
+    pick = np.clip(pick, starts, ends - 1)
+    # zero-norm lights kept as their own clusters carry weight 1
+    chosen = idx[pick]
+    weight = np.where(nrm[pick] > 0, W / np.where(nrm[pick] > 0, nrm[pick], 1.0), 1.0)
+    return chosen, weight
+
+
+def solve(gp: GatherPoints, window: Window, lights: LightSet, n_rows: int, n_columns: int, tracer,
+          delta: float, rng: np.random.Generator, stats=None, progress=None) -> MRCSResult:
+    """MRCS radiance for every gather point. progress(fraction, message)."""
+    def report(a, b, msg):
+        return None if progress is None else (lambda f: progress(a + (b - a) * f, msg))
+
+    rows = pick_rows(gp, window, n_rows, rng)
+    if stats is not None:
+        stats.rows = len(rows)
+    with (stats.phase("rows") if stats is not None else _null()):
+        R = matrix.rows(gp.subset(rows), lights, tracer, delta, stats, report(0.0, 0.2, "Rows"))
+    rho = R.transpose(1, 0, 2).reshape(len(lights), -1)  # (n, 3r)
+    del R
+    with (stats.phase("cluster") if stats is not None else _null()):
+        norms = clustering.column_norms(rho)
+        labels = np.full(len(lights), -1, np.int64)
+        nonzero = np.flatnonzero(norms > 0)
+        if n_columns >= len(nonzero):
+            # every seen light is its own cluster; spare columns go to unseen lights, brightest first
+            labels[nonzero] = np.arange(len(nonzero))
+            spare = n_columns - len(nonzero)
+            unseen = np.flatnonzero(norms <= 0)
+            if spare > 0 and len(unseen):
+                brightest = unseen[np.argsort(-lights.power_luminance()[unseen], kind="stable")[:spare]]
+                labels[brightest] = len(nonzero) + np.arange(len(brightest))
+            cost = 0.0
+        else:
+            lab = clustering.cluster_columns(rho[nonzero], n_columns, rng, norms[nonzero])
+            labels[nonzero] = lab
+            cost = clustering.total_cost(rho[nonzero], lab, norms[nonzero])
+        chosen, weight = representatives(lights, labels, norms, rng)
+        reps = lights.scaled(chosen, weight)
+    if stats is not None:
+        stats.clusters = len(chosen)
+        if len(nonzero) < len(lights):
+            stats.skip(f"{len(lights) - len(nonzero)} lights contribute nothing to the sampled rows")
+    with (stats.phase("columns") if stats is not None else _null()):
+        radiance = matrix.shade_sum(gp, reps, tracer, delta, stats, report(0.2, 1.0, "Columns"))
+    return MRCSResult(radiance, rows, reps, labels, cost)
+
+
+class _null:
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False

@@ -1,0 +1,163 @@
+"""The render pipeline: Scene → light set → gather points → solver → image and passes.
+
+``render(scene, settings)`` is what the Blender engine, the demo, benchmarks and tests call.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import matrix, mrcs
+from .errors import RenderCancelled, SceneError
+from .gather import gather, render_window
+from .lights import build_light_set, emissive_triangles
+from .scene import Scene
+from .settings import RenderSettings
+from .stats import RenderStats
+from .visibility import RayTracer
+
+__all__ = ["render", "RenderOutput", "RenderCancelled", "SceneError", "ray_offset", "clean_geometry"]
+
+RAY_OFFSET_FRACTION = 1e-5  # ray offsets and segment shortening, as a fraction of the scene diagonal
+
+
+@dataclass
+class RenderOutput:
+    """The rendered window (w × h pixels, row 0 at the bottom).
+
+    combined: (h, w, 4) float32 linear RGBA; depth: (h, w) float32 camera Z [m], 1e10 background;
+    normal: (h, w, 3) float32 world shading normal; window: (x0, y0, w, h) in the full frame."""
+    combined: np.ndarray
+    depth: np.ndarray
+    normal: np.ndarray
+    window: tuple
+    stats: RenderStats
+    warnings: list = field(default_factory=list)
+
+
+def ray_offset(scene: Scene) -> float:
+    """Ray origin offset and segment shortening [m], tied to the scene's bounding box."""
+    return RAY_OFFSET_FRACTION * scene.diagonal()
+
+
+def clean_geometry(scene: Scene, warnings: list) -> np.ndarray:
+    """Indices of usable triangles: finite vertices, valid indices, non-zero area. Problems are
+    appended to ``warnings`` as one counted message each."""
+    t = scene.triangles
+    if not len(t):
+        return np.zeros(0, np.int64)
+    nv = len(scene.vertices)
+    valid_idx = np.all((t >= 0) & (t < nv), axis=1)
+    ok = valid_idx.copy()
+    tt = np.where(valid_idx[:, None], t, 0)
+    finite_v = np.all(np.isfinite(scene.vertices), axis=1)
+    finite = np.all(finite_v[tt], axis=1) & valid_idx
+    p = scene.vertices[tt].astype(np.float64)
+    with np.errstate(invalid="ignore", over="ignore"):
+        area2 = np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
+    tiny = (1e-7 * scene.diagonal()) ** 2
+    nonzero = finite & (area2 > tiny)
+    if np.any(~valid_idx):
+        warnings.append(f"{int(np.sum(~valid_idx))} triangles with out-of-range vertex indices were skipped")
+    if np.any(valid_idx & ~finite):
+        warnings.append(f"{int(np.sum(valid_idx & ~finite))} triangles with NaN or infinite vertices were skipped")
+    if np.any(finite & ~nonzero):
+        warnings.append(f"{int(np.sum(finite & ~nonzero))} zero-area triangles were skipped")
+    ok &= nonzero
+    return np.flatnonzero(ok)
+
+
+def _check(scene: Scene, settings: RenderSettings):
+    problems = settings.validate()
+    if problems:
+        raise SceneError("Invalid RowCol settings: " + "; ".join(problems))
+    if scene.camera is None:
+        raise SceneError("The scene has no active camera: add a camera and set it as the scene camera")
+    if not np.all(np.isfinite(scene.camera.matrix)) or not np.all(np.isfinite(scene.camera.viewplane)):
+        raise SceneError("The camera transform or lens is not finite")
+    w, h = scene.resolution
+    if w < 1 or h < 1 or w * h > 1 << 28:
+        raise SceneError(f"Resolution {w}×{h} is outside what RowCol renders (1 to 2^28 pixels)")
+    vp = scene.camera.viewplane
+    if not (vp[1] > vp[0] and vp[3] > vp[2]):
+        raise SceneError("The camera's view plane is empty (zero focal length or sensor?)")
+    win = render_window(scene)
+    if win.pixels == 0:
+        raise SceneError("The render border is empty: enlarge it or disable it")
+
+
+def render(scene: Scene, settings: RenderSettings | None = None, progress=None, cancelled=None) -> RenderOutput:
+    """Render ``scene`` with ``settings``.
+
+    progress(fraction in [0, 1], message) is called between phases and ray batches;
+    cancelled() → True stops the render with RenderCancelled (polled before every ray batch).
+    Raises SceneError with a user-facing message for unrenderable input."""
+    settings = settings or RenderSettings()
+    _check(scene, settings)
+    stats = RenderStats()
+    warnings: list[str] = []
+    rng = np.random.default_rng(settings.seed)
+
+    def say(f, msg):
+        if progress is not None:
+            progress(float(min(max(f, 0.0), 1.0)), msg)
+
+    with stats.phase("setup"):
+        keep = clean_geometry(scene, warnings)
+        if not len(keep):
+            warnings.append("The scene has no renderable geometry: only the world background is rendered")
+        tris = scene.triangles[keep]
+        shadow_tris = tris[scene.casts_shadow[keep]]
+        cam_sel = keep[scene.camera_visible[keep]]
+        lights = build_light_set(scene, settings.light_budget, rng)
+        stats.lights = len(lights)
+        if not len(lights):
+            lit = len(emissive_triangles(scene)) > 0
+            warnings.append("The scene has no light sources (no lights with power, no emissive "
+                            "materials, black world)" + ("" if lit else ": the image is black"))
+        delta = ray_offset(scene)
+        shadow = RayTracer(scene.vertices, shadow_tris, settings.threads, settings.chunk_rays, cancelled, stats)
+        cam_tracer = RayTracer(scene.vertices, scene.triangles[cam_sel], settings.threads, settings.chunk_rays,
+                               cancelled, stats, pool=shadow.pool, clock=shadow.clock)
+    try:
+        say(0.0, "Camera rays")
+        with stats.phase("gather"):
+            gp, film = gather(scene, cam_tracer, settings.pixel_samples, rng, camera_triangles=cam_sel)
+        stats.gather_points = len(gp)
+        solver = settings.solver
+        if not len(lights) or not len(gp):
+            stats.skip("no lights or no lit surfaces: nothing to solve")
+            solver = "NONE"
+            radiance = np.zeros((len(gp), 3))
+        else:
+            if solver == "MRCS" and len(lights) <= settings.rows + settings.columns:
+                stats.skip(f"{len(lights)} lights ≤ rows + columns: brute force is cheaper than MRCS")
+                solver = "BRUTE_FORCE"
+            if solver == "MRCS":
+                res = mrcs.solve(gp, film.window, lights, settings.rows, settings.columns, shadow, delta, rng,
+                                 stats, lambda f, m: say(0.05 + 0.95 * f, m))
+                radiance = res.radiance
+            else:
+                with stats.phase("brute"):
+                    radiance = matrix.shade_sum(gp, lights, shadow, delta, stats,
+                                                lambda f: say(0.05 + 0.95 * f, "Brute force"))
+        stats.solver = solver
+        with stats.phase("film"):
+            rgb = film.radiance.copy()
+            np.add.at(rgb, gp.pixel, radiance * gp.weight)
+            bad = ~np.isfinite(rgb)
+            if np.any(bad):
+                stats.nonfinite_values = int(bad.sum())
+                rgb[bad] = 0.0
+                warnings.append(f"{stats.nonfinite_values} non-finite pixel values were set to 0")
+            win = film.window
+            combined = np.empty((win.height, win.width, 4), np.float32)
+            combined[..., :3] = rgb.reshape(win.height, win.width, 3)
+            combined[..., 3] = film.alpha.reshape(win.height, win.width)
+        stats.ray_seconds = shadow.clock.seconds
+    finally:
+        shadow.close()
+    say(1.0, "Done")
+    return RenderOutput(combined, film.depth.reshape(win.height, win.width),
+                        film.normal.reshape(win.height, win.width, 3), win.as_tuple(), stats, warnings)

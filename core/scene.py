@@ -1,0 +1,290 @@
+"""The scene RowCol renders: plain numpy arrays, no Blender types.
+
+Everything is world space, metres, linear Rec.709 RGB, and in Cycles' light units (DESIGN.md §3):
+
+- point / spot lights: ``power`` in W (colour × energy), ``radius`` in m (0 = ideal point);
+- sun lights: ``strength`` in W/m² (irradiance at normal incidence), ``angle`` in radians;
+- area lights: ``power`` in W, emitting along the light's local −Z;
+- emissive triangles: ``Material.emission`` radiance (colour × strength) in W/(m²·sr);
+- world: ``world_color`` radiance (Background colour × strength) in W/(m²·sr).
+
+A ``Scene`` is built by the Blender add-on (``addon/export.py``), by example scripts, or loaded
+from ``.npz`` (:meth:`Scene.save` / :meth:`Scene.load`).
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+import numpy as np
+
+AREA_SQUARE, AREA_RECTANGLE, AREA_DISK, AREA_ELLIPSE = 0, 1, 2, 3
+AREA_SHAPES = {"SQUARE": AREA_SQUARE, "RECTANGLE": AREA_RECTANGLE, "DISK": AREA_DISK, "ELLIPSE": AREA_ELLIPSE}
+
+
+def _f32(a, shape_tail=()):
+    return np.ascontiguousarray(np.asarray(a, dtype=np.float32).reshape((-1,) + tuple(shape_tail)))
+
+
+@dataclass
+class PointLights:
+    """Point and spot lights (a spot is a point light with a cone).
+
+    position: (n, 3) float32, world space [m]
+    power: (n, 3) float32, RGB radiant power [W] (Blender colour × energy)
+    radius: (n,) float32, sphere radius [m]; 0 = ideal point
+    direction: (n, 3) float32, unit spot axis (the light's local −Z); ignored where spot_size >= π
+    spot_size: (n,) float32, full cone angle [rad]; >= π means an omni point light
+    spot_blend: (n,) float32, Blender's spot blend in [0, 1]
+    """
+    position: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), np.float32))
+    power: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), np.float32))
+    radius: np.ndarray = field(default_factory=lambda: np.zeros((0,), np.float32))
+    direction: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), np.float32))
+    spot_size: np.ndarray = field(default_factory=lambda: np.zeros((0,), np.float32))
+    spot_blend: np.ndarray = field(default_factory=lambda: np.zeros((0,), np.float32))
+
+    def __post_init__(self):
+        self.position = _f32(self.position, (3,))
+        n = len(self.position)
+        self.power = _f32(self.power, (3,))
+        self.radius = _f32(self.radius) if np.size(self.radius) else np.zeros(n, np.float32)
+        self.direction = _f32(self.direction, (3,)) if np.size(self.direction) else np.tile(
+            np.float32([0, 0, -1]), (n, 1))
+        self.spot_size = _f32(self.spot_size) if np.size(self.spot_size) else np.full(n, 4.0, np.float32)
+        self.spot_blend = _f32(self.spot_blend) if np.size(self.spot_blend) else np.zeros(n, np.float32)
+
+    def __len__(self):
+        return len(self.position)
+
+
+@dataclass
+class SunLights:
+    """Directional lights.
+
+    direction: (n, 3) float32, unit vector the light travels along (the sun's local −Z)
+    strength: (n, 3) float32, RGB irradiance at normal incidence [W/m²]
+    angle: (n,) float32, angular diameter of the sun disc [rad]
+    """
+    direction: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), np.float32))
+    strength: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), np.float32))
+    angle: np.ndarray = field(default_factory=lambda: np.zeros((0,), np.float32))
+
+    def __post_init__(self):
+        self.direction = _f32(self.direction, (3,))
+        self.strength = _f32(self.strength, (3,))
+        self.angle = _f32(self.angle) if np.size(self.angle) else np.zeros(len(self.direction), np.float32)
+
+    def __len__(self):
+        return len(self.direction)
+
+
+@dataclass
+class AreaLights:
+    """One-sided area lights emitting along their local −Z.
+
+    matrix: (n, 4, 4) float32, light-to-world (object scale stretches the shape, as in Cycles)
+    shape: (n,) int32, one of AREA_SQUARE, AREA_RECTANGLE, AREA_DISK, AREA_ELLIPSE
+    size: (n, 2) float32, Blender's size and size_y [m] (size_y ignored for square and disk)
+    power: (n, 3) float32, RGB radiant power [W]
+    """
+    matrix: np.ndarray = field(default_factory=lambda: np.zeros((0, 4, 4), np.float32))
+    shape: np.ndarray = field(default_factory=lambda: np.zeros((0,), np.int32))
+    size: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.float32))
+    power: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), np.float32))
+
+    def __post_init__(self):
+        self.matrix = _f32(self.matrix, (4, 4))
+        self.shape = np.ascontiguousarray(np.asarray(self.shape, np.int32).reshape(-1))
+        self.size = _f32(self.size, (2,))
+        self.power = _f32(self.power, (3,))
+
+    def __len__(self):
+        return len(self.matrix)
+
+
+@dataclass
+class Camera:
+    """A pinhole or orthographic camera looking down its local −Z with +Y up.
+
+    matrix: (4, 4) float32, camera-to-world (rotation and translation; scale is ignored)
+    ortho: True for orthographic
+    viewplane: (4,) float32, (xmin, xmax, ymin, ymax) of the full frame's view plane — at distance
+        1 in front of a perspective camera, in metres for an orthographic one; shift and sensor fit
+        are already folded in (the add-on computes it as Blender does).
+    clip_start, clip_end: [m]
+    """
+    matrix: np.ndarray = field(default_factory=lambda: np.eye(4, dtype=np.float32))
+    ortho: bool = False
+    viewplane: np.ndarray = field(default_factory=lambda: np.float32([-0.5, 0.5, -0.5, 0.5]))
+    clip_start: float = 1e-3
+    clip_end: float = 1e5
+
+    def __post_init__(self):
+        self.matrix = np.asarray(self.matrix, np.float32).reshape(4, 4)
+        self.viewplane = np.asarray(self.viewplane, np.float32).reshape(4)
+
+    @staticmethod
+    def look_at(eye, target, up=(0.0, 0.0, 1.0), fov_y=np.radians(39.0), aspect=1.0, ortho_scale=None):
+        """Build a camera at ``eye`` looking at ``target``. fov_y [rad] is the vertical field of view;
+        aspect = width / height. With ``ortho_scale`` (the larger view extent [m]) it is orthographic."""
+        eye, target, up = (np.asarray(v, np.float64) for v in (eye, target, up))
+        back = eye - target
+        back /= np.linalg.norm(back)
+        right = np.cross(up, back)
+        right /= np.linalg.norm(right)
+        true_up = np.cross(back, right)
+        m = np.eye(4)
+        m[:3, 0], m[:3, 1], m[:3, 2], m[:3, 3] = right, true_up, back, eye
+        if ortho_scale is not None:
+            hx = hy = ortho_scale / 2
+            if aspect >= 1:
+                hy = hx / aspect
+            else:
+                hx = hy * aspect
+            return Camera(m, True, [-hx, hx, -hy, hy])
+        hy = np.tan(fov_y / 2)
+        hx = hy * aspect
+        return Camera(m, False, [-hx, hx, -hy, hy])
+
+
+@dataclass
+class Materials:
+    """Per-material shading data, indexed by ``Scene.material_index``.
+
+    albedo: (k, 3) float32, Lambert reflectance ρ in [0, 1] (BRDF ρ/π)
+    emission: (k, 3) float32, emitted radiance [W/(m²·sr)], both sides of the surface, as Cycles
+    names: list of k str, for messages
+    """
+    albedo: np.ndarray = field(default_factory=lambda: np.float32([[0.8, 0.8, 0.8]]))
+    emission: np.ndarray = field(default_factory=lambda: np.zeros((1, 3), np.float32))
+    names: list = field(default_factory=lambda: ["default"])
+
+    def __post_init__(self):
+        self.albedo = _f32(self.albedo, (3,))
+        self.emission = _f32(self.emission, (3,))
+        self.names = [str(n) for n in self.names]
+        if not (len(self.albedo) == len(self.emission) == len(self.names)):
+            raise ValueError("Materials: albedo, emission and names must have the same length")
+
+    def __len__(self):
+        return len(self.albedo)
+
+
+@dataclass
+class Scene:
+    """Geometry, materials, emitters, world and camera of one frame.
+
+    vertices: (v, 3) float32, world space [m]
+    triangles: (t, 3) int32, indices into vertices
+    corner_normals: (t, 3, 3) float32 unit shading normal per triangle corner, or None for flat
+    material_index: (t,) int32 into ``materials``
+    camera_visible: (t,) bool, triangle seen by camera rays (Object.visible_camera)
+    casts_shadow: (t,) bool, triangle blocks shadow rays (Object.visible_shadow)
+    world_color: (3,) float32 radiance [W/(m²·sr)] of a uniform world
+    resolution: (width, height) in pixels after the resolution percentage
+    border: (xmin, ymin, xmax, ymax) in [0, 1] of the frame, y up; None = full frame
+    film_transparent: background pixels get alpha 0
+    filter_width: pixel filter width [px] (Cycles' Blackman–Harris, default 1.5)
+    """
+    vertices: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), np.float32))
+    triangles: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), np.int32))
+    corner_normals: np.ndarray | None = None
+    material_index: np.ndarray | None = None
+    camera_visible: np.ndarray | None = None
+    casts_shadow: np.ndarray | None = None
+    materials: Materials = field(default_factory=Materials)
+    point_lights: PointLights = field(default_factory=PointLights)
+    sun_lights: SunLights = field(default_factory=SunLights)
+    area_lights: AreaLights = field(default_factory=AreaLights)
+    world_color: np.ndarray = field(default_factory=lambda: np.zeros(3, np.float32))
+    camera: Camera | None = field(default_factory=Camera)
+    resolution: tuple = (64, 64)
+    border: tuple | None = None
+    film_transparent: bool = False
+    filter_width: float = 1.5
+
+    def __post_init__(self):
+        self.vertices = _f32(self.vertices, (3,))
+        self.triangles = np.ascontiguousarray(np.asarray(self.triangles, np.int32).reshape(-1, 3))
+        t = len(self.triangles)
+        if self.corner_normals is not None:
+            self.corner_normals = _f32(self.corner_normals, (3, 3))
+        self.material_index = (np.zeros(t, np.int32) if self.material_index is None
+                               else np.ascontiguousarray(np.asarray(self.material_index, np.int32).reshape(-1)))
+        self.camera_visible = (np.ones(t, bool) if self.camera_visible is None
+                               else np.asarray(self.camera_visible, bool).reshape(-1))
+        self.casts_shadow = (np.ones(t, bool) if self.casts_shadow is None
+                             else np.asarray(self.casts_shadow, bool).reshape(-1))
+        self.world_color = np.asarray(self.world_color, np.float32).reshape(3)
+        self.resolution = (int(self.resolution[0]), int(self.resolution[1]))
+
+    # -- derived -------------------------------------------------------------------------------
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lo, hi) (3,) float64 of geometry and positional lights; a unit box when empty."""
+        pts = [self.vertices.astype(np.float64)]
+        if len(self.point_lights):
+            pts.append(self.point_lights.position.astype(np.float64))
+        if len(self.area_lights):
+            pts.append(self.area_lights.matrix[:, :3, 3].astype(np.float64))
+        allp = np.concatenate(pts) if pts else np.zeros((0, 3))
+        allp = allp[np.all(np.isfinite(allp), axis=1)]
+        if len(allp) == 0:
+            return np.zeros(3), np.ones(3)
+        return allp.min(0), allp.max(0)
+
+    def diagonal(self) -> float:
+        """Length of the bounding box diagonal [m], at least 1e-6."""
+        lo, hi = self.bounds()
+        return max(float(np.linalg.norm(hi - lo)), 1e-6)
+
+    # -- persistence ---------------------------------------------------------------------------
+    def save(self, path) -> None:
+        """Write the scene to an ``.npz`` file."""
+        arrays = {}
+        for name in ("vertices", "triangles", "material_index", "camera_visible", "casts_shadow",
+                     "world_color"):
+            arrays[name] = getattr(self, name)
+        if self.corner_normals is not None:
+            arrays["corner_normals"] = self.corner_normals
+        for prefix, obj in (("point_", self.point_lights), ("sun_", self.sun_lights),
+                            ("area_", self.area_lights)):
+            for f in dataclasses.fields(obj):
+                arrays[prefix + f.name] = getattr(obj, f.name)
+        arrays["mat_albedo"] = self.materials.albedo
+        arrays["mat_emission"] = self.materials.emission
+        arrays["mat_names"] = np.array(self.materials.names, dtype=str)
+        arrays["resolution"] = np.array(self.resolution, np.int64)
+        arrays["border"] = np.array(self.border if self.border is not None else [], np.float64)
+        arrays["film_transparent"] = np.array(self.film_transparent)
+        arrays["filter_width"] = np.array(self.filter_width)
+        if self.camera is not None:
+            arrays["cam_matrix"] = self.camera.matrix
+            arrays["cam_ortho"] = np.array(self.camera.ortho)
+            arrays["cam_viewplane"] = self.camera.viewplane
+            arrays["cam_clip"] = np.array([self.camera.clip_start, self.camera.clip_end])
+        np.savez_compressed(path, **arrays)
+
+    @staticmethod
+    def load(path) -> "Scene":
+        """Read a scene written by :meth:`save`."""
+        with np.load(path, allow_pickle=False) as z:
+            d = {k: z[k] for k in z.files}
+
+        def group(cls, prefix):
+            return cls(**{f.name: d[prefix + f.name] for f in dataclasses.fields(cls)})
+
+        cam = None
+        if "cam_matrix" in d:
+            cam = Camera(d["cam_matrix"], bool(d["cam_ortho"]), d["cam_viewplane"],
+                         float(d["cam_clip"][0]), float(d["cam_clip"][1]))
+        border = tuple(d["border"].tolist()) if d["border"].size else None
+        return Scene(vertices=d["vertices"], triangles=d["triangles"],
+                     corner_normals=d.get("corner_normals"), material_index=d["material_index"],
+                     camera_visible=d["camera_visible"], casts_shadow=d["casts_shadow"],
+                     materials=Materials(d["mat_albedo"], d["mat_emission"], list(d["mat_names"])),
+                     point_lights=group(PointLights, "point_"), sun_lights=group(SunLights, "sun_"),
+                     area_lights=group(AreaLights, "area_"), world_color=d["world_color"],
+                     camera=cam, resolution=tuple(d["resolution"].tolist()), border=border,
+                     film_transparent=bool(d["film_transparent"]),
+                     filter_width=float(d["filter_width"]))

@@ -1,0 +1,72 @@
+"""What a render did: phase times, rays cast and skipped, lights, rows, clusters, skips taken."""
+from __future__ import annotations
+
+import time
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+
+
+@dataclass
+class RenderStats:
+    """Counters filled in by every stage of a render.
+
+    phase_seconds: wall time per phase name, in the order phases ran
+    rays_cast: occlusion rays traced (shadow rays); camera_rays: primary rays
+    rays_skipped: matrix elements whose unoccluded term was 0, so no ray was cast
+    ray_seconds: wall time during which at least one occlusion query was running
+    """
+    solver: str = ""
+    lights: int = 0
+    gather_points: int = 0
+    rows: int = 0
+    clusters: int = 0
+    camera_rays: int = 0
+    rays_cast: int = 0
+    rays_skipped: int = 0
+    ray_seconds: float = 0.0
+    nonfinite_values: int = 0
+    phase_seconds: dict = field(default_factory=dict)
+    skips: list = field(default_factory=list)
+    _t0: float = field(default_factory=time.perf_counter, repr=False)
+
+    @contextmanager
+    def phase(self, name: str):
+        """Time a phase: ``with stats.phase('rows'): ...``."""
+        t = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.phase_seconds[name] = self.phase_seconds.get(name, 0.0) + time.perf_counter() - t
+
+    def skip(self, message: str) -> None:
+        """Record a work-saving rule that fired (DESIGN.md §6)."""
+        if message not in self.skips:
+            self.skips.append(message)
+
+    @property
+    def total_seconds(self) -> float:
+        return sum(self.phase_seconds.values())
+
+    @property
+    def ray_share(self) -> float:
+        """Fraction of the render's wall time spent inside occlusion queries."""
+        return self.ray_seconds / self.total_seconds if self.total_seconds > 0 else 0.0
+
+    def summary(self) -> str:
+        """One line for Blender's stats bar and the CLI."""
+        parts = [f"{self.solver} {self.total_seconds:.2f} s",
+                 f"{self.rays_cast / 1e6:.2f} M rays ({self.rays_skipped / 1e6:.2f} M skipped)",
+                 f"{self.lights} lights"]
+        if self.solver == "MRCS":
+            parts.append(f"{self.rows} rows, {self.clusters} clusters")
+        return " | ".join(parts)
+
+    def report(self) -> str:
+        """Several lines: the summary, each phase, ray share and the skips."""
+        lines = [self.summary()]
+        lines += [f"  {k:<10} {v:8.3f} s" for k, v in self.phase_seconds.items()]
+        lines.append(f"  in ray queries {self.ray_seconds:.3f} s ({100 * self.ray_share:.0f} % of wall time)")
+        lines += [f"  skip: {s}" for s in self.skips]
+        if self.nonfinite_values:
+            lines.append(f"  {self.nonfinite_values} non-finite values were set to 0")
+        return "\n".join(lines)

@@ -1,0 +1,168 @@
+"""The RowCol render engine: export the depsgraph, render with core, write Blender's result."""
+from __future__ import annotations
+
+import math
+import traceback
+
+import bpy
+import numpy as np
+
+from ..core.errors import RenderCancelled, SceneError
+from . import export
+from .properties import render_settings
+
+# Summary line of the last render per scene name, for the "Last Render" panel.
+_last_stats: dict = {}
+
+# Tests set this to True to keep the last (exported scene, settings, output) in `last_render`.
+KEEP_LAST_RENDER = False
+last_render: dict = {}
+
+
+def last_stats(scene_name: str) -> str:
+    """The stats line of the last RowCol render of the scene called ``scene_name`` ('' if none)."""
+    return _last_stats.get(scene_name, "")
+
+
+def list_render_passes(view_layer):
+    """(name, channel ids, type) of each pass RowCol writes for ``view_layer``."""
+    yield ("Combined", "RGBA", 'COLOR')
+    if view_layer.use_pass_z:
+        yield ("Depth", "Z", 'VALUE')
+    if view_layer.use_pass_normal:
+        yield ("Normal", "XYZ", 'VECTOR')
+
+
+class RowColRenderEngine(bpy.types.RenderEngine):
+    bl_idname = 'ROWCOL'
+    bl_label = 'RowCol'
+    bl_use_preview = False
+    bl_use_eevee_viewport = True  # the viewport's Rendered/Material modes draw with EEVEE
+
+    # Blender >= 4.4 creates the RNA data in the base __init__: pass the arguments through.
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+
+    def __del__(self):
+        parent = getattr(super(), "__del__", None)
+        if parent is not None:
+            parent()
+
+    # -- Blender callbacks ----------------------------------------------------------------------
+    def update_render_passes(self, scene=None, renderlayer=None):
+        if scene is None or renderlayer is None:
+            return
+        for name, channels, kind in list_render_passes(renderlayer):
+            self.register_pass(scene, renderlayer, name, len(channels), channels, kind)
+
+    def render(self, depsgraph):
+        if self.is_preview:
+            return
+        try:
+            self._render(depsgraph)
+        except RenderCancelled:
+            self.update_stats("", "RowCol | cancelled")
+        except SceneError as e:
+            self._error(str(e))
+        except Exception as e:  # report it in Blender, keep the details in the console
+            traceback.print_exc()
+            self._error(f"RowCol failed: {type(e).__name__}: {e} (see the console for details)")
+
+    # -- implementation -------------------------------------------------------------------------
+    def _error(self, message: str) -> None:
+        if hasattr(self, "error_set"):
+            self.error_set(message)
+        self.report({'ERROR'}, message)
+
+    def _progress(self, fraction, message=""):
+        try:
+            f = float(fraction)
+        except (TypeError, ValueError):
+            f = 0.0
+        self.update_progress(min(max(f, 0.0), 1.0) if math.isfinite(f) else 0.0)
+        if message:
+            self.update_stats("", f"RowCol | {message}")
+
+    def _render(self, depsgraph):
+        scene = depsgraph.scene
+        settings = render_settings(scene)
+        problems = settings.validate()
+        if problems:
+            raise SceneError("RowCol settings out of range: " + "; ".join(problems))
+
+        self.update_stats("", "RowCol | exporting the scene")
+        exported = export.export_scene(depsgraph, self.camera_override)
+        for message in exported.warnings:
+            self.report({'WARNING'}, message)
+        if self.test_break():
+            raise RenderCancelled()
+
+        from ..core.render import render as core_render
+        out = core_render(exported.scene, settings, progress=self._progress,
+                          cancelled=self.test_break)
+        self._write_result(depsgraph, out)
+        for message in getattr(out, "warnings", ()) or ():
+            self.report({'WARNING'}, str(message))
+
+        summary = str(out.stats.summary())
+        _last_stats[scene.name] = summary
+        self.update_progress(1.0)
+        self.update_stats("", summary)
+        print(f"RowCol: {summary}")
+        if KEEP_LAST_RENDER:
+            last_render.clear()
+            last_render.update(scene=exported.scene, settings=settings, output=out,
+                               warnings=list(exported.warnings))
+
+    def _write_result(self, depsgraph, out):
+        """Copy the core image and passes into Blender's render result for this view layer.
+
+        Blender's result covers the render border (or the full frame); core's ``out.window``
+        says where its arrays sit in the full frame. Both have row 0 at the bottom."""
+        render = depsgraph.scene.render
+        bx, by, bw, bh = export.border_pixels(render)
+        layer_name = depsgraph.view_layer.name
+        result = self.begin_result(0, 0, bw, bh, layer=layer_name)
+        try:
+            rw, rh = result.resolution_x, result.resolution_y
+            x0, y0, w, h = (int(v) for v in out.window)
+            # overlap of core's window and Blender's rect, in result coordinates
+            ox, oy = x0 - bx, y0 - by
+            cx0, cy0 = max(ox, 0), max(oy, 0)
+            cx1, cy1 = min(ox + w, rw), min(oy + h, rh)
+
+            def place(src, channels, fill):
+                dst = np.full((rh, rw, channels), fill, np.float32)
+                if cx1 > cx0 and cy1 > cy0:
+                    s = np.asarray(src, np.float32).reshape(h, w, channels)
+                    dst[cy0:cy1, cx0:cx1] = s[cy0 - oy:cy1 - oy, cx0 - ox:cx1 - ox]
+                return np.ascontiguousarray(dst).ravel()
+
+            layer = next((lay for lay in result.layers if lay.name == layer_name), result.layers[0])
+            passes = {}
+            for p in layer.passes:
+                passes.setdefault(p.name, p)
+            sources = {"Combined": (out.combined, 4, 0.0), "Depth": (out.depth, 1, 1e10),
+                       "Normal": (out.normal, 3, 0.0)}
+            for name, (src, channels, fill) in sources.items():
+                p = passes.get(name)
+                if p is None or src is None:
+                    continue
+                p.rect.foreach_set(place(src, channels, fill))
+        except BaseException:
+            self.end_result(result, cancel=True)
+            raise
+        self.end_result(result)
+
+
+classes = (RowColRenderEngine,)
+
+
+def register():
+    for cls in classes:
+        bpy.utils.register_class(cls)
+
+
+def unregister():
+    for cls in reversed(classes):
+        bpy.utils.unregister_class(cls)

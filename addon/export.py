@@ -1,0 +1,629 @@
+"""Depsgraph → :class:`core.scene.Scene`: geometry, materials, lights, world and camera.
+
+Everything Blender-specific about reading a scene lives here, so ``core`` sees only numpy arrays
+in world space and Cycles' units (DESIGN.md §3). Geometry is read with ``foreach_get`` (no Python
+loop over vertices or triangles); each unique evaluated mesh is read once and transformed per
+instance in one vectorised step per group of instances that share mesh, materials and flags.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import bpy
+import numpy as np
+
+from ..core.errors import SceneError
+from ..core.scene import (AREA_SHAPES, AreaLights, Camera, Materials, PointLights, Scene,
+                          SunLights)
+
+DEFAULT_ALBEDO = (0.8, 0.8, 0.8)
+GEOMETRY_TYPES = {'MESH', 'CURVE', 'SURFACE', 'FONT', 'META'}
+OMNI_SPOT_SIZE = 4.0  # any cone angle >= π means "not a spot" to core
+
+
+@dataclass
+class ExportResult:
+    """What :func:`export_scene` produced.
+
+    scene: the core scene
+    warnings: user-facing messages (each once), for ``RenderEngine.report({'WARNING'}, ...)``
+    counts: numbers for the log: instances, meshes read, triangles, lights, seconds
+    """
+    scene: Scene
+    warnings: list = field(default_factory=list)
+    counts: dict = field(default_factory=dict)
+
+
+class _Warnings(list):
+    """A list of messages that keeps each message once."""
+
+    def add(self, message: str) -> None:
+        if message not in self:
+            self.append(message)
+
+
+# -- materials -----------------------------------------------------------------------------------
+
+def _follow(socket):
+    """The node feeding ``socket`` through reroutes and unmuted links, or None."""
+    seen = 0
+    while socket is not None and socket.is_linked and seen < 64:
+        links = [link for link in socket.links if link.is_valid and not link.is_muted]
+        if not links:
+            return None
+        node = links[0].from_node
+        if node.bl_idname == 'NodeReroute':
+            socket = node.inputs[0] if node.inputs else None
+            seen += 1
+            continue
+        return None if node.mute else node
+    return None
+
+
+def _color_input(node, name, what, warnings, default=DEFAULT_ALBEDO):
+    """RGB of a colour input: its own value, or an RGB node's; textures are not supported yet."""
+    socket = node.inputs.get(name)
+    if socket is None:
+        return np.float32(default)
+    if socket.is_linked:
+        src = _follow(socket)
+        if src is not None and src.bl_idname == 'ShaderNodeRGB':
+            return np.float32(src.outputs[0].default_value[:3])
+        if src is not None:
+            warnings.add(f"{what}: '{name}' is driven by a {src.bl_label or src.bl_idname} node, "
+                         f"which RowCol does not evaluate yet; using the socket's own colour")
+    return np.float32(socket.default_value[:3])
+
+
+def _float_input(node, name, what, warnings, default=0.0):
+    socket = node.inputs.get(name)
+    if socket is None:
+        return float(default)
+    if socket.is_linked:
+        src = _follow(socket)
+        if src is not None and src.bl_idname == 'ShaderNodeValue':
+            return float(src.outputs[0].default_value)
+        if src is not None:
+            warnings.add(f"{what}: '{name}' is driven by a {src.bl_label or src.bl_idname} node, "
+                         f"which RowCol does not evaluate yet; using the socket's own value")
+    return float(socket.default_value)
+
+
+def material_albedo_emission(mat, warnings) -> tuple[np.ndarray, np.ndarray]:
+    """(albedo (3,), emission radiance (3,)) of a Blender material as RowCol shades it.
+
+    Diffuse BSDF → its colour; Principled BSDF → Base Color, plus Emission Color × Emission
+    Strength; Emission → colour × strength with black albedo; a material without a node tree →
+    its viewport diffuse colour (as Cycles); anything else → grey 0.8 with a warning.
+    """
+    grey = np.float32(DEFAULT_ALBEDO)
+    black = np.zeros(3, np.float32)
+    if mat is None:
+        return grey, black
+    what = f"Material '{mat.name}'"
+    tree = mat.node_tree
+    if tree is None:
+        return np.float32(mat.diffuse_color[:3]), black
+    out = tree.get_output_node('CYCLES')
+    if out is None:
+        warnings.add(f"{what} has no active Material Output node; rendered black (as in Cycles)")
+        return black, black
+    surface = out.inputs.get('Surface')
+    node = _follow(surface) if surface is not None else None
+    if node is None:
+        warnings.add(f"{what}: nothing is connected to the Surface output; rendered black "
+                     f"(as in Cycles)")
+        return black, black
+    kind = node.bl_idname
+    if kind == 'ShaderNodeBsdfDiffuse':
+        return _color_input(node, 'Color', what, warnings), black
+    if kind == 'ShaderNodeBsdfPrincipled':
+        albedo = _color_input(node, 'Base Color', what, warnings)
+        strength = _float_input(node, 'Emission Strength', what, warnings)
+        emission = black
+        if strength != 0.0:
+            emission = _color_input(node, 'Emission Color', what, warnings, (0, 0, 0)) * np.float32(strength)
+        metallic = _float_input(node, 'Metallic', what, warnings)
+        transmission = _float_input(node, 'Transmission Weight', what, warnings)
+        if metallic > 0 or transmission > 0:
+            warnings.add(f"{what}: metallic and transmission are not supported yet; shaded as "
+                         f"diffuse Base Color")
+        return albedo, emission
+    if kind == 'ShaderNodeEmission':
+        color = _color_input(node, 'Color', what, warnings, (1, 1, 1))
+        return black, color * np.float32(_float_input(node, 'Strength', what, warnings, 1.0))
+    warnings.add(f"{what}: the {node.bl_label or kind} shader is not supported yet; rendered as "
+                 f"grey diffuse (0.8)")
+    return grey, black
+
+
+class _MaterialTable:
+    """Scene-wide material list; index 0 is the default grey used where there is no material."""
+
+    def __init__(self, warnings):
+        self.warnings = warnings
+        self.albedo = [np.float32(DEFAULT_ALBEDO)]
+        self.emission = [np.zeros(3, np.float32)]
+        self.names = ["default"]
+        self._index = {None: 0}
+
+    def index(self, mat) -> int:
+        key = None if mat is None else getattr(mat, "original", mat).as_pointer()
+        idx = self._index.get(key)
+        if idx is None:
+            albedo, emission = material_albedo_emission(mat, self.warnings)
+            bad = not (np.all(np.isfinite(albedo)) and np.all(np.isfinite(emission)))
+            if bad:
+                self.warnings.add(f"Material '{mat.name}' has non-finite values; using grey 0.8")
+                albedo, emission = np.float32(DEFAULT_ALBEDO), np.zeros(3, np.float32)
+            if np.any(albedo < 0) or np.any(albedo > 1):
+                self.warnings.add(f"Material '{mat.name}': albedo outside [0, 1] was clamped")
+            if np.any(emission < 0):
+                self.warnings.add(f"Material '{mat.name}': negative emission was set to 0")
+            idx = len(self.names)
+            self.albedo.append(np.clip(albedo, 0, 1))
+            self.emission.append(np.maximum(emission, 0))
+            self.names.append(mat.name)
+            self._index[key] = idx
+        return idx
+
+    def materials(self) -> Materials:
+        return Materials(np.array(self.albedo, np.float32), np.array(self.emission, np.float32),
+                         list(self.names))
+
+
+# -- meshes --------------------------------------------------------------------------------------
+
+@dataclass
+class _MeshData:
+    """One evaluated mesh in its object's local space.
+
+    vertices: (v, 3) float32; triangles: (t, 3) int32; corner_normals: (t, 3, 3) float32;
+    slot: (t,) int32 material slot index per triangle
+    """
+    vertices: np.ndarray
+    triangles: np.ndarray
+    corner_normals: np.ndarray
+    slot: np.ndarray
+
+
+def read_mesh(mesh) -> _MeshData:
+    """Arrays of an evaluated ``bpy.types.Mesh`` via ``foreach_get`` (loop triangles)."""
+    nv = len(mesh.vertices)
+    verts = np.empty(nv * 3, np.float32)
+    if nv:
+        mesh.attributes['position'].data.foreach_get('vector', verts)
+    tris_ = mesh.loop_triangles
+    nt = len(tris_)
+    tri_verts = np.empty(nt * 3, np.int32)
+    tri_loops = np.empty(nt * 3, np.int32)
+    tri_poly = np.empty(nt, np.int32)
+    if nt:
+        tris_.foreach_get('vertices', tri_verts)
+        tris_.foreach_get('loops', tri_loops)
+        mesh.loop_triangle_polygons.foreach_get('value', tri_poly)
+    nl = len(mesh.loops)
+    cn = np.empty(nl * 3, np.float32)
+    if nl and nt:
+        mesh.corner_normals.foreach_get('vector', cn)
+    cn = cn.reshape(-1, 3)
+    attr = mesh.attributes.get('material_index')
+    if attr is not None and attr.domain == 'FACE' and attr.data_type == 'INT' and nt:
+        face_mat = np.empty(len(mesh.polygons), np.int32)
+        attr.data.foreach_get('value', face_mat)
+        slot = face_mat[tri_poly]
+    else:
+        slot = np.zeros(nt, np.int32)
+    corner = cn[tri_loops].reshape(nt, 3, 3) if nt else np.zeros((0, 3, 3), np.float32)
+    return _MeshData(verts.reshape(-1, 3), tri_verts.reshape(-1, 3), corner, slot)
+
+
+def _object_materials(ob, mesh) -> list:
+    """The material of each slot of an (evaluated) object, or of its mesh without slots."""
+    slots = getattr(ob, "material_slots", None)
+    if slots is not None and len(slots):
+        return [s.material for s in slots]
+    return list(mesh.materials) if mesh is not None else []
+
+
+@dataclass
+class _Group:
+    mesh_key: object
+    slot_materials: tuple  # material index per slot
+    camera_visible: bool
+    casts_shadow: bool
+    matrices: list = field(default_factory=list)
+
+
+def _transform_group(md: _MeshData, mats: np.ndarray):
+    """Transform one mesh by k matrices at once.
+
+    Returns world vertices (k·v, 3) float32, triangles (k·t, 3) int64 offsets into them,
+    corner normals (k·t, 3, 3) float32 (inverse-transpose, renormalised, winding kept consistent
+    for mirroring matrices)."""
+    k, nv, nt = len(mats), len(md.vertices), len(md.triangles)
+    m = mats.astype(np.float64)
+    lin, trans = m[:, :3, :3], m[:, :3, 3]
+    v = np.einsum('kij,nj->kni', lin, md.vertices.astype(np.float64)) + trans[:, None, :]
+    det = np.linalg.det(lin)
+    with np.errstate(all='ignore'):
+        normal_mat = np.linalg.inv(np.where(np.abs(det)[:, None, None] > 0, lin, np.eye(3))).transpose(0, 2, 1)
+    n = np.einsum('kij,tcj->ktci', normal_mat, md.corner_normals.astype(np.float64))
+    tris = np.broadcast_to(md.triangles[None].astype(np.int64), (k, nt, 3)).copy()
+    tris += (np.arange(k, dtype=np.int64) * nv)[:, None, None]
+    flip = det < 0
+    if np.any(flip):  # a mirror reverses the winding: swap corners 1 and 2 to keep it
+        tris[flip] = tris[flip][:, :, [0, 2, 1]]
+        n[flip] = n[flip][:, :, [0, 2, 1]]
+    return (v.reshape(-1, 3), tris.reshape(-1, 3), n.reshape(-1, 3, 3))
+
+
+def clean_triangles(vertices, triangles, corner_normals):
+    """Drop degenerate and non-finite triangles, repair zero or non-finite normals.
+
+    vertices: (v, 3) float64; triangles: (t, 3) int; corner_normals: (t, 3, 3) float64.
+    Returns (keep mask (t,), repaired corner_normals (t_kept, 3, 3) float32, n_repaired).
+    A triangle is degenerate when its area is 0 relative to its longest edge (float32 precision).
+    """
+    p = vertices[triangles]  # (t, 3, 3)
+    finite = np.all(np.isfinite(p), axis=(1, 2))
+    e1, e2 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
+    with np.errstate(all='ignore'):
+        cross = np.cross(e1, e2)
+        area2 = np.linalg.norm(cross, axis=1)
+        longest2 = np.max(np.stack([np.einsum('ij,ij->i', e, e) for e in (e1, e2, p[:, 2] - p[:, 1])]), axis=0)
+        keep = finite & np.isfinite(area2) & (area2 > 1e-12 * longest2) & (longest2 > 0)
+    n = corner_normals[keep]
+    geo = cross[keep] / area2[keep][:, None]
+    with np.errstate(all='ignore'):
+        length = np.linalg.norm(n, axis=2)
+        bad = ~np.isfinite(length) | (length < 1e-12)
+        n = n / np.where(bad, 1.0, length)[..., None]
+    if np.any(bad):
+        n[bad] = np.broadcast_to(geo[:, None, :], n.shape)[bad]
+    return keep, n.astype(np.float32), int(np.count_nonzero(bad))
+
+
+# -- lights --------------------------------------------------------------------------------------
+
+def _light_strength(light) -> np.ndarray:
+    """Cycles' light strength: colour (× temperature colour) × energy × 2^exposure."""
+    color = np.float64(light.color[:3])
+    if getattr(light, "use_temperature", False):
+        color = color * np.float64(light.temperature_color[:3])
+    return color * float(light.energy) * 2.0 ** float(getattr(light, "exposure", 0.0))
+
+
+def _unit(v):
+    v = np.asarray(v, np.float64)
+    n = np.linalg.norm(v)
+    return v / n if n > 0 and np.isfinite(n) else np.float64([0, 0, -1])
+
+
+class _LightLists:
+    def __init__(self, warnings):
+        self.warnings = warnings
+        self.point = {k: [] for k in ("position", "power", "radius", "direction", "spot_size", "spot_blend")}
+        self.sun = {k: [] for k in ("direction", "strength", "angle")}
+        self.area = {k: [] for k in ("matrix", "shape", "size", "power")}
+
+    def add(self, ob, matrix):
+        light = ob.data
+        what = f"Light '{ob.name}'"
+        power = _light_strength(light)
+        if not np.all(np.isfinite(power)):
+            self.warnings.add(f"{what} has a non-finite power and was skipped")
+            return
+        if np.any(power < 0):
+            self.warnings.add(f"{what} has negative power, which RowCol does not support; skipped")
+            return
+        if not np.any(power > 0):
+            return  # zero power: nothing to export (DESIGN §6)
+        m = np.array(matrix, np.float64)
+        if not np.all(np.isfinite(m)):
+            self.warnings.add(f"{what} has a non-finite transform and was skipped")
+            return
+        normalize = getattr(light, "normalize", True)
+        kind = light.type
+        if kind in {'POINT', 'SPOT'}:
+            radius = max(float(light.shadow_soft_size), 0.0)
+            if not normalize and radius > 0:
+                power = power * math.pi * radius * radius  # Cycles: unnormalised = no 1/area
+            p = self.point
+            p["position"].append(m[:3, 3])
+            p["power"].append(power)
+            p["radius"].append(radius)
+            p["direction"].append(_unit(-m[:3, 2]))
+            if kind == 'SPOT':
+                p["spot_size"].append(float(light.spot_size))
+                p["spot_blend"].append(float(light.spot_blend))
+            else:
+                p["spot_size"].append(OMNI_SPOT_SIZE)
+                p["spot_blend"].append(0.0)
+        elif kind == 'SUN':
+            angle = max(float(light.angle), 0.0)
+            if not normalize and angle > 0:
+                power = power * math.pi * math.tan(angle / 2) ** 2
+            s = self.sun
+            s["direction"].append(_unit(-m[:3, 2]))
+            s["strength"].append(power)
+            s["angle"].append(angle)
+        elif kind == 'AREA':
+            shape = AREA_SHAPES.get(light.shape)
+            if shape is None:
+                self.warnings.add(f"{what}: unknown area shape {light.shape!r}; skipped")
+                return
+            sx = float(light.size)
+            sy = float(light.size_y) if light.shape in {'RECTANGLE', 'ELLIPSE'} else sx
+            if not (sx > 0 and sy > 0):
+                self.warnings.add(f"{what} has zero size and was skipped")
+                return
+            if not normalize:
+                scale = np.linalg.norm(m[:3, :2], axis=0)
+                area = sx * scale[0] * sy * scale[1] * (math.pi / 4 if shape in (2, 3) else 1.0)
+                power = power * area
+            spread = float(getattr(light, "spread", math.pi))
+            if spread < math.pi - 1e-6:
+                self.warnings.add(f"{what}: area light spread is not supported yet; "
+                                  f"rendered with 180°")
+            a = self.area
+            a["matrix"].append(m)
+            a["shape"].append(shape)
+            a["size"].append((sx, sy))
+            a["power"].append(power)
+        else:
+            self.warnings.add(f"{what}: light type {kind} is not supported; skipped")
+
+    def build(self):
+        def arr(lst, shape):
+            return np.array(lst, np.float32).reshape((-1,) + shape)
+        p, s, a = self.point, self.sun, self.area
+        points = PointLights(arr(p["position"], (3,)), arr(p["power"], (3,)), arr(p["radius"], ()),
+                             arr(p["direction"], (3,)), arr(p["spot_size"], ()), arr(p["spot_blend"], ()))
+        suns = SunLights(arr(s["direction"], (3,)), arr(s["strength"], (3,)), arr(s["angle"], ()))
+        areas = AreaLights(arr(a["matrix"], (4, 4)), np.array(a["shape"], np.int32),
+                           arr(a["size"], (2,)), arr(a["power"], (3,)))
+        return points, suns, areas
+
+
+# -- world and camera ----------------------------------------------------------------------------
+
+def world_color(world, warnings) -> np.ndarray:
+    """Uniform world radiance (3,) float32: Background colour × strength; black without a world."""
+    black = np.zeros(3, np.float32)
+    if world is None:
+        return black
+    tree = world.node_tree
+    if tree is None:
+        return np.float32(world.color[:3])
+    out = tree.get_output_node('CYCLES')
+    if out is None:
+        return black
+    socket = out.inputs.get('Surface')
+    node = _follow(socket) if socket is not None else None
+    if node is None:
+        return black
+    what = f"World '{world.name}'"
+    if node.bl_idname in {'ShaderNodeBackground', 'ShaderNodeEmission'}:
+        color = _color_input(node, 'Color', what, warnings, (0, 0, 0))
+        value = color * np.float32(_float_input(node, 'Strength', what, warnings, 1.0))
+        if not np.all(np.isfinite(value)) or np.any(value < 0):
+            warnings.add(f"{what}: negative or non-finite background ignored")
+            return black
+        return value.astype(np.float32)
+    warnings.add(f"{what}: the {node.bl_label or node.bl_idname} node is not supported as a world "
+                 f"shader yet; the world is black")
+    return black
+
+
+def render_size(render) -> tuple[int, int]:
+    """(width, height) in pixels after the resolution percentage, as Blender computes it."""
+    pct = int(render.resolution_percentage)
+    return (int(render.resolution_x) * pct // 100, int(render.resolution_y) * pct // 100)
+
+
+def border_pixels(render) -> tuple[int, int, int, int]:
+    """Blender's render-result rect (x0, y0, w, h) in full-frame pixels, y up (the border, or the
+    full frame without one)."""
+    w, h = render_size(render)
+    if not render.use_border:
+        return 0, 0, w, h
+    x0, x1 = int(render.border_min_x * w), int(render.border_max_x * w)
+    y0, y1 = int(render.border_min_y * h), int(render.border_max_y * h)
+    return x0, y0, max(x1 - x0, 0), max(y1 - y0, 0)
+
+
+def camera_viewplane(cam, width, height, aspect_x=1.0, aspect_y=1.0) -> tuple[np.ndarray, bool]:
+    """(viewplane (xmin, xmax, ymin, ymax) float32, ortho) like BKE_camera_params_compute_viewplane.
+
+    For a perspective camera the plane is at distance 1 (units of tan); for orthographic it is in
+    metres. Sensor fit (AUTO/HORIZONTAL/VERTICAL), shift and pixel aspect are folded in."""
+    ortho = cam.type == 'ORTHO'
+    fit = cam.sensor_fit
+    if ortho:
+        pixsize = float(cam.ortho_scale)
+    else:
+        sensor = float(cam.sensor_height) if fit == 'VERTICAL' else float(cam.sensor_width)
+        pixsize = sensor / float(cam.lens)
+    ycor = float(aspect_y) / float(aspect_x)
+    if fit == 'AUTO':
+        horizontal = aspect_x * width >= aspect_y * height
+    else:
+        horizontal = fit == 'HORIZONTAL'
+    viewfac = float(width) if horizontal else ycor * float(height)
+    pixsize /= viewfac
+    dx = float(cam.shift_x) * viewfac
+    dy = float(cam.shift_y) * viewfac
+    vp = np.float64([-0.5 * width + dx, 0.5 * width + dx,
+                     -0.5 * ycor * height + dy, 0.5 * ycor * height + dy]) * pixsize
+    return vp.astype(np.float32), ortho
+
+
+def export_camera(cam_ob, render) -> Camera:
+    """core Camera of an (evaluated) camera object for the scene's render settings."""
+    if cam_ob is None:
+        raise SceneError("No camera: add a camera (Add > Camera) and set it as the scene camera "
+                         "(Scene Properties > Camera)")
+    if cam_ob.type != 'CAMERA':
+        raise SceneError(f"The scene camera '{cam_ob.name}' is not a camera object")
+    cam = cam_ob.data
+    if cam.type == 'PANO':
+        raise SceneError(f"Camera '{cam_ob.name}' is panoramic; RowCol renders perspective and "
+                         f"orthographic cameras only")
+    w, h = render_size(render)
+    if w < 1 or h < 1:
+        raise SceneError(f"The render resolution {w} × {h} is empty; raise the resolution or "
+                         f"its percentage")
+    vp, ortho = camera_viewplane(cam, w, h, render.pixel_aspect_x, render.pixel_aspect_y)
+    m = np.array(cam_ob.matrix_world, np.float64)
+    if not np.all(np.isfinite(m)):
+        raise SceneError(f"Camera '{cam_ob.name}' has a non-finite transform")
+    norms = np.linalg.norm(m[:3, :3], axis=0)
+    if np.any(norms <= 0):
+        raise SceneError(f"Camera '{cam_ob.name}' has a zero scale")
+    m[:3, :3] /= norms  # the view ignores scale, as in Blender
+    return Camera(m.astype(np.float32), ortho, vp, float(cam.clip_start), float(cam.clip_end))
+
+
+# -- the scene -----------------------------------------------------------------------------------
+
+def export_scene(depsgraph, camera_override=None) -> ExportResult:
+    """Read the evaluated scene of ``depsgraph`` into a core :class:`Scene`.
+
+    camera_override: evaluated camera object to use instead of ``scene.camera`` (the render
+    engine's ``camera_override``). Raises :class:`SceneError` with a user-facing message when the
+    scene cannot be rendered at all (no camera, empty resolution)."""
+    t0 = time.perf_counter()
+    warnings = _Warnings()
+    scene = depsgraph.scene
+    render = scene.render
+
+    cam_ob = camera_override if camera_override is not None else scene.camera
+    if cam_ob is not None:
+        cam_ob = cam_ob.evaluated_get(depsgraph) if not cam_ob.is_evaluated else cam_ob
+    camera = export_camera(cam_ob, render)
+
+    mats = _MaterialTable(warnings)
+    lights = _LightLists(warnings)
+    meshes: dict = {}
+    groups: dict = {}
+    n_instances = 0
+    unsupported = set()
+    holdouts = []
+
+    for inst in depsgraph.object_instances:
+        ob = inst.object
+        if ob.hide_render or not inst.show_self:
+            continue
+        kind = ob.type
+        if kind == 'LIGHT':
+            lights.add(ob, inst.matrix_world)
+            continue
+        if kind not in GEOMETRY_TYPES:
+            if kind in {'CURVES', 'POINTCLOUD', 'VOLUME', 'GREASEPENCIL'}:
+                unsupported.add(kind.lower())
+            continue
+        if getattr(ob, "is_holdout", False):
+            holdouts.append(ob.name)
+        if kind == 'MESH':
+            mesh = ob.data
+            key = ('mesh', mesh.as_pointer())
+            if key not in meshes:
+                meshes[key] = read_mesh(mesh)
+        else:
+            key = ('tomesh', ob.original.as_pointer(), ob.data.as_pointer() if ob.data else 0)
+            if key not in meshes:
+                try:
+                    mesh = ob.to_mesh()
+                except RuntimeError:
+                    mesh = None
+                meshes[key] = read_mesh(mesh) if mesh is not None else None
+                if mesh is not None:
+                    ob.to_mesh_clear()
+        md = meshes[key]
+        if md is None or len(md.triangles) == 0:
+            continue
+        slot_mats = _object_materials(ob, ob.data if kind == 'MESH' else None)
+        slot_index = tuple(mats.index(m) for m in slot_mats) or (0,)
+        gkey = (key, slot_index, bool(ob.visible_camera), bool(ob.visible_shadow))
+        group = groups.get(gkey)
+        if group is None:
+            group = groups[gkey] = _Group(key, slot_index, gkey[2], gkey[3])
+        group.matrices.append(np.array(inst.matrix_world, np.float64))
+        n_instances += 1
+
+    verts, tris, normals, mat_idx, cam_vis, shadow = [], [], [], [], [], []
+    offset = 0
+    removed = repaired = 0
+    for group in groups.values():
+        md = meshes[group.mesh_key]
+        mats_k = np.array(group.matrices)
+        v, t, n = _transform_group(md, mats_k)
+        keep, n_clean, n_rep = clean_triangles(v, t, n)
+        removed += int(len(keep) - np.count_nonzero(keep))
+        repaired += n_rep
+        slot_map = np.array(group.slot_materials, np.int32)
+        slots = np.clip(md.slot, 0, len(slot_map) - 1)
+        mi = np.tile(slot_map[slots], len(group.matrices))[keep]
+        verts.append(v)
+        tris.append(t[keep] + offset)
+        normals.append(n_clean)
+        mat_idx.append(mi)
+        cam_vis.append(np.full(len(mi), group.camera_visible))
+        shadow.append(np.full(len(mi), group.casts_shadow))
+        offset += len(v)
+
+    if verts:
+        vertices = np.concatenate(verts)
+        bad_v = ~np.all(np.isfinite(vertices), axis=1)
+        if np.any(bad_v):
+            vertices[bad_v] = 0.0  # only removed triangles used them
+        vertices = vertices.astype(np.float32)
+        triangles = np.concatenate(tris)
+        if len(vertices) >= 2 ** 31:
+            raise SceneError("The scene has more than 2^31 vertices, more than RowCol supports")
+        triangles = triangles.astype(np.int32)
+        corner_normals = np.concatenate(normals)
+        material_index = np.concatenate(mat_idx).astype(np.int32)
+        camera_visible = np.concatenate(cam_vis)
+        casts_shadow = np.concatenate(shadow)
+    else:
+        vertices = np.zeros((0, 3), np.float32)
+        triangles = np.zeros((0, 3), np.int32)
+        corner_normals = np.zeros((0, 3, 3), np.float32)
+        material_index = np.zeros(0, np.int32)
+        camera_visible = np.zeros(0, bool)
+        casts_shadow = np.zeros(0, bool)
+
+    if removed:
+        warnings.add(f"Removed {removed} degenerate or non-finite triangle"
+                     f"{'s' if removed != 1 else ''} (zero area, NaN or Inf vertices)")
+    if repaired:
+        warnings.add(f"Repaired {repaired} triangle{'s' if repaired != 1 else ''} with zero or "
+                     f"non-finite normals (geometric normal used)")
+    if unsupported:
+        warnings.add(f"Skipped object types RowCol does not render yet: {', '.join(sorted(unsupported))}")
+    if holdouts:
+        warnings.add(f"Holdout is not supported yet; rendered normally: {', '.join(sorted(holdouts)[:5])}")
+
+    points, suns, areas = lights.build()
+    border = None
+    if render.use_border:
+        border = (float(render.border_min_x), float(render.border_min_y),
+                  float(render.border_max_x), float(render.border_max_y))
+    cycles = getattr(scene, "cycles", None)
+    filter_width = float(getattr(cycles, "filter_width", 1.5)) if cycles is not None else 1.5
+
+    core_scene = Scene(
+        vertices=vertices, triangles=triangles, corner_normals=corner_normals,
+        material_index=material_index, camera_visible=camera_visible, casts_shadow=casts_shadow,
+        materials=mats.materials(), point_lights=points, sun_lights=suns, area_lights=areas,
+        world_color=world_color(scene.world, warnings), camera=camera,
+        resolution=render_size(render), border=border,
+        film_transparent=bool(render.film_transparent), filter_width=filter_width)
+    counts = dict(instances=n_instances, meshes=len(meshes), triangles=len(triangles),
+                  point_lights=len(points), sun_lights=len(suns), area_lights=len(areas),
+                  materials=len(mats.names), seconds=time.perf_counter() - t0)
+    return ExportResult(core_scene, list(warnings), counts)

@@ -1,0 +1,102 @@
+"""``scene.rowcol``: the render settings shown in Render Properties (mirrors core.settings)."""
+from __future__ import annotations
+
+import bpy
+from bpy.props import EnumProperty, IntProperty, PointerProperty
+
+from ..core.settings import RenderSettings
+
+_SOLVERS = (
+    ('MRCS', "Row-Column Sampling",
+     "Matrix row-column sampling (Hasan et al. 2007): compute a few full rows to learn how the "
+     "lights relate, cluster the lights and render one representative column per cluster. "
+     "Cost rows × lights + columns × pixels shadow rays instead of pixels × lights"),
+    ('BRUTE_FORCE', "Brute Force",
+     "Every pixel against every light with a shadow ray each: the exact reference, "
+     "cost pixels × lights shadow rays"),
+)
+
+
+class RowColSettings(bpy.types.PropertyGroup):
+    """RowCol render settings of a scene."""
+
+    solver: EnumProperty(
+        name="Solver",
+        description="How the pixels × lights matrix is evaluated",
+        items=_SOLVERS,
+        default='MRCS',
+    )
+    rows: IntProperty(
+        name="Rows",
+        description=(
+            "Gather points whose full row of lights is computed with shadow rays to learn the "
+            "lights' structure; more rows = better clustering, cost rows × lights shadow rays"),
+        default=300, min=1, soft_max=2000, max=1_000_000,
+    )
+    columns: IntProperty(
+        name="Columns",
+        description=(
+            "Light clusters, each rendered as one representative light's full column (a shadow "
+            "map); more columns = less error and noise, cost columns × pixels shadow rays"),
+        default=900, min=1, soft_max=5000, max=10_000_000,
+    )
+    light_budget: IntProperty(
+        name="Light Budget",
+        description=(
+            "Point samples per area light, sphere light, sun disc, emissive mesh and world; more "
+            "samples = smoother soft shadows and area lighting, cost more lights (matrix columns)"),
+        default=64, min=1, soft_max=1024, max=1_000_000,
+    )
+    pixel_samples: IntProperty(
+        name="Pixel Samples",
+        description=(
+            "N × N jittered gather points per pixel (1 = the pixel centre); higher values "
+            "anti-alias edges and shadows, cost N² × the per-pixel work"),
+        default=1, min=1, soft_max=8, max=64,
+    )
+    seed: IntProperty(
+        name="Seed",
+        description=(
+            "Seed for the row, cluster and light samples; the same seed gives the same image at "
+            "any thread count, another seed gives another (equally valid) noise pattern"),
+        default=0, min=0,
+    )
+    threads: IntProperty(
+        name="Threads",
+        description=(
+            "Worker threads for the ray queries (0 = all cores); fewer threads leave cores free "
+            "for other work at the cost of a slower render, the image does not change"),
+        default=0, min=0, max=1024,
+    )
+
+    def to_render_settings(self) -> RenderSettings:
+        """The core settings these properties describe (validate them before rendering)."""
+        return RenderSettings(solver=self.solver, rows=int(self.rows), columns=int(self.columns),
+                              light_budget=int(self.light_budget),
+                              pixel_samples=int(self.pixel_samples), seed=int(self.seed),
+                              threads=int(self.threads))
+
+
+def render_settings(scene) -> RenderSettings:
+    """Core settings of ``scene`` (original or evaluated); defaults when the add-on's
+    properties are missing on it."""
+    props = getattr(scene, "rowcol", None)
+    if props is None:
+        return RenderSettings()
+    return props.to_render_settings()
+
+
+classes = (RowColSettings,)
+
+
+def register():
+    for cls in classes:
+        bpy.utils.register_class(cls)
+    bpy.types.Scene.rowcol = PointerProperty(type=RowColSettings, name="RowCol",
+                                             description="RowCol render settings")
+
+
+def unregister():
+    del bpy.types.Scene.rowcol
+    for cls in reversed(classes):
+        bpy.utils.unregister_class(cls)

@@ -1,0 +1,216 @@
+"""RowCol's panels, and the standard Blender panels made to show for the RowCol engine."""
+from __future__ import annotations
+
+import bpy
+from bpy.types import Panel
+
+ENGINE = 'ROWCOL'
+
+
+class RowColButtonsPanel:
+    bl_space_type = "PROPERTIES"
+    bl_region_type = "WINDOW"
+    bl_context = "render"
+    COMPAT_ENGINES = {ENGINE}
+
+    @classmethod
+    def poll(cls, context):
+        return context.engine in cls.COMPAT_ENGINES
+
+
+class ROWCOL_PT_sampling(RowColButtonsPanel, Panel):
+    bl_label = "Sampling"
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        layout.use_property_decorate = False
+        props = context.scene.rowcol
+
+        layout.prop(props, "solver")
+        col = layout.column(align=True)
+        col.active = props.solver == 'MRCS'
+        col.prop(props, "rows")
+        col.prop(props, "columns")
+
+
+class ROWCOL_PT_lights(RowColButtonsPanel, Panel):
+    bl_label = "Lights"
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        layout.use_property_decorate = False
+        props = context.scene.rowcol
+
+        col = layout.column(align=True)
+        col.prop(props, "light_budget")
+        col.prop(props, "pixel_samples")
+
+
+class ROWCOL_PT_film(RowColButtonsPanel, Panel):
+    bl_label = "Film"
+    bl_options = {'DEFAULT_CLOSED'}
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        layout.use_property_decorate = False
+        layout.prop(context.scene.render, "film_transparent", text="Transparent")
+
+
+class ROWCOL_PT_performance(RowColButtonsPanel, Panel):
+    bl_label = "Performance"
+    bl_options = {'DEFAULT_CLOSED'}
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        layout.use_property_decorate = False
+        props = context.scene.rowcol
+
+        col = layout.column(align=True)
+        col.prop(props, "threads")
+        col.prop(props, "seed")
+
+
+class ROWCOL_PT_last_render(RowColButtonsPanel, Panel):
+    bl_label = "Last Render"
+    bl_options = {'DEFAULT_CLOSED'}
+
+    def draw(self, context):
+        from .engine import last_stats
+        layout = self.layout
+        summary = last_stats(context.scene.name)
+        if not summary:
+            layout.label(text="No RowCol render yet")
+            return
+        col = layout.column(align=True)
+        for part in summary.split(" | "):
+            col.label(text=part)
+
+
+class ROWCOL_PT_passes(RowColButtonsPanel, Panel):
+    bl_label = "Passes"
+    bl_context = "view_layer"
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        layout.use_property_decorate = False
+        view_layer = context.view_layer
+
+        col = layout.column(heading="Include", align=True)
+        col.prop(view_layer, "use_pass_combined")
+        col.prop(view_layer, "use_pass_z")
+        col.prop(view_layer, "use_pass_normal")
+
+
+class ROWCOL_OBJECT_PT_visibility(RowColButtonsPanel, Panel):
+    bl_label = "Ray Visibility"
+    bl_context = "object"
+    bl_parent_id = "OBJECT_PT_visibility"
+
+    @classmethod
+    def poll(cls, context):
+        ob = context.object
+        return super().poll(context) and ob is not None and ob.type in {
+            'MESH', 'CURVE', 'SURFACE', 'META', 'FONT'}
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        ob = context.object
+
+        col = layout.column(heading="Ray Visibility")
+        col.prop(ob, "visible_camera", text="Camera", toggle=False)
+        col.prop(ob, "visible_shadow", text="Shadow", toggle=False)
+
+
+classes = (
+    ROWCOL_PT_sampling,
+    ROWCOL_PT_lights,
+    ROWCOL_PT_film,
+    ROWCOL_PT_performance,
+    ROWCOL_PT_last_render,
+    ROWCOL_PT_passes,
+    ROWCOL_OBJECT_PT_visibility,
+)
+
+
+# -- Blender's own panels ------------------------------------------------------------------------
+
+# Panels that Blender's simple engines show ('BLENDER_RENDER' in COMPAT_ENGINES) and that make no
+# sense for RowCol.
+_EXCLUDE = {
+    'DATA_PT_light',            # draws only the type; DATA_PT_EEVEE_light below draws it all
+    'DATA_PT_preview',          # RowCol renders no previews
+    'RENDER_PT_freestyle',
+    'VIEWLAYER_PT_freestyle',
+    'VIEWLAYER_PT_freestyle_lineset',
+    'VIEWLAYER_PT_freestyle_linestyle_strokes',
+    'VIEWLAYER_PT_freestyle_linestyle_color',
+    'VIEWLAYER_PT_freestyle_linestyle_alpha',
+    'VIEWLAYER_PT_freestyle_linestyle_thickness',
+    'VIEWLAYER_PT_freestyle_linestyle_geometry',
+    'VIEWLAYER_PT_freestyle_linestyle_texture',
+    'VIEWLAYER_PT_freestyle_animation',
+    'MATERIAL_PT_freestyle_line',
+    'NODE_DATA_PT_light',
+}
+
+# EEVEE panels that draw only engine-neutral properties RowCol reads: the light's colour,
+# power, radius, shape and size; the world and material node views.
+_INCLUDE = {
+    'DATA_PT_EEVEE_light',
+    'NODE_DATA_PT_EEVEE_light',
+    'EEVEE_WORLD_PT_surface',
+    'EEVEE_MATERIAL_PT_context_material',
+    'EEVEE_MATERIAL_PT_surface',
+}
+
+_added: list = []
+
+
+def compat_panels():
+    """Blender's panel classes that should also show for RowCol."""
+    panels = []
+    for panel in bpy.types.Panel.__subclasses__():
+        engines = getattr(panel, 'COMPAT_ENGINES', None)
+        if not isinstance(engines, set):
+            continue
+        name = panel.__name__
+        if name.startswith(("ROWCOL_", "CYCLES_", "NODE_CYCLES_")) or name in _EXCLUDE:
+            continue
+        if 'BLENDER_RENDER' in engines or name in _INCLUDE:
+            panels.append(panel)
+    return panels
+
+
+def _add_compat():
+    for panel in compat_panels():
+        engines = panel.COMPAT_ENGINES
+        if ENGINE not in engines:
+            engines.add(ENGINE)
+            _added.append(engines)
+
+
+def _remove_compat():
+    while _added:
+        _added.pop().discard(ENGINE)
+
+
+def register():
+    for cls in classes:
+        parent = getattr(cls, "bl_parent_id", "")
+        if parent and not hasattr(bpy.types, parent):
+            continue  # the parent panel does not exist in this Blender version
+        bpy.utils.register_class(cls)
+    _add_compat()
+
+
+def unregister():
+    _remove_compat()
+    for cls in reversed(classes):
+        if getattr(cls, "is_registered", False):
+            bpy.utils.unregister_class(cls)

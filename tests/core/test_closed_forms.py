@@ -1,0 +1,113 @@
+"""Brute force against closed-form irradiance (DESIGN.md §9): RowCol's units are Cycles' units."""
+import numpy as np
+import pytest
+
+from core.render import render
+from core.scene import AREA_DISK, AREA_RECTANGLE, AREA_SQUARE, AreaLights, PointLights, SunLights
+from core.settings import RenderSettings
+from scenes import ALBEDO, pixel_centres, plane_scene
+
+BF = RenderSettings(solver="BRUTE_FORCE", light_budget=64)
+
+
+def radiance(scene, **kw):
+    out = render(scene, RenderSettings(**{**BF.__dict__, **kw}))
+    assert not out.warnings, out.warnings
+    return out.combined[..., :3].astype(np.float64)
+
+
+def test_point_light_over_plane():
+    h, power = 1.0, 100.0
+    s = plane_scene(point_lights=PointLights(position=[[0, 0, h]], power=[[power, power / 2, power / 4]]))
+    img = radiance(s)
+    x, y = pixel_centres()
+    d2 = x ** 2 + y ** 2 + h * h
+    # I = P / 4π, E = I cos θ / d², L = ρ/π · E
+    expected = ALBEDO / np.pi * power / (4 * np.pi) * h / d2 ** 1.5
+    np.testing.assert_allclose(img[..., 0], expected, rtol=1e-4)
+    np.testing.assert_allclose(img[..., 2], expected / 4, rtol=1e-4)
+
+
+def test_sun_irradiance_is_strength_times_cosine():
+    theta = np.radians(30)
+    s = plane_scene(sun_lights=SunLights(direction=[[np.sin(theta), 0, -np.cos(theta)]], strength=[[3, 3, 3]]))
+    img = radiance(s)
+    np.testing.assert_allclose(img, ALBEDO / np.pi * 3 * np.cos(theta), rtol=1e-5)
+
+
+def test_sun_with_angle_keeps_irradiance():
+    s = plane_scene(sun_lights=SunLights(direction=[[0, 0, -1]], strength=[[2, 2, 2]], angle=[np.radians(10)]))
+    img = radiance(s, light_budget=256)
+    # a cone of half-angle 5° around the normal: mean cos over the cap = (1 + cos 5°)/2
+    np.testing.assert_allclose(img, ALBEDO / np.pi * 2 * (1 + np.cos(np.radians(5))) / 2, rtol=1e-3)
+
+
+def test_spot_cone_smoothstep():
+    size, blend, h = np.radians(60), 0.5, 1.0
+    s = plane_scene(res=48, point_lights=PointLights(position=[[0, 0, h]], power=[[50, 50, 50]],
+                                                      direction=[[0, 0, -1]], spot_size=[size], spot_blend=[blend]))
+    img = radiance(s)[..., 0]
+    x, y = pixel_centres(48)
+    d2 = x ** 2 + y ** 2 + h * h
+    cos = h / np.sqrt(d2)
+    cs = np.cos(size / 2)
+    t = np.clip((cos - cs) / ((1 - cs) * blend), 0, 1)
+    expected = ALBEDO / np.pi * 50 / (4 * np.pi) * t * t * (3 - 2 * t) * cos / d2
+    np.testing.assert_allclose(img, expected, rtol=1e-4, atol=1e-7)
+    assert img.max() > 0 and (img == 0).sum() > 0  # a lit disc with a dark outside
+
+
+@pytest.mark.parametrize("shape", [AREA_SQUARE, AREA_DISK], ids=["square", "disk"])
+def test_small_area_light_on_axis(shape):
+    # a downward-facing area light of side a at height h, far enough for the point approximation
+    # to hold within the tolerance (the form factor correction is O((a/h)²))
+    a, h, power = 0.2, 2.0, 40.0
+    m = np.eye(4)
+    m[:3, 3] = [0, 0, h]
+    s = plane_scene(res=16, area_lights=AreaLights(matrix=[m], shape=[shape], size=[[a, a]], power=[[power] * 3]))
+    img = radiance(s, light_budget=64)[..., 0]
+    x, y = pixel_centres(16)
+    d2 = x ** 2 + y ** 2 + h * h
+    cos = h / np.sqrt(d2)
+    # L = P/(π A); E ≈ L · A · cos_l · cos_r / d² = P/π · cos² / d²
+    expected = ALBEDO / np.pi * power / np.pi * cos * cos / d2
+    np.testing.assert_allclose(img, expected, rtol=5e-3)
+
+
+def test_disk_light_form_factor_near_field():
+    # exact on-axis irradiance of a Lambertian disc of radius R at height h: E = π L R²/(h² + R²)
+    R, h, power = 0.5, 0.5, 10.0
+    m = np.eye(4)
+    m[:3, 3] = [0, 0, h]
+    s = plane_scene(res=4, size=0.02, area_lights=AreaLights(matrix=[m], shape=[AREA_DISK], size=[[2 * R, 2 * R]],
+                                                              power=[[power] * 3]))
+    img = radiance(s, light_budget=4096)[..., 0]
+    L = power / (np.pi * np.pi * R * R)
+    expected = ALBEDO / np.pi * np.pi * L * R * R / (h * h + R * R)
+    np.testing.assert_allclose(img, expected, rtol=1e-2)
+
+
+def test_rectangle_uses_size_y_and_object_scale():
+    m = np.diag([2.0, 1.0, 1.0, 1.0])
+    m[:3, 3] = [0, 0, 3]
+    s = plane_scene(res=8, size=0.1, area_lights=AreaLights(matrix=[m], shape=[AREA_RECTANGLE], size=[[0.1, 0.3]],
+                                                             power=[[7] * 3]))
+    img = radiance(s)[..., 0]
+    # power stays the power whatever the size: far field E = P/π / h²
+    np.testing.assert_allclose(img, ALBEDO / np.pi * 7 / np.pi / 9, rtol=1e-2)
+
+
+def test_sphere_light_far_field_equals_point_light():
+    h = 3.0
+    point = radiance(plane_scene(point_lights=PointLights(position=[[0, 0, h]], power=[[100] * 3])))
+    sphere = radiance(plane_scene(point_lights=PointLights(position=[[0, 0, h]], power=[[100] * 3], radius=[0.1])),
+                      light_budget=1024)
+    np.testing.assert_allclose(sphere, point, rtol=1e-2)
+
+
+def test_uniform_sky_furnace():
+    # albedo ρ under a uniform sky of radiance L reflects ρ·L (the upper hemisphere is unoccluded)
+    s = plane_scene(res=8)
+    s.world_color = np.float32([0.3, 0.6, 1.2])
+    img = radiance(s, light_budget=4096)
+    np.testing.assert_allclose(img, np.broadcast_to(ALBEDO * s.world_color, img.shape), rtol=1e-2)

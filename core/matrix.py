@@ -24,43 +24,70 @@ def geometry_term(position, normal, lights: LightSet):
     """G for b gather points × l lights, without visibility.
 
     position, normal: (b, 3) float32 receiver points and unit normals.
-    Returns (G (b, l) float32 ≥ 0, directions (b, l, 3) float32 unit toward the light,
-    distance (b, l) float32 [m], FAR for directional lights)."""
-    lp = lights.position
+    Returns (G (b, l) float32 ≥ 0, Segments to build the shadow rays of selected elements)."""
     is_dir = lights.kind == DIRECTIONAL
-    w = lp[None, :, :] - position[:, None, :]
+    lp = lights.position
+    # toward-light vectors, one (b, l) array per axis: light − receiver (directional: the direction)
     if np.any(is_dir):
-        w[:, is_dir] = lp[is_dir][None]
-    d2 = np.einsum("bli,bli->bl", w, w)
-    d = np.sqrt(d2)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        wn = w / d[..., None]
-    wn = np.nan_to_num(wn, nan=0.0, posinf=0.0, neginf=0.0)
-    g = np.einsum("bli,bi->bl", wn, normal)
+        positional = (~is_dir).astype(np.float32)[None]
+        wx, wy, wz = (lp[None, :, a] - position[:, a:a + 1] * positional for a in range(3))
+    else:
+        wx, wy, wz = (lp[None, :, a] - position[:, a:a + 1] for a in range(3))
+    d2 = wx * wx
+    d2 += wy * wy
+    d2 += wz * wz
+    inv_d = np.maximum(d2, np.float32(1e-30))
+    np.sqrt(inv_d, out=inv_d)
+    np.divide(np.float32(1), inv_d, out=inv_d)
+    g = wx * normal[:, 0:1]
+    g += wy * normal[:, 1:2]
+    g += wz * normal[:, 2:3]
     np.maximum(g, 0, out=g)
+    g *= inv_d
     oriented = lights.kind == ORIENTED
     if np.any(oriented):
-        cos_l = -np.einsum("bli,li->bl", wn, lights.normal)
-        two = lights.two_sided
-        if np.any(two):
-            cos_l[:, two] = np.abs(cos_l[:, two])
-        cos_l[:, ~oriented] = 1.0
-        g *= np.maximum(cos_l, 0)
-    spot = lights.spot_cos > NO_SPOT
-    if np.any(spot):
-        c = -np.einsum("bli,li->bl", wn[:, spot], lights.spot_axis[spot])
+        m = lights.normal * oriented[:, None]
+        cos_l = wx * -m[None, :, 0]
+        cos_l -= wy * m[None, :, 1]
+        cos_l -= wz * m[None, :, 2]
+        cos_l *= inv_d
+        if np.any(lights.two_sided):
+            cos_l[:, lights.two_sided] = np.abs(cos_l[:, lights.two_sided])
+        cos_l += (~oriented).astype(np.float32)[None]
+        np.maximum(cos_l, 0, out=cos_l)
+        g *= cos_l
+    spot = np.flatnonzero(lights.spot_cos > NO_SPOT)
+    if len(spot):
+        ax = lights.spot_axis[spot]
+        c = -(wx[:, spot] * ax[None, :, 0] + wy[:, spot] * ax[None, :, 1] + wz[:, spot] * ax[None, :, 2])
+        c *= inv_d[:, spot]
         sc, sm = lights.spot_cos[spot], lights.spot_smooth[spot]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t = np.clip((c - sc) / np.where(sm > 0, sm, 1.0), 0.0, 1.0)
+        t = np.clip((c - sc) / np.where(sm > 0, sm, np.float32(1)), 0.0, 1.0)
         att = np.where(sm > 0, t * t * (3 - 2 * t), (c > sc).astype(np.float32))
         g[:, spot] *= att
-    if not np.all(is_dir):
-        falloff = 1.0 / np.maximum(d2, np.maximum(lights.d2_min, 1e-30)[None, :])
-        falloff[:, is_dir] = 1.0
-        g *= falloff
-    d[:, is_dir] = FAR
+    # inverse-square falloff, clamped for split emitters; a directional light's vector is unit (d² = 1)
+    g /= np.maximum(d2, np.maximum(lights.d2_min, np.float32(1e-30))[None, :])
     g[~np.isfinite(g)] = 0.0
-    return g.astype(np.float32, copy=False), wn, d
+    return g, Segments(wx, wy, wz, d2, is_dir)
+
+
+class Segments:
+    """Shadow-ray geometry of a block, built only for the elements that need a ray."""
+
+    def __init__(self, wx, wy, wz, d2, is_dir):
+        self.w = (wx, wy, wz)
+        self.d2 = d2
+        self.is_dir = is_dir
+
+    def rays(self, idx):
+        """For flat element indices idx: (directions (k, 3) float32 unit, lengths (k,) float32)."""
+        d2 = self.d2.reshape(-1)[idx]
+        d = np.sqrt(d2)
+        inv = np.float32(1) / np.maximum(d, np.float32(1e-30))
+        dirs = np.stack([c.reshape(-1)[idx] * inv for c in self.w], 1)
+        l = self.d2.shape[1]
+        d[self.is_dir[idx % l]] = FAR
+        return dirs, d
 
 
 def block_plan(m: int, n: int, block_elements: int = BLOCK_ELEMENTS):
@@ -90,15 +117,16 @@ def evaluate(gp: GatherPoints, lights: LightSet, tracer, delta: float, consume, 
 
     for k, (gs, ls) in enumerate(plan):
         sub = lights.subset(ls)
-        g, wn, d = geometry_term(gp.position[gs], gp.normal[gs], sub)
+        g, seg = geometry_term(gp.position[gs], gp.normal[gs], sub)
         idx = np.flatnonzero(g.reshape(-1) > 0)
         if stats is not None:
             stats.rays_skipped += g.size - len(idx)
-        b, l = g.shape
-        rows = idx // l
+        rows = idx // g.shape[1]
+        dirs, d = seg.rays(idx)
+        del seg
         origins = gp.position[gs][rows] + gp.offset_normal[gs][rows] * np.float32(delta)
-        tfar = np.maximum(d.reshape(-1)[idx] - np.float32(2 * delta), np.float32(0))
-        handle = tracer.submit_occluded(origins, wn.reshape(-1, 3)[idx], tfar)
+        tfar = np.maximum(d - np.float32(2 * delta), np.float32(0))
+        handle = tracer.submit_occluded(origins, dirs, tfar)
         if pending is not None:
             finish(pending)
         pending = (gs, ls, g, idx, handle)

@@ -623,7 +623,8 @@ def export_scene(depsgraph, camera_override=None) -> ExportResult:
         world_color=world_color(scene.world, warnings), camera=camera,
         resolution=render_size(render), border=border,
         film_transparent=bool(render.film_transparent), filter_width=filter_width)
-    counts = dict(instances=n_instances, meshes=len(meshes), triangles=len(triangles),
+    counts = dict(instances=n_instances,
+                  meshes=sum(1 for md in meshes.values() if md is not None and len(md.triangles)), triangles=len(triangles),
                   point_lights=len(points), sun_lights=len(suns), area_lights=len(areas),
                   materials=len(mats.names), seconds=time.perf_counter() - t0)
     return ExportResult(core_scene, list(warnings), counts)

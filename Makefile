@@ -13,7 +13,7 @@ SHELL := bash
 .DEFAULT_GOAL := help
 .DELETE_ON_ERROR:
 
-VERSION := 0.1.0
+VERSION := $(shell sed -n 's/^version = "\(.*\)"/\1/p' blender_manifest.toml)
 PLATFORMS := linux_x64 macos_arm64 windows_x64
 ZIPS := $(foreach p,$(PLATFORMS),dist/rowcol-$(VERSION)-$(p).zip)
 

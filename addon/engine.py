@@ -62,6 +62,9 @@ class RowColRenderEngine(bpy.types.RenderEngine):
             self._render(depsgraph)
         except RenderCancelled:
             self.update_stats("", "RowCol | cancelled")
+            # Always hand Blender a result: with write_still, bpy 5.3 crashes on a render that
+            # ended no result and reported no error (Blender itself skips saving after Esc).
+            self._write_empty(depsgraph)
         except SceneError as e:
             self._error(str(e))
         except Exception as e:  # report it in Blender, keep the details in the console
@@ -73,6 +76,10 @@ class RowColRenderEngine(bpy.types.RenderEngine):
         if hasattr(self, "error_set"):
             self.error_set(message)
         self.report({'ERROR'}, message)
+
+    def _cancelled(self) -> bool:
+        """Esc pressed (polled by core between ray batches)."""
+        return bool(self.test_break())
 
     def _progress(self, fraction, message=""):
         try:
@@ -94,12 +101,12 @@ class RowColRenderEngine(bpy.types.RenderEngine):
         exported = export.export_scene(depsgraph, self.camera_override)
         for message in exported.warnings:
             self.report({'WARNING'}, message)
-        if self.test_break():
+        if self._cancelled():
             raise RenderCancelled()
 
         from ..core.render import render as core_render
         out = core_render(exported.scene, settings, progress=self._progress,
-                          cancelled=self.test_break)
+                          cancelled=self._cancelled)
         self._write_result(depsgraph, out)
         for message in getattr(out, "warnings", ()) or ():
             self.report({'WARNING'}, str(message))
@@ -113,6 +120,11 @@ class RowColRenderEngine(bpy.types.RenderEngine):
             last_render.clear()
             last_render.update(scene=exported.scene, settings=settings, output=out,
                                warnings=list(exported.warnings))
+
+    def _write_empty(self, depsgraph):
+        _, _, bw, bh = export.border_pixels(depsgraph.scene.render)
+        result = self.begin_result(0, 0, max(bw, 1), max(bh, 1), layer=depsgraph.view_layer.name)
+        self.end_result(result)
 
     def _write_result(self, depsgraph, out):
         """Copy the core image and passes into Blender's render result for this view layer.

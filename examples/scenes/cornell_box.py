@@ -76,9 +76,10 @@ def build(scene=None, resolution=RESOLUTION, obj_path: Path | str | None = None)
 
     scene.render.resolution_x, scene.render.resolution_y = resolution
     scene.render.resolution_percentage = 100
-    engines = {e.identifier for e in scene.render.bl_rna.properties['engine'].enum_items}
-    if 'ROWCOL' in engines:
+    try:
         scene.render.engine = 'ROWCOL'
+    except TypeError:  # the add-on is not registered: keep the scene's engine
+        pass
     return {"meshes": meshes, "camera": cam, "world": world}
 
 

@@ -250,6 +250,7 @@ def test_cornell_box_obj_gives_a_principled_mesh_light():
     spec.loader.exec_module(mod)
     if not mod.DATA.exists():
         pytest.skip(f"Cornell box data not found at {mod.DATA}")
+    bpy.context.scene.render.engine = 'BLENDER_EEVEE'
     mod.build(bpy.context.scene)
     s = _export().scene
     names = s.materials.names

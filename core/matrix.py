@@ -79,15 +79,19 @@ class Segments:
         self.d2 = d2
         self.is_dir = is_dir
 
-    def rays(self, idx):
-        """For flat element indices idx: (directions (k, 3) float32 unit, lengths (k,) float32)."""
-        d2 = self.d2.reshape(-1)[idx]
-        d = np.sqrt(d2)
-        inv = np.float32(1) / np.maximum(d, np.float32(1e-30))
-        dirs = np.stack([c.reshape(-1)[idx] * inv for c in self.w], 1)
+    def rays(self, idx, offset):
+        """For flat element indices idx and the receivers' origin offsets (k, 3) float32 [m]:
+        (directions (k, 3) float32 unit from the offset origin to the light, segment lengths (k,)
+        float32, FAR for directional lights). Aiming from the offset origin matters: a ray shifted
+        parallel to itself would meet an emitter's own surface short of the sample at grazing angles."""
         l = self.d2.shape[1]
-        d[self.is_dir[idx % l]] = FAR
-        return dirs, d
+        is_dir = self.is_dir[idx % l]
+        w = np.stack([c.reshape(-1)[idx] for c in self.w], 1)
+        w -= offset * (~is_dir)[:, None].astype(np.float32)
+        d = np.sqrt(np.einsum("ij,ij->i", w, w))
+        w /= np.maximum(d, np.float32(1e-30))[:, None]
+        d[is_dir] = FAR
+        return w, d
 
 
 def block_plan(m: int, n: int, block_elements: int = BLOCK_ELEMENTS):
@@ -122,9 +126,10 @@ def evaluate(gp: GatherPoints, lights: LightSet, tracer, delta: float, consume, 
         if stats is not None:
             stats.rays_skipped += g.size - len(idx)
         rows = idx // g.shape[1]
-        dirs, d = seg.rays(idx)
+        offset = gp.offset_normal[gs][rows] * np.float32(delta)
+        dirs, d = seg.rays(idx, offset)
         del seg
-        origins = gp.position[gs][rows] + gp.offset_normal[gs][rows] * np.float32(delta)
+        origins = gp.position[gs][rows] + offset
         tfar = np.maximum(d - np.float32(2 * delta), np.float32(0))
         handle = tracer.submit_occluded(origins, dirs, tfar)
         if pending is not None:

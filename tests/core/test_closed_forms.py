@@ -111,3 +111,28 @@ def test_uniform_sky_furnace():
     s.world_color = np.float32([0.3, 0.6, 1.2])
     img = radiance(s, light_budget=4096)
     np.testing.assert_allclose(img, np.broadcast_to(ALBEDO * s.world_color, img.shape), rtol=1e-2)
+
+
+def test_mesh_light_matches_numerical_integral_at_grazing_angles():
+    # a two-sided emissive square at height 1 over a large floor; far from its footprint the shadow
+    # rays meet the emitter's plane at grazing angles and must not be blocked by the emitter itself
+    from core import shapes
+    from core.scene import Camera, Materials, Scene
+    fv, ft = shapes.plane(40)
+    lv, lt = shapes.plane(0.6, z=1.0)
+    v, t, m = shapes.merge([(fv, ft, 0), (lv, lt, 1)])
+    s = Scene(vertices=v, triangles=t, material_index=m,
+              materials=Materials([[ALBEDO] * 3, [0, 0, 0]], [[0, 0, 0], [20, 20, 20]], ["floor", "lamp"]),
+              camera=Camera.look_at([0, 0, 10], [0, 0, 0], up=[0, 1, 0], ortho_scale=8), resolution=(9, 9),
+              camera_visible=[True, True, False, False])
+    img = radiance(s, light_budget=256)[..., 0]
+    c = (np.arange(9) + 0.5) / 9 * 8 - 4
+    g = (np.arange(200) + 0.5) / 200 * 0.6 - 0.3
+    gx, gy = (a.reshape(-1) for a in np.meshgrid(g, g))
+    expected = np.zeros((9, 9))
+    for i, y in enumerate(c):
+        for j, x in enumerate(c):
+            d2 = (gx - x) ** 2 + (gy - y) ** 2 + 1.0
+            # L ∫ cos θ_l cos θ_r / d² dA with cos θ_l = cos θ_r = 1/d
+            expected[i, j] = ALBEDO / np.pi * 20 * np.sum(1 / d2 ** 2) * (0.6 / 200) ** 2
+    np.testing.assert_allclose(img, expected, rtol=1e-2)

@@ -161,3 +161,38 @@ def test_film_transparent_background_alpha(tmp_path):
     scene.render.film_transparent = True
     img = U.rgba(U.render_still(scene, tmp_path / "alpha.exr"))
     assert img[..., 3].min() == 0.0 and img[..., 3].max() > 0.99
+
+
+def test_each_view_layer_gets_its_own_result(tmp_path):
+    scene = U.lit_plane_scene(12, 10)
+    second = scene.view_layers.new("Second")
+    second.use_pass_z = True
+    ch = U.render_still(scene, tmp_path / "layers.exr", multilayer=True)
+    first = scene.view_layers[0].name
+    for layer in (first, "Second"):
+        assert f"{layer}.Combined.R" in ch
+    assert "Second.Depth.Z" in ch and f"{first}.Depth.Z" not in ch
+    assert np.allclose(U.rgba(ch, f"{first}.Combined."), U.rgba(ch, "Second.Combined."))
+
+
+def test_demo_runs_end_to_end(tmp_path, capsys, rowcol):
+    import importlib.util
+    from rowcol.addon import engine
+    spec = importlib.util.spec_from_file_location("rowcol_demo", U.ROOT / "examples" / "demo.py")
+    demo = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(demo)
+    cornell = demo.load_cornell_box()
+    if not cornell.DATA.exists():
+        pytest.skip(f"Cornell box data not found at {cornell.DATA}")
+    try:
+        code = demo.main(["--resolution", "24", "--light-budget", "600", "--rows", "40",
+                          "--columns", "80", "--out", str(tmp_path)])
+    finally:
+        engine.KEEP_LAST_RENDER = False
+    assert code == 0
+    out = capsys.readouterr().out
+    assert "relative L2 error of MRCS against brute force" in out
+    for name in ("cornell_mrcs", "cornell_brute_force"):
+        assert (tmp_path / f"{name}.exr").exists() and (tmp_path / f"{name}.png").exists()
+    img = U.rgba(U.read_exr(tmp_path / "cornell_brute_force.exr"))
+    assert img.shape == (24, 24, 4) and img[..., :3].max() > 0.05

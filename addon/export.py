@@ -178,19 +178,23 @@ class _MaterialTable:
 
 @dataclass
 class _MeshData:
-    """One evaluated mesh in its object's local space.
+    """One evaluated mesh in its object's local space, cleaned (see :func:`clean_triangles`).
 
-    vertices: (v, 3) float32; triangles: (t, 3) int32; corner_normals: (t, 3, 3) float32;
-    slot: (t,) int32 material slot index per triangle
+    vertices: (v, 3) float32; triangles: (t, 3) int32; corner_normals: (t, 3, 3) float32 unit;
+    slot: (t,) int32 material slot index per triangle; removed / repaired: triangles dropped and
+    triangles whose normals were replaced by the geometric normal
     """
     vertices: np.ndarray
     triangles: np.ndarray
     corner_normals: np.ndarray
     slot: np.ndarray
+    removed: int = 0
+    repaired: int = 0
 
 
 def read_mesh(mesh) -> _MeshData:
-    """Arrays of an evaluated ``bpy.types.Mesh`` via ``foreach_get`` (loop triangles)."""
+    """Arrays of an evaluated ``bpy.types.Mesh`` via ``foreach_get`` (loop triangles), with
+    degenerate and non-finite triangles removed and bad normals repaired."""
     nv = len(mesh.vertices)
     verts = np.empty(nv * 3, np.float32)
     if nv:
@@ -216,8 +220,18 @@ def read_mesh(mesh) -> _MeshData:
         slot = face_mat[tri_poly]
     else:
         slot = np.zeros(nt, np.int32)
+    verts = verts.reshape(-1, 3)
+    tris = tri_verts.reshape(-1, 3)
     corner = cn[tri_loops].reshape(nt, 3, 3) if nt else np.zeros((0, 3, 3), np.float32)
-    return _MeshData(verts.reshape(-1, 3), tri_verts.reshape(-1, 3), corner, slot)
+    keep, corner, repaired = clean_triangles(verts, tris, corner)
+    removed = int(nt - np.count_nonzero(keep))
+    if removed:
+        tris, slot = tris[keep], slot[keep]
+        bad = ~np.all(np.isfinite(verts), axis=1)
+        if np.any(bad):  # only removed triangles use them
+            verts = verts.copy()
+            verts[bad] = 0.0
+    return _MeshData(verts, np.ascontiguousarray(tris), corner, slot, removed, repaired)
 
 
 def _object_materials(ob, mesh) -> list:
@@ -238,52 +252,74 @@ class _Group:
 
 
 def _transform_group(md: _MeshData, mats: np.ndarray):
-    """Transform one mesh by k matrices at once.
+    """Transform one cleaned mesh by k matrices at once.
 
-    Returns world vertices (k·v, 3) float32, triangles (k·t, 3) int64 offsets into them,
-    corner normals (k·t, 3, 3) float32 (inverse-transpose, renormalised, winding kept consistent
-    for mirroring matrices)."""
+    Returns world vertices (k·v, 3) float32, triangles (k·t, 3) int64 indices into them and
+    corner normals (k·t, 3, 3) float32 (inverse transpose, renormalised; a mirroring matrix swaps
+    two corners so the winding stays consistent with the normals)."""
     k, nv, nt = len(mats), len(md.vertices), len(md.triangles)
     m = mats.astype(np.float64)
     lin, trans = m[:, :3, :3], m[:, :3, 3]
-    v = np.einsum('kij,nj->kni', lin, md.vertices.astype(np.float64)) + trans[:, None, :]
+    v = np.matmul(md.vertices.astype(np.float64)[None], lin.transpose(0, 2, 1)) + trans[:, None, :]
     det = np.linalg.det(lin)
     with np.errstate(all='ignore'):
-        normal_mat = np.linalg.inv(np.where(np.abs(det)[:, None, None] > 0, lin, np.eye(3))).transpose(0, 2, 1)
-    n = np.einsum('kij,tcj->ktci', normal_mat, md.corner_normals.astype(np.float64))
-    tris = np.broadcast_to(md.triangles[None].astype(np.int64), (k, nt, 3)).copy()
+        safe = np.where((np.abs(det) > 0)[:, None, None], lin, np.eye(3))
+        normal_mat = np.linalg.inv(safe).transpose(0, 2, 1).astype(np.float32)
+    n = np.matmul(md.corner_normals.reshape(1, -1, 3), normal_mat.transpose(0, 2, 1))  # (k, t·3, 3)
+    gram = np.matmul(lin.transpose(0, 2, 1), lin)
+    scale2 = np.trace(gram, axis1=1, axis2=2) / 3
+    similarity = np.allclose(gram, scale2[:, None, None] * np.eye(3), rtol=1e-6, atol=0)
+    if not similarity:  # non-uniform scale or shear: normals need renormalising
+        with np.errstate(all='ignore'):
+            n /= np.linalg.norm(n, axis=2, keepdims=True)
+    else:
+        n *= np.sqrt(scale2).astype(np.float32)[:, None, None]
+    n = n.reshape(k, nt, 3, 3)
+    tris = np.empty((k, nt, 3), np.int64)
+    tris[:] = md.triangles[None]
     tris += (np.arange(k, dtype=np.int64) * nv)[:, None, None]
     flip = det < 0
     if np.any(flip):  # a mirror reverses the winding: swap corners 1 and 2 to keep it
         tris[flip] = tris[flip][:, :, [0, 2, 1]]
         n[flip] = n[flip][:, :, [0, 2, 1]]
-    return (v.reshape(-1, 3), tris.reshape(-1, 3), n.reshape(-1, 3, 3))
+    return v.reshape(-1, 3), tris.reshape(-1, 3), n.reshape(-1, 3, 3)
 
 
 def clean_triangles(vertices, triangles, corner_normals):
-    """Drop degenerate and non-finite triangles, repair zero or non-finite normals.
+    """Find degenerate and non-finite triangles, repair zero or non-finite normals.
 
-    vertices: (v, 3) float64; triangles: (t, 3) int; corner_normals: (t, 3, 3) float64.
-    Returns (keep mask (t,), repaired corner_normals (t_kept, 3, 3) float32, n_repaired).
-    A triangle is degenerate when its area is 0 relative to its longest edge (float32 precision).
-    """
-    p = vertices[triangles]  # (t, 3, 3)
-    finite = np.all(np.isfinite(p), axis=(1, 2))
-    e1, e2 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
+    vertices: (v, 3) float; triangles: (t, 3) int; corner_normals: (t, 3, 3) float.
+    Returns (keep mask (t,), corner normals of the kept triangles (t_kept, 3, 3) float32 unit,
+    n_repaired). A triangle is degenerate when its area vanishes relative to its longest edge
+    (|e1 × e2| ≤ 1e-12 · longest edge², below float32 resolution)."""
+    p = np.asarray(vertices, np.float64)[triangles]  # (t, 3, 3)
+    e1 = p[:, 1] - p[:, 0]
+    e2 = p[:, 2] - p[:, 0]
+    e3 = p[:, 2] - p[:, 1]
     with np.errstate(all='ignore'):
-        cross = np.cross(e1, e2)
-        area2 = np.linalg.norm(cross, axis=1)
-        longest2 = np.max(np.stack([np.einsum('ij,ij->i', e, e) for e in (e1, e2, p[:, 2] - p[:, 1])]), axis=0)
-        keep = finite & np.isfinite(area2) & (area2 > 1e-12 * longest2) & (longest2 > 0)
-    n = corner_normals[keep]
-    geo = cross[keep] / area2[keep][:, None]
+        cx = e1[:, 1] * e2[:, 2] - e1[:, 2] * e2[:, 1]
+        cy = e1[:, 2] * e2[:, 0] - e1[:, 0] * e2[:, 2]
+        cz = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
+        area2_sq = cx * cx + cy * cy + cz * cz
+        longest2 = np.maximum(np.maximum((e1 * e1).sum(1), (e2 * e2).sum(1)), (e3 * e3).sum(1))
+        keep = np.isfinite(area2_sq) & np.isfinite(longest2) & (longest2 > 0) \
+            & (area2_sq > 1e-24 * longest2 * longest2)
+    n = np.asarray(corner_normals, np.float32)
+    if not np.all(keep):
+        n = n[keep]
     with np.errstate(all='ignore'):
-        length = np.linalg.norm(n, axis=2)
+        length = np.sqrt((n * n).sum(axis=2))
         bad = ~np.isfinite(length) | (length < 1e-12)
+        off = np.abs(length - 1) > 1e-5
+    repaired = 0
+    if np.any(bad | off):
         n = n / np.where(bad, 1.0, length)[..., None]
-    if np.any(bad):
-        n[bad] = np.broadcast_to(geo[:, None, :], n.shape)[bad]
-    return keep, n.astype(np.float32), int(np.count_nonzero(bad))
+        if np.any(bad):
+            ck = np.stack([cx[keep], cy[keep], cz[keep]], axis=1)
+            geo = (ck / np.linalg.norm(ck, axis=1, keepdims=True)).astype(np.float32)
+            n[bad] = np.broadcast_to(geo[:, None, :], n.shape)[bad]
+            repaired = int(np.count_nonzero(np.any(bad, axis=1)))
+    return keep, np.ascontiguousarray(n, np.float32), repaired
 
 
 # -- lights --------------------------------------------------------------------------------------
@@ -305,7 +341,8 @@ def _unit(v):
 class _LightLists:
     def __init__(self, warnings):
         self.warnings = warnings
-        self.point = {k: [] for k in ("position", "power", "radius", "direction", "spot_size", "spot_blend")}
+        self.point = {k: [] for k in ("position", "power", "radius", "direction", "spot_size", "spot_blend",
+                                      "soft_falloff")}
         self.sun = {k: [] for k in ("direction", "strength", "angle")}
         self.area = {k: [] for k in ("matrix", "shape", "size", "power")}
 
@@ -336,6 +373,7 @@ class _LightLists:
             p["power"].append(power)
             p["radius"].append(radius)
             p["direction"].append(_unit(-m[:3, 2]))
+            p["soft_falloff"].append(bool(getattr(light, "use_soft_falloff", False)))
             if kind == 'SPOT':
                 p["spot_size"].append(float(light.spot_size))
                 p["spot_blend"].append(float(light.spot_blend))
@@ -381,7 +419,8 @@ class _LightLists:
             return np.array(lst, np.float32).reshape((-1,) + shape)
         p, s, a = self.point, self.sun, self.area
         points = PointLights(arr(p["position"], (3,)), arr(p["power"], (3,)), arr(p["radius"], ()),
-                             arr(p["direction"], (3,)), arr(p["spot_size"], ()), arr(p["spot_blend"], ()))
+                             arr(p["direction"], (3,)), arr(p["spot_size"], ()), arr(p["spot_blend"], ()),
+                             np.array(p["soft_falloff"], bool))
         suns = SunLights(arr(s["direction"], (3,)), arr(s["strength"], (3,)), arr(s["angle"], ()))
         areas = AreaLights(arr(a["matrix"], (4, 4)), np.array(a["shape"], np.int32),
                            arr(a["size"], (2,)), arr(a["power"], (3,)))
@@ -560,16 +599,27 @@ def export_scene(depsgraph, camera_override=None) -> ExportResult:
     for group in groups.values():
         md = meshes[group.mesh_key]
         mats_k = np.array(group.matrices)
+        k = len(mats_k)
+        removed += md.removed * k
+        repaired += md.repaired * k
         v, t, n = _transform_group(md, mats_k)
-        keep, n_clean, n_rep = clean_triangles(v, t, n)
-        removed += int(len(keep) - np.count_nonzero(keep))
-        repaired += n_rep
+        keep = None
+        det = np.linalg.det(mats_k[:, :3, :3])
+        if not (np.all(np.isfinite(v)) and np.all(np.abs(det) > 0)):
+            # a singular or non-finite transform: check the world-space triangles again
+            keep, n, n_rep = clean_triangles(v, t, n)
+            removed += int(len(keep) - np.count_nonzero(keep))
+            repaired += n_rep
+            t = t[keep]
+            v = np.where(np.isfinite(v), v, 0.0)
         slot_map = np.array(group.slot_materials, np.int32)
         slots = np.clip(md.slot, 0, len(slot_map) - 1)
-        mi = np.tile(slot_map[slots], len(group.matrices))[keep]
-        verts.append(v)
-        tris.append(t[keep] + offset)
-        normals.append(n_clean)
+        mi = np.tile(slot_map[slots], k)
+        if keep is not None:
+            mi = mi[keep]
+        verts.append(v.astype(np.float32))
+        tris.append(t + offset)
+        normals.append(n)
         mat_idx.append(mi)
         cam_vis.append(np.full(len(mi), group.camera_visible))
         shadow.append(np.full(len(mi), group.casts_shadow))
@@ -577,10 +627,6 @@ def export_scene(depsgraph, camera_override=None) -> ExportResult:
 
     if verts:
         vertices = np.concatenate(verts)
-        bad_v = ~np.all(np.isfinite(vertices), axis=1)
-        if np.any(bad_v):
-            vertices[bad_v] = 0.0  # only removed triangles used them
-        vertices = vertices.astype(np.float32)
         triangles = np.concatenate(tris)
         if len(vertices) >= 2 ** 31:
             raise SceneError("The scene has more than 2^31 vertices, more than RowCol supports")

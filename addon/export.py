@@ -549,6 +549,7 @@ def export_scene(depsgraph, camera_override=None) -> ExportResult:
     meshes: dict = {}
     groups: dict = {}
     n_instances = 0
+    removed = repaired = 0
     unsupported = set()
     holdouts = []
 
@@ -582,7 +583,11 @@ def export_scene(depsgraph, camera_override=None) -> ExportResult:
                 if mesh is not None:
                     ob.to_mesh_clear()
         md = meshes[key]
-        if md is None or len(md.triangles) == 0:
+        if md is None:
+            continue
+        removed += md.removed
+        repaired += md.repaired
+        if len(md.triangles) == 0:
             continue
         slot_mats = _object_materials(ob, ob.data if kind == 'MESH' else None)
         slot_index = tuple(mats.index(m) for m in slot_mats) or (0,)
@@ -595,13 +600,10 @@ def export_scene(depsgraph, camera_override=None) -> ExportResult:
 
     verts, tris, normals, mat_idx, cam_vis, shadow = [], [], [], [], [], []
     offset = 0
-    removed = repaired = 0
     for group in groups.values():
         md = meshes[group.mesh_key]
         mats_k = np.array(group.matrices)
         k = len(mats_k)
-        removed += md.removed * k
-        repaired += md.repaired * k
         v, t, n = _transform_group(md, mats_k)
         keep = None
         det = np.linalg.det(mats_k[:, :3, :3])

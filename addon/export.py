@@ -7,6 +7,7 @@ instance in one vectorised step per group of instances that share mesh, material
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -19,6 +20,7 @@ from ..core.scene import (AREA_SHAPES, AreaLights, Camera, Materials, PointLight
                           SunLights)
 
 DEFAULT_ALBEDO = (0.8, 0.8, 0.8)
+_POINT_FIELDS = {f.name for f in dataclasses.fields(PointLights)}
 GEOMETRY_TYPES = {'MESH', 'CURVE', 'SURFACE', 'FONT', 'META'}
 OMNI_SPOT_SIZE = 4.0  # any cone angle >= π means "not a spot" to core
 
@@ -418,9 +420,12 @@ class _LightLists:
         def arr(lst, shape):
             return np.array(lst, np.float32).reshape((-1,) + shape)
         p, s, a = self.point, self.sun, self.area
-        points = PointLights(arr(p["position"], (3,)), arr(p["power"], (3,)), arr(p["radius"], ()),
-                             arr(p["direction"], (3,)), arr(p["spot_size"], ()), arr(p["spot_blend"], ()),
-                             np.array(p["soft_falloff"], bool))
+        point_fields = dict(position=arr(p["position"], (3,)), power=arr(p["power"], (3,)),
+                            radius=arr(p["radius"], ()), direction=arr(p["direction"], (3,)),
+                            spot_size=arr(p["spot_size"], ()), spot_blend=arr(p["spot_blend"], ()))
+        if "soft_falloff" in _POINT_FIELDS:  # Blender's use_soft_falloff (core may predate it)
+            point_fields["soft_falloff"] = np.array(p["soft_falloff"], bool)
+        points = PointLights(**point_fields)
         suns = SunLights(arr(s["direction"], (3,)), arr(s["strength"], (3,)), arr(s["angle"], ()))
         areas = AreaLights(arr(a["matrix"], (4, 4)), np.array(a["shape"], np.int32),
                            arr(a["size"], (2,)), arr(a["power"], (3,)))

@@ -287,6 +287,11 @@ def test_point_and_spot_light_fields():
     assert np.isclose(p.spot_size[i_sp], math.radians(60)) and np.isclose(p.spot_blend[i_sp], 0.3)
     assert np.allclose(p.direction[i_sp], (0, 0, -1), atol=1e-5)
     assert np.allclose(-U.matrix_np(spot.matrix_world)[:3, 2], p.direction[i_sp], atol=1e-5)
+    if hasattr(p, "soft_falloff"):  # Blender's use_soft_falloff, on by default
+        assert bool(p.soft_falloff[i_pt]) == bpy.data.lights["Pt"].use_soft_falloff
+        bpy.data.lights["Sp"].use_soft_falloff = False
+        p = _export().scene.point_lights
+        assert not p.soft_falloff[np.argmin(np.abs(p.position[:, 2] - 4))]
 
 
 def test_sun_light_fields():

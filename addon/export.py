@@ -365,6 +365,9 @@ class _LightLists:
             self.warnings.add(f"{what} has a non-finite transform and was skipped")
             return
         normalize = getattr(light, "normalize", True)
+        if not getattr(light, "use_shadow", True):
+            self.warnings.add(f"{what}: 'Cast Shadow' off is not supported yet; the light casts "
+                              f"shadows")
         kind = light.type
         if kind in {'POINT', 'SPOT'}:
             radius = max(float(light.shadow_soft_size), 0.0)

@@ -340,6 +340,16 @@ def test_light_exposure_temperature_and_unnormalized_area():
     assert a.name and b.name
 
 
+def test_unsupported_light_options_warn():
+    U.add_light('POINT', (0, 0, 1), 10.0, name="NoShadow", use_shadow=False)
+    U.add_light('AREA', (0, 0, 2), 10.0, name="Narrow", spread=0.5)
+    U.add_camera()
+    result = _export()
+    assert any("NoShadow" in w and "Cast Shadow" in w for w in result.warnings)
+    assert any("Narrow" in w and "spread" in w for w in result.warnings)
+    assert len(result.scene.point_lights) == 1 and len(result.scene.area_lights) == 1
+
+
 def test_zero_power_and_hidden_lights_are_not_exported():
     U.add_light('POINT', (0, 0, 1), 0.0, name="Off")
     U.add_light('SUN', (0, 0, 1), 1.0, name="Black", color=(0.0, 0.0, 0.0))

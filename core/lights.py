@@ -41,6 +41,9 @@ class LightSet:
     spot_smooth: (n,) float32, (1 − spot_cos) · blend, the smoothstep width in cos
     d2_min: (n,) float32, lower clamp on d² [m²] (the sample spacing² of a split emitter)
     two_sided: (n,) bool, ORIENTED emitters that emit from both faces (mesh lights)
+    centre: (n, 3) float32, for samples of a soft-falloff sphere light: the sphere's centre
+    soft_r2: (n,) float32, r² of that sphere (0 = none); its samples' terms are scaled by
+        d_c²/(d_c² + r²), d_c the distance to the centre, so the light falls off as I/(d² + r²)
     """
     kind: np.ndarray
     position: np.ndarray
@@ -51,6 +54,8 @@ class LightSet:
     spot_smooth: np.ndarray
     d2_min: np.ndarray
     two_sided: np.ndarray
+    centre: np.ndarray
+    soft_r2: np.ndarray
 
     def __len__(self):
         return len(self.kind)
@@ -59,11 +64,12 @@ class LightSet:
     def empty() -> "LightSet":
         return LightSet(np.zeros(0, np.int8), np.zeros((0, 3), np.float32), np.zeros((0, 3), np.float32),
                         np.zeros((0, 3), np.float32), np.zeros((0, 3)), np.zeros(0, np.float32), np.zeros(0, np.float32),
-                        np.zeros(0, np.float32), np.zeros(0, bool))
+                        np.zeros(0, np.float32), np.zeros(0, bool), np.zeros((0, 3), np.float32),
+                        np.zeros(0, np.float32))
 
     @staticmethod
     def make(kind, position, intensity, normal=None, spot_axis=None, spot_cos=None, spot_smooth=None,
-             d2_min=None, two_sided=None) -> "LightSet":
+             d2_min=None, two_sided=None, centre=None, soft_r2=None) -> "LightSet":
         n = len(position)
 
         def vec(a):
@@ -78,7 +84,9 @@ class LightSet:
             spot_cos=np.full(n, NO_SPOT, np.float32) if spot_cos is None else np.asarray(spot_cos, np.float32),
             spot_smooth=np.zeros(n, np.float32) if spot_smooth is None else np.asarray(spot_smooth, np.float32),
             d2_min=np.zeros(n, np.float32) if d2_min is None else np.asarray(d2_min, np.float32),
-            two_sided=np.zeros(n, bool) if two_sided is None else np.asarray(two_sided, bool))
+            two_sided=np.zeros(n, bool) if two_sided is None else np.asarray(two_sided, bool),
+            centre=vec(centre),
+            soft_r2=np.zeros(n, np.float32) if soft_r2 is None else np.asarray(soft_r2, np.float32))
 
     def subset(self, index) -> "LightSet":
         """The lights at ``index`` (int array or slice), same order."""
@@ -130,7 +138,8 @@ def _point_lights(scene: Scene, k: int, rng) -> list[LightSet]:
         out.append(LightSet.make(
             ORIENTED, centre + r * dirs, np.repeat(power[sph] / (np.pi * k), k, 0), dirs,
             spot_axis=np.repeat(axis[sph], k, 0), spot_cos=np.repeat(cos_half[sph], k),
-            spot_smooth=np.repeat(smooth[sph], k), d2_min=(4 * np.pi * r[:, 0] ** 2 / k)))
+            spot_smooth=np.repeat(smooth[sph], k), d2_min=(4 * np.pi * r[:, 0] ** 2 / k),
+            centre=centre, soft_r2=np.where(np.repeat(pl.soft_falloff[sph], k), r[:, 0] ** 2, 0.0)))
     return out
 
 

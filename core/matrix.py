@@ -65,6 +65,11 @@ def geometry_term(position, normal, lights: LightSet):
         t = np.clip((c - sc) / np.where(sm > 0, sm, np.float32(1)), 0.0, 1.0)
         att = np.where(sm > 0, t * t * (3 - 2 * t), (c > sc).astype(np.float32))
         g[:, spot] *= att
+    soft = np.flatnonzero(lights.soft_r2 > 0)
+    if len(soft):
+        c = lights.centre[soft][None, :, :] - position[:, None, :]
+        dc2 = np.einsum("bli,bli->bl", c, c)
+        g[:, soft] *= dc2 / (dc2 + lights.soft_r2[soft][None, :])
     # inverse-square falloff, clamped for split emitters; a directional light's vector is unit (d² = 1)
     g /= np.maximum(d2, np.maximum(lights.d2_min, np.float32(1e-30))[None, :])
     g[~np.isfinite(g)] = 0.0

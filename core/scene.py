@@ -36,6 +36,8 @@ class PointLights:
     direction: (n, 3) float32, unit spot axis (the light's local −Z); ignored where spot_size >= π
     spot_size: (n,) float32, full cone angle [rad]; >= π means an omni point light
     spot_blend: (n,) float32, Blender's spot blend in [0, 1]
+    soft_falloff: (n,) bool, Blender's use_soft_falloff: near the light the irradiance falls off as
+        I/(d² + r²) (Cycles' disc facing the receiver) instead of a sphere's I/d²
     """
     position: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), np.float32))
     power: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), np.float32))
@@ -43,6 +45,7 @@ class PointLights:
     direction: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), np.float32))
     spot_size: np.ndarray = field(default_factory=lambda: np.zeros((0,), np.float32))
     spot_blend: np.ndarray = field(default_factory=lambda: np.zeros((0,), np.float32))
+    soft_falloff: np.ndarray = field(default_factory=lambda: np.zeros((0,), bool))
 
     def __post_init__(self):
         self.position = _f32(self.position, (3,))
@@ -53,6 +56,8 @@ class PointLights:
             np.float32([0, 0, -1]), (n, 1))
         self.spot_size = _f32(self.spot_size) if np.size(self.spot_size) else np.full(n, 4.0, np.float32)
         self.spot_blend = _f32(self.spot_blend) if np.size(self.spot_blend) else np.zeros(n, np.float32)
+        self.soft_falloff = (np.asarray(self.soft_falloff, bool).reshape(-1) if np.size(self.soft_falloff)
+                             else np.zeros(n, bool))
 
     def __len__(self):
         return len(self.position)
@@ -272,7 +277,7 @@ class Scene:
             d = {k: z[k] for k in z.files}
 
         def group(cls, prefix):
-            return cls(**{f.name: d[prefix + f.name] for f in dataclasses.fields(cls)})
+            return cls(**{f.name: d[prefix + f.name] for f in dataclasses.fields(cls) if prefix + f.name in d})
 
         cam = None
         if "cam_matrix" in d:

@@ -1,0 +1,174 @@
+"""RowCol brute force against Cycles' direct light on tiny scenes: the light units match.
+
+Each case builds one small scene in Blender, renders it with Cycles (CPU, max_bounces = 0 — direct
+light only — denoising, adaptive sampling and the light threshold off) twice with different seeds,
+and with RowCol's brute force through the add-on's export. The two Cycles renders give Cycles' own
+noise: σ_rel = ‖C₁ − C₂‖ / (2‖C‖) is the relative RMS noise of their mean C. The tolerance is
+
+    ‖R − C‖ / ‖C‖  ≤  3 σ_rel + model,   and   |mean R / mean C − 1| ≤ 3 σ_mean + model,
+
+where ``model`` (0.5–2 %, stated per case) covers what RowCol approximates on purpose: K point
+samples of an area, sphere or sun light instead of the exact integral, and the pixel filter with
+one gather point per pixel. A wrong unit (a missing π, a factor 2 for one-sided lights, a cosine
+too many in a spot) is ≥ 30 % off and fails by a wide margin.
+"""
+import math
+
+import numpy as np
+import pytest
+
+import addon_util as au
+
+pytestmark = pytest.mark.usefixtures("rowcol")
+
+RES = (40, 30)
+CYCLES_SAMPLES = 256
+
+
+def floor_scene():
+    """A 40 m grey floor filling the view of a camera 5 m above it, tilted a little."""
+    scene = au.reset_scene(*RES)
+    au.add_plane(40.0, material=au.diffuse_material("Floor", (0.5, 0.5, 0.5)))
+    au.add_camera((0.0, -1.5, 5.0), (0.0, 0.5, 0.0))
+    au.set_world((0.0, 0.0, 0.0))
+    return scene
+
+
+def cycles_image(scene, tmp_path, seed):
+    import bpy
+    scene.render.engine = 'CYCLES'
+    c = scene.cycles
+    c.device = 'CPU'
+    c.samples = CYCLES_SAMPLES
+    c.seed = seed
+    c.use_denoising = False
+    c.use_adaptive_sampling = False
+    c.light_sampling_threshold = 0.0
+    c.max_bounces = 0
+    c.diffuse_bounces = c.glossy_bounces = c.transmission_bounces = c.volume_bounces = 0
+    c.transparent_max_bounces = 0
+    c.pixel_filter_type = 'BLACKMAN_HARRIS'
+    c.filter_width = 1.5
+    scene.view_settings.view_transform = 'Standard'
+    scene.render.threads_mode = 'FIXED'
+    scene.render.threads = 2
+    ch = au.render_still(scene, tmp_path / f"cycles_{seed}.exr")
+    return au.rgba(ch)[..., :3].astype(np.float64)
+
+
+def rowcol_image(scene, light_budget=256, pixel_samples=1):
+    from rowcol.core.render import render
+    from rowcol.core.settings import RenderSettings
+    scene.render.engine = 'ROWCOL'
+    ex = au.export_current(scene)
+    out = render(ex.scene, RenderSettings(solver="BRUTE_FORCE", light_budget=light_budget,
+                                          pixel_samples=pixel_samples))
+    return out.combined[..., :3].astype(np.float64)
+
+
+def compare(scene, tmp_path, model, **kw):
+    c1 = cycles_image(scene, tmp_path, 1)
+    c2 = cycles_image(scene, tmp_path, 2)
+    c = 0.5 * (c1 + c2)
+    r = rowcol_image(scene, **kw)
+    assert c.mean() > 1e-4, "Cycles rendered a black image: the test scene is wrong"
+    sigma = np.linalg.norm(c1 - c2) / (2 * np.linalg.norm(c))
+    sigma_mean = abs(c1.mean() - c2.mean()) / (2 * c.mean()) + sigma / math.sqrt(c.size)
+    err = np.linalg.norm(r - c) / np.linalg.norm(c)
+    ratio = r.mean() / c.mean()
+    msg = f"rel L2 {err:.4f} (Cycles noise {sigma:.4f}, model {model}), mean ratio {ratio:.4f}"
+    print(msg)
+    assert err <= 3 * sigma + model, msg
+    assert abs(ratio - 1) <= 3 * sigma_mean + model, msg
+    return err, ratio
+
+
+def test_point_light(tmp_path):
+    scene = floor_scene()
+    au.add_light('POINT', (0.5, 0.3, 1.5), 300.0, shadow_soft_size=0.0, color=(1.0, 0.8, 0.6))
+    compare(scene, tmp_path, model=0.01)
+
+
+@pytest.mark.parametrize("soft", [True, False], ids=["soft_falloff", "sphere"])
+def test_sphere_light_with_radius(tmp_path, soft):
+    scene = floor_scene()
+    ob = au.add_light('POINT', (0.0, 0.5, 1.0), 200.0, shadow_soft_size=0.3)
+    ob.data.use_soft_falloff = soft
+    compare(scene, tmp_path, model=0.02)
+
+
+def test_spot_light_with_blend(tmp_path):
+    scene = floor_scene()
+    ob = au.add_light('SPOT', (0.0, 0.5, 2.0), 500.0, shadow_soft_size=0.0)
+    ob.data.spot_size = math.radians(50)
+    ob.data.spot_blend = 0.4
+    compare(scene, tmp_path, model=0.02, pixel_samples=4)  # the cone's edge needs the pixel filter
+
+
+@pytest.mark.parametrize("angle", [0.0, 20.0])
+def test_sun(tmp_path, angle):
+    scene = floor_scene()
+    ob = au.add_light('SUN', (0, 0, 3), 2.5)
+    ob.rotation_euler = (math.radians(30), 0.0, math.radians(20))
+    ob.data.angle = math.radians(angle)
+    compare(scene, tmp_path, model=0.01)
+
+
+@pytest.mark.parametrize("shape", ['SQUARE', 'RECTANGLE', 'DISK', 'ELLIPSE'])
+def test_area_light(tmp_path, shape):
+    scene = floor_scene()
+    ob = au.add_light('AREA', (0.2, 0.4, 1.2), 150.0)
+    ob.data.shape = shape
+    ob.data.size = 0.8
+    ob.data.size_y = 0.4
+    ob.rotation_euler = (math.radians(20), 0.0, 0.0)
+    compare(scene, tmp_path, model=0.02)
+
+
+def test_emissive_mesh(tmp_path):
+    scene = floor_scene()
+    em = au.add_plane(0.6, material=au.emission_material("Lamp", (1.0, 0.9, 0.7), 20.0))
+    em.location = (0.0, 0.5, 1.0)
+    em.rotation_euler = (math.radians(180 - 15), 0.0, 0.0)  # facing down, tilted
+    em.visible_camera = False  # the light it casts, not its anti-aliased silhouette (next test)
+    compare(scene, tmp_path, model=0.02)
+
+
+def test_emission_seen_by_camera(tmp_path):
+    # an emitter filling the view shows its radiance, colour × strength, in both renderers
+    scene = au.reset_scene(*RES)
+    au.add_plane(40.0, material=au.emission_material("Glow", (0.2, 0.5, 1.0), 3.0))
+    au.add_camera((0.0, 0.0, 5.0), (0.0, 0.0, 0.0))
+    au.set_world((0.0, 0.0, 0.0))
+    c = cycles_image(scene, tmp_path, 1)
+    r = rowcol_image(scene)
+    np.testing.assert_allclose(c, np.broadcast_to([0.6, 1.5, 3.0], c.shape), rtol=1e-3)
+    np.testing.assert_allclose(r, c, rtol=1e-3)
+
+
+def test_world_colour(tmp_path):
+    scene = floor_scene()
+    au.set_world((0.2, 0.3, 0.5), 1.5)
+    compare(scene, tmp_path, model=0.01, light_budget=1024)
+
+
+def test_cornell_box_mesh_light(tmp_path):
+    """The imported Cornell box lit by its emissive quad (a Principled BSDF with emission).
+
+    The quad hangs 1 cm under the ceiling and emits from both faces, as Cycles' mesh lights do; the
+    ceiling right above it (radiance ≈ ρ·17 ≈ 12, twenty times the walls) is in the near field of
+    its samples, so the light budget is raised to 2048 (sample spacing 1 cm). Seen from the camera
+    that bright patch is a sliver a fraction of a pixel high: with N×N gather points a pixel can
+    only show multiples of 12/N², so N = 8 keeps that aliasing below the tolerance. The quad itself
+    is hidden from the camera for the same reason (radiance 17 at its silhouette); what the camera
+    sees of an emitter is tested above."""
+    import bpy
+    scene = au.reset_scene(32, 32)
+    bpy.ops.wm.obj_import(filepath=str(au.ROOT.parent / "shared" / "data" / "cornell-box" / "CornellBox-Original.obj"),
+                          forward_axis='NEGATIVE_Z', up_axis='Y', use_split_groups=True)
+    lamp = [ob for ob in bpy.data.objects if ob.type == 'MESH' and "light" in ob.name.lower()]
+    assert len(lamp) == 1, [ob.name for ob in bpy.data.objects]
+    lamp[0].visible_camera = False
+    au.add_camera((0.0, -3.9, 1.0), (0.0, 0.0, 1.0), angle=math.radians(39.0))
+    au.set_world((0.0, 0.0, 0.0))
+    compare(scene, tmp_path, model=0.03, pixel_samples=8, light_budget=2048)

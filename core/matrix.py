@@ -90,12 +90,17 @@ class Segments:
         float32, FAR for directional lights). Aiming from the offset origin matters: a ray shifted
         parallel to itself would meet an emitter's own surface short of the sample at grazing angles."""
         l = self.d2.shape[1]
-        is_dir = self.is_dir[idx % l]
-        w = np.stack([c.reshape(-1)[idx] for c in self.w], 1)
-        w -= offset * (~is_dir)[:, None].astype(np.float32)
-        d = np.sqrt(np.einsum("ij,ij->i", w, w))
+        positional = (~self.is_dir[idx % l]).astype(np.float32)
+        w = np.empty((len(idx), 3), np.float32)
+        for a, c in enumerate(self.w):
+            w[:, a] = c.reshape(-1)[idx]
+            w[:, a] -= offset[:, a] * positional
+        d = w[:, 0] * w[:, 0]
+        d += w[:, 1] * w[:, 1]
+        d += w[:, 2] * w[:, 2]
+        np.sqrt(d, out=d)
         w /= np.maximum(d, np.float32(1e-30))[:, None]
-        d[is_dir] = FAR
+        d[positional == 0] = FAR
         return w, d
 
 

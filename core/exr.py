@@ -23,13 +23,16 @@ def write_exr(path, rgba: np.ndarray, extra: dict | None = None, bottom_up: bool
 
 
 def read_exr(path, bottom_up: bool = True) -> dict:
-    """Read every channel of an EXR as {name: (h, w) float32}; with bottom_up row 0 is the bottom.
-    Interleaved RGB(A) parts are split into 'R', 'G', 'B', 'A'; Blender's layer prefixes are kept."""
+    """Read every channel of every part of an EXR as {name: (h, w) float32}; with bottom_up row 0
+    is the bottom. Blender writes multilayer EXRs as multi-part files (one part per pass); channel
+    names keep their 'Layer.Pass.' prefixes. Pixels are copied inside the file's context, since
+    OpenEXR releases them when the file closes."""
     import OpenEXR
 
     out = {}
     with OpenEXR.File(str(path), separate_channels=True) as f:
-        for name, ch in f.channels().items():
-            a = np.asarray(ch.pixels, np.float32)
-            out[name] = a[::-1].copy() if bottom_up else a.copy()
+        for part in f.parts:
+            for name, ch in part.channels.items():
+                a = np.asarray(ch.pixels, np.float32)
+                out[name] = a[::-1].copy() if bottom_up else a.copy()
     return out

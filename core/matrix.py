@@ -112,39 +112,48 @@ def block_plan(m: int, n: int, block_elements: int = BLOCK_ELEMENTS):
             for a in range(0, m, gb) for b in range(0, n, lb)]
 
 
-def evaluate(gp: GatherPoints, lights: LightSet, tracer, delta: float, consume, stats=None,
-             progress=None, block_elements: int = BLOCK_ELEMENTS):
-    """Compute G·V for every (gather point, light) pair and pass it on block by block.
+def submit_shadow_rays(tracer, position, offset_normal, seg: Segments, idx, delta: float):
+    """Start the occlusion queries of the block elements idx (flat indices into a (b, l) block).
+    position, offset_normal: (b, 3) float32 of the block's receivers. Returns a PendingRays."""
+    rows = idx // seg.d2.shape[1]
+    offset = offset_normal[rows] * np.float32(delta)
+    dirs, d = seg.rays(idx, offset)
+    tfar = np.maximum(d - np.float32(2 * delta), np.float32(0))
+    return tracer.submit_occluded(position[rows] + offset, dirs, tfar)
 
-    consume(gather_slice, light_slice, gv) receives gv (b, l) float32 in a fixed order.
-    delta: ray offset [m] tied to the scene size; segments stop delta short of each end.
-    progress(fraction) is called after each block."""
-    plan = block_plan(len(gp), len(lights), block_elements)
+
+def evaluate(gp: GatherPoints, tasks, tracer, delta: float, consume, stats=None, progress=None,
+             block_elements: int = BLOCK_ELEMENTS):
+    """Compute G·V for every (gather point, light) pair of each task and pass it on block by block.
+
+    tasks: list of (gather (k,) int64 indices into gp, or None for all; LightSet).
+    consume(task, gather_block (b,) int64, light_slice, gv) receives gv (b, l) float32 in a fixed
+    order. delta: ray offset [m] tied to the scene size. progress(fraction) after each block.
+    Ray queries of one block run while numpy prepares the next, across tasks too."""
+    plan = []
+    for t, (gather, lights) in enumerate(tasks):
+        gather = np.arange(len(gp)) if gather is None else np.asarray(gather, np.int64)
+        if len(gather) and len(lights):
+            plan += [(t, gather[gs], ls) for gs, ls in block_plan(len(gather), len(lights), block_elements)]
     pending = None
 
     def finish(item):
-        gs, ls, g, idx, handle = item
+        t, gi, ls, g, idx, handle = item
         blocked = handle.result()
-        flat = g.reshape(-1)
-        flat[idx[blocked]] = 0.0
-        consume(gs, ls, g)
+        g.reshape(-1)[idx[blocked]] = 0.0
+        consume(t, gi, ls, g)
 
-    for k, (gs, ls) in enumerate(plan):
-        sub = lights.subset(ls)
-        g, seg = geometry_term(gp.position[gs], gp.normal[gs], sub)
+    for k, (t, gi, ls) in enumerate(plan):
+        pos, nrm, off = gp.position[gi], gp.normal[gi], gp.offset_normal[gi]
+        g, seg = geometry_term(pos, nrm, tasks[t][1].subset(ls))
         idx = np.flatnonzero(g.reshape(-1) > 0)
         if stats is not None:
             stats.rays_skipped += g.size - len(idx)
-        rows = idx // g.shape[1]
-        offset = gp.offset_normal[gs][rows] * np.float32(delta)
-        dirs, d = seg.rays(idx, offset)
+        handle = submit_shadow_rays(tracer, pos, off, seg, idx, delta)
         del seg
-        origins = gp.position[gs][rows] + offset
-        tfar = np.maximum(d - np.float32(2 * delta), np.float32(0))
-        handle = tracer.submit_occluded(origins, dirs, tfar)
         if pending is not None:
             finish(pending)
-        pending = (gs, ls, g, idx, handle)
+        pending = (t, gi, ls, g, idx, handle)
         if progress is not None:
             progress((k + 0.5) / len(plan))
     if pending is not None:
@@ -153,17 +162,21 @@ def evaluate(gp: GatherPoints, lights: LightSet, tracer, delta: float, consume, 
         progress(1.0)
 
 
+def shade_sum_tasks(gp: GatherPoints, tasks, tracer, delta: float, stats=None, progress=None):
+    """Σ_j A_ij over each task's lights, accumulated per gather point: (m, 3) float64 radiance
+    [W/(m²·sr)]. tasks as in ``evaluate`` (a gather point may appear in several tasks)."""
+    total = np.zeros((len(gp), 3))
+
+    def consume(t, gi, ls, gv):
+        total[gi] += gv.astype(np.float64) @ tasks[t][1].intensity[ls]  # gi has no repeats
+
+    evaluate(gp, tasks, tracer, delta, consume, stats, progress)
+    return total * (gp.albedo.astype(np.float64) / np.pi)
+
+
 def shade_sum(gp: GatherPoints, lights: LightSet, tracer, delta: float, stats=None, progress=None):
     """Σ_j A_ij for every gather point: (m, 3) float64 outgoing radiance [W/(m²·sr)]."""
-    total = np.zeros((len(gp), 3))
-    intensity = lights.intensity
-
-    def consume(gs, ls, gv):
-        total[gs] += gv.astype(np.float64) @ intensity[ls]
-
-    if len(gp) and len(lights):
-        evaluate(gp, lights, tracer, delta, consume, stats, progress)
-    return total * (gp.albedo.astype(np.float64) / np.pi)
+    return shade_sum_tasks(gp, [(None, lights)], tracer, delta, stats, progress)
 
 
 def rows(gp: GatherPoints, lights: LightSet, tracer, delta: float, stats=None, progress=None):
@@ -171,9 +184,8 @@ def rows(gp: GatherPoints, lights: LightSet, tracer, delta: float, stats=None, p
     out = np.zeros((len(gp), len(lights), 3), np.float32)
     f = gp.albedo.astype(np.float64) / np.pi
 
-    def consume(gs, ls, gv):
-        out[gs, ls] = (gv[:, :, None] * f[gs][:, None, :] * lights.intensity[ls][None]).astype(np.float32)
+    def consume(t, gi, ls, gv):
+        out[gi, ls] = (gv[:, :, None] * f[gi][:, None, :] * lights.intensity[ls][None]).astype(np.float32)
 
-    if len(gp) and len(lights):
-        evaluate(gp, lights, tracer, delta, consume, stats, progress)
+    evaluate(gp, [(None, lights)], tracer, delta, consume, stats, progress)
     return out

@@ -5,6 +5,9 @@
 #   .venv-ext     Python 3.13, bpy 5.3.1 + pytest only  (extension smoke test: embreex and
 #                 OpenEXR must come from the wheels bundled in the extension zip)
 #   .venv-compat  Python 3.11, bpy 5.0.1 + pytest only  (oldest supported Blender)
+# plus .cache/compat-site: the cp311 embreex/OpenEXR wheels from wheels/ for this platform,
+# unpacked with pip --target. test-compat puts it on PYTHONPATH for everything but the
+# smoke test, which must get them from the zip.
 # Interpreters are located by tools/find_python.sh (override: ROWCOL_PYTHON313=...,
 # ROWCOL_PYTHON311=...).
 
@@ -20,6 +23,7 @@ ZIPS := $(foreach p,$(PLATFORMS),dist/rowcol-$(VERSION)-$(p).zip)
 VENV := .venv
 VENV_EXT := .venv-ext
 VENV_COMPAT := .venv-compat
+COMPAT_SITE := .cache/compat-site
 PY := $(VENV)/bin/python
 BLENDER_EXT := $(VENV)/lib/python3.13/site-packages/bpy/5.3/scripts/addons_core/bl_pkg/cli/blender_ext.py
 
@@ -31,18 +35,18 @@ export PIP_DISABLE_PIP_VERSION_CHECK := 1
 EXT_SOURCES := __init__.py blender_manifest.toml \
 	$(shell find addon core -type f -not -path '*/__pycache__/*' -not -name '*.pyc' 2>/dev/null)
 
-.PHONY: help venv venv-ext venv-compat demo test test-compat bench wheels extension validate clean distclean
+.PHONY: help venv venv-ext venv-compat compat-site demo test test-compat bench wheels extension validate clean distclean
 
 help:
 	@echo "make demo         render the demo scene (examples/demo.py) with the dev venv"
 	@echo "make test         all tests: tests/ in .venv, the extension smoke test in .venv-ext"
-	@echo "make test-compat  extension smoke test on Python 3.11 + bpy 5.0.1 (.venv-compat)"
+	@echo "make test-compat  the smoke test, then the rest of tests/, on Python 3.11 + bpy 5.0.1 (.venv-compat)"
 	@echo "make bench        benchmarks (examples/bench/run.py)"
 	@echo "make extension    build dist/rowcol-$(VERSION)-{$(PLATFORMS)}.zip"
 	@echo "make wheels       download the bundled embreex/OpenEXR wheels into wheels/"
 	@echo "make validate     check blender_manifest.toml with Blender's extension CLI"
 	@echo "make venv         create .venv (Python 3.13, pinned in requirements.txt)"
-	@echo "make clean        remove dist/, out/ and caches; distclean also wheels/ and venvs"
+	@echo "make clean        remove dist/, out/ and caches; distclean also wheels/, venvs, $(COMPAT_SITE)"
 
 # --- virtual environments ------------------------------------------------------
 # $(call make_venv,DIR,PYTHON-VERSION,REQUIREMENTS): (re)create DIR unless it already
@@ -69,6 +73,16 @@ $(VENV_EXT)/.rowcol-stamp: requirements-ext.txt
 venv-compat: $(VENV_COMPAT)/.rowcol-stamp
 $(VENV_COMPAT)/.rowcol-stamp: requirements-compat.txt
 	$(call make_venv,$(VENV_COMPAT),3.11,requirements-compat.txt)
+
+# The embreex and OpenEXR wheels the zip bundles, as .venv-compat's pip picks them from
+# wheels/ for this platform and Python 3.11 (offline, no deps: numpy comes with bpy).
+# Rebuilt from scratch when the venv or the wheels change.
+compat-site: $(COMPAT_SITE)/.rowcol-stamp
+$(COMPAT_SITE)/.rowcol-stamp: $(VENV_COMPAT)/.rowcol-stamp wheels/.rowcol-stamp
+	rm -rf $(COMPAT_SITE)
+	$(VENV_COMPAT)/bin/python -m pip install --quiet --no-index --find-links wheels --no-deps \
+	  --target $(COMPAT_SITE) embreex OpenEXR
+	@touch $@
 
 # --- extension -----------------------------------------------------------------
 # Wheel list and hashes: blender_manifest.toml and tools/wheels.sha256.
@@ -103,11 +117,16 @@ test: venv venv-ext extension
 	ROWCOL_EXT_PYTHON="$(CURDIR)/$(VENV_EXT)/bin/python" ROWCOL_REQUIRE_EXT_TEST=1 \
 	  $(PY) -m pytest -q tests
 
-# --noconftest: tests/addon/conftest.py is for the full suite (it may import core,
-# whose embreex/OpenEXR this venv deliberately lacks); the smoke test needs none.
-test-compat: venv-compat extension
-	ROWCOL_EXT_PYTHON="$(CURDIR)/$(VENV_COMPAT)/bin/python" ROWCOL_REQUIRE_EXT_TEST=1 \
+# Two pytest runs in .venv-compat (Python 3.11 + bpy 5.0.1):
+# 1. the smoke test, its child on this same venv and PYTHONPATH unset, so embreex/OpenEXR
+#    can only come from the zip. --noconftest: tests/addon/conftest.py is for the full
+#    suite (it may import core, whose embreex/OpenEXR this venv deliberately lacks).
+# 2. the rest of tests/ (tests/core and tests/addon), with $(COMPAT_SITE) on PYTHONPATH.
+test-compat: venv-compat extension compat-site
+	env -u PYTHONPATH ROWCOL_EXT_PYTHON="$(CURDIR)/$(VENV_COMPAT)/bin/python" ROWCOL_REQUIRE_EXT_TEST=1 \
 	  $(VENV_COMPAT)/bin/python -m pytest -q --noconftest tests/addon/test_extension_install.py
+	PYTHONPATH="$(CURDIR)/$(COMPAT_SITE)" \
+	  $(VENV_COMPAT)/bin/python -m pytest -q --ignore=tests/addon/test_extension_install.py tests
 
 clean:
 	rm -rf dist out .pytest_cache
@@ -115,4 +134,4 @@ clean:
 	  | xargs -0 rm -rf
 
 distclean: clean
-	rm -rf wheels $(VENV) $(VENV_EXT) $(VENV_COMPAT)
+	rm -rf wheels $(VENV) $(VENV_EXT) $(VENV_COMPAT) $(COMPAT_SITE)

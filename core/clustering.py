@@ -91,18 +91,24 @@ def best_split(rho: np.ndarray, norms: np.ndarray, rng: np.random.Generator):
     cost(right) from prefix sums of W and Σρ. Falls back to a median split when all projections
     are equal. Returns (left mask (n,) bool, cost_left, cost_right)."""
     n = len(rho)
-    x = rho.astype(np.float64) / np.maximum(norms, 1e-300)[:, None]
+    r64 = rho.astype(np.float64)
+    x = r64 / np.maximum(norms, 1e-300)[:, None]
+    if n == 2:  # the only split
+        c = [max(0.0, 2.0 * (norms[i] ** 2 - float(r64[i] @ r64[i]))) for i in (0, 1)]
+        return np.array([True, False]), c[0], c[1]
     proj = None
+    cdf = np.cumsum(norms)
     for attempt in range(4):
-        if attempt == 0:
-            a, b = rng.choice(n, size=2, replace=True, p=norms / norms.sum())
+        if attempt == 0:  # the line through two columns drawn ∝ norm
+            a, b = np.minimum(np.searchsorted(cdf, rng.random(2) * cdf[-1], side="right"), n - 1)
             line = x[a] - x[b]
         else:
             line = rng.standard_normal(x.shape[1])
-        if not np.linalg.norm(line) > 1e-12:
+        if not float(line @ line) > 1e-24:
             continue
         proj = x @ line
-        if np.ptp(proj) > 1e-12 * max(1.0, float(np.abs(proj).max())):
+        lo, hi = proj.min(), proj.max()
+        if hi - lo > 1e-12 * max(1.0, abs(lo), abs(hi)):
             break
         proj = None
     if proj is None:
@@ -110,10 +116,10 @@ def best_split(rho: np.ndarray, norms: np.ndarray, rng: np.random.Generator):
         cut = n // 2 - 1
     else:
         order = np.argsort(proj, kind="stable")
-    r = rho[order].astype(np.float64)
+    r = r64[order]
     wl = np.cumsum(norms[order])[:-1]
     sl = np.cumsum(r, axis=0)[:-1]
-    W, S = float(norms.sum()), r.sum(0)
+    W, S = cdf[-1], r.sum(0)
     sr = S[None, :] - sl
     cost_l = np.maximum(0.0, 2.0 * (wl * wl - np.einsum("ij,ij->i", sl, sl)))
     cost_r = np.maximum(0.0, 2.0 * ((W - wl) ** 2 - np.einsum("ij,ij->i", sr, sr)))
@@ -124,6 +130,15 @@ def best_split(rho: np.ndarray, norms: np.ndarray, rng: np.random.Generator):
     return left, float(cost_l[cut]), float(cost_r[cut])
 
 
+def cluster_costs(rho: np.ndarray, norms: np.ndarray, labels: np.ndarray, k: int | None = None) -> np.ndarray:
+    """cost(C) of every cluster 0..k−1 given by labels (n,), at once: (k,) float64 ≥ 0."""
+    k = int(labels.max()) + 1 if k is None else k
+    W = np.bincount(labels, weights=norms, minlength=k)
+    S = np.zeros((k, rho.shape[1]))
+    np.add.at(S, labels, rho.astype(np.float64))
+    return np.maximum(0.0, 2.0 * (W * W - np.einsum("ij,ij->i", S, S)))
+
+
 def splitting_phase(rho: np.ndarray, norms: np.ndarray, labels: np.ndarray, n_clusters: int,
                     rng: np.random.Generator) -> np.ndarray:
     """Split the costliest cluster until there are n_clusters (or every cost is 0).
@@ -131,9 +146,12 @@ def splitting_phase(rho: np.ndarray, norms: np.ndarray, labels: np.ndarray, n_cl
     labels = labels.copy()
     members = [np.flatnonzero(labels == k) for k in range(int(labels.max()) + 1 if len(labels) else 0)]
     members = [m for m in members if len(m)]
-    heap = []
+    compact = np.empty(len(labels), np.int64)
     for k, m in enumerate(members):
-        heapq.heappush(heap, (-cluster_cost(rho[m], norms[m]), k))
+        compact[m] = k
+    costs = cluster_costs(rho, norms, compact, len(members)) if len(members) else np.zeros(0)
+    heap = [(-float(c), k) for k, c in enumerate(costs)]
+    heapq.heapify(heap)
     while len(members) < n_clusters and heap:
         neg_cost, k = heapq.heappop(heap)
         m = members[k]
@@ -148,6 +166,74 @@ def splitting_phase(rho: np.ndarray, norms: np.ndarray, labels: np.ndarray, n_cl
     for k, m in enumerate(members):
         out[m] = k
     return out
+
+
+def split_in_rounds(rho: np.ndarray, norms: np.ndarray, labels: np.ndarray, n_clusters: int,
+                    rng: np.random.Generator, max_rounds: int = 64) -> np.ndarray:
+    """Splitting phase in vectorised rounds, for many small clusters (LightSlice's per-slice
+    refinement): each round finds the best split of *every* cluster at once (a random line
+    through two norm-sampled columns per cluster, segmented prefix sums over the sorted
+    projections) and applies the splits with the largest cost reduction, at most as many as the
+    budget n_clusters has left. Costs never rise. labels (n,) int64 0..k−1 → new labels."""
+    labels = labels.astype(np.int64, copy=True)
+    n = len(labels)
+    if n == 0:
+        return labels
+    k = int(labels.max()) + 1
+    x = rho.astype(np.float64) / np.maximum(norms, 1e-300)[:, None]
+    r64 = rho.astype(np.float64)
+    for _ in range(max_rounds):
+        if k >= n_clusters:
+            break
+        sizes = np.bincount(labels, minlength=k)
+        tot = np.bincount(labels, weights=norms, minlength=k)
+        start = np.r_[0, np.cumsum(sizes)[:-1]]
+        by_label = np.argsort(labels, kind="stable")
+        cn = np.cumsum(norms[by_label])
+        base = np.r_[0.0, cn][start]
+        ends = start + sizes - 1
+
+        def draw():
+            i = np.searchsorted(cn, base + rng.random(k) * tot, side="right")
+            return by_label[np.clip(i, start, ends)]
+
+        line = x[draw()] - x[draw()]
+        flat = np.einsum("kd,kd->k", line, line) <= 1e-24
+        if np.any(flat):
+            line[flat] = rng.standard_normal((int(flat.sum()), x.shape[1]))
+        proj = np.einsum("nd,nd->n", x, line[labels])
+        order = np.lexsort((proj, labels))
+        lab = labels[order]
+        cw = np.cumsum(norms[order])
+        cr = np.cumsum(r64[order], axis=0)
+        wl = cw - np.r_[0.0, cw][start][lab]
+        sl = cr - np.vstack([np.zeros((1, cr.shape[1])), cr])[start][lab]
+        S = np.zeros((k, r64.shape[1]))
+        np.add.at(S, labels, r64)
+        sr = S[lab] - sl
+        W = tot[lab]
+        cost_l = np.maximum(0.0, 2.0 * (wl * wl - np.einsum("ij,ij->i", sl, sl)))
+        cost_r = np.maximum(0.0, 2.0 * ((W - wl) ** 2 - np.einsum("ij,ij->i", sr, sr)))
+        total = cost_l + cost_r
+        total[ends[lab] == np.arange(n)] = np.inf  # no split after a segment's last column
+        best = np.lexsort((total, lab))
+        first = np.r_[True, lab[best][1:] != lab[best][:-1]]
+        pick = best[first]  # best split position of each cluster, in label order
+        parent = np.maximum(0.0, 2.0 * (tot * tot - np.einsum("ij,ij->i", S, S)))
+        gain = parent - total[pick]
+        ok = np.flatnonzero((sizes >= 2) & np.isfinite(total[pick]) & (gain > 1e-12 * max(parent.max(), 1e-300)))
+        if not len(ok):
+            break
+        take = ok[np.argsort(-gain[ok], kind="stable")[:n_clusters - k]]
+        new_id = np.full(k, -1, np.int64)
+        new_id[take] = k + np.arange(len(take))
+        split_at = np.full(k, n, np.int64)
+        split_at[take] = pick[take]
+        pos = np.arange(n)
+        move = (new_id[lab] >= 0) & (pos > split_at[lab])
+        labels[order[move]] = new_id[lab[move]]
+        k += len(take)
+    return labels
 
 
 def cluster_columns(rho: np.ndarray, n_clusters: int, rng: np.random.Generator,
@@ -168,6 +254,6 @@ def total_cost(rho: np.ndarray, labels: np.ndarray, norms: np.ndarray | None = N
     """Σ_C cost(C) over the clusters given by labels."""
     if norms is None:
         norms = column_norms(rho)
-    order = np.argsort(labels, kind="stable")
-    bounds = np.flatnonzero(np.diff(labels[order])) + 1
-    return float(sum(cluster_cost(rho[g], norms[g]) for g in np.split(order, bounds)))
+    if not len(labels):
+        return 0.0
+    return float(cluster_costs(rho, norms, labels).sum())

@@ -123,13 +123,16 @@ def submit_shadow_rays(tracer, position, offset_normal, seg: Segments, idx, delt
 
 
 def evaluate(gp: GatherPoints, tasks, tracer, delta: float, consume, stats=None, progress=None,
-             block_elements: int = BLOCK_ELEMENTS):
+             block_elements: int = BLOCK_ELEMENTS, raw: bool = False):
     """Compute G·V for every (gather point, light) pair of each task and pass it on block by block.
 
     tasks: list of (gather (k,) int64 indices into gp, or None for all; LightSet).
     consume(task, gather_block (b,) int64, light_slice, gv) receives gv (b, l) float32 in a fixed
     order. delta: ray offset [m] tied to the scene size. progress(fraction) after each block.
-    Ray queries of one block run while numpy prepares the next, across tasks too."""
+    Ray queries of one block run while numpy prepares the next, across tasks too.
+    raw: cast a ray for every element, even where G = 0, and call
+    consume(task, gather_block, light_slice, gv, g, visible) with the unoccluded G (b, l) and the
+    visibility (b, l) bool as well (visibility clustering needs V where S is 0)."""
     plan = []
     for t, (gather, lights) in enumerate(tasks):
         gather = np.arange(len(gp)) if gather is None else np.asarray(gather, np.int64)
@@ -140,13 +143,17 @@ def evaluate(gp: GatherPoints, tasks, tracer, delta: float, consume, stats=None,
     def finish(item):
         t, gi, ls, g, idx, handle = item
         blocked = handle.result()
+        if raw:
+            visible = ~blocked.reshape(g.shape)
+            consume(t, gi, ls, g * visible, g, visible)
+            return
         g.reshape(-1)[idx[blocked]] = 0.0
         consume(t, gi, ls, g)
 
     for k, (t, gi, ls) in enumerate(plan):
         pos, nrm, off = gp.position[gi], gp.normal[gi], gp.offset_normal[gi]
         g, seg = geometry_term(pos, nrm, tasks[t][1].subset(ls))
-        idx = np.flatnonzero(g.reshape(-1) > 0)
+        idx = np.arange(g.size) if raw else np.flatnonzero(g.reshape(-1) > 0)
         if stats is not None:
             stats.rays_skipped += g.size - len(idx)
         handle = submit_shadow_rays(tracer, pos, off, seg, idx, delta)

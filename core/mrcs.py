@@ -19,6 +19,7 @@ import numpy as np
 from . import clustering, matrix
 from .gather import GatherPoints, Window
 from .lights import LightSet
+from .stats import phase
 
 
 @dataclass
@@ -54,8 +55,9 @@ def pick_rows(gp: GatherPoints, window: Window, n_rows: int, rng: np.random.Gene
 def representatives(lights: LightSet, labels: np.ndarray, norms: np.ndarray, rng: np.random.Generator):
     """One light per cluster drawn ∝ ‖ρ_k‖, with weight W_C/‖ρ_k‖.
     labels (n,) int64 over 0..k−1 (−1 = not clustered). Returns (indices (k,), weights (k,))."""
-    valid = labels >= 0
-    idx = np.flatnonzero(valid)
+    idx = np.flatnonzero(labels >= 0)
+    if not len(idx):
+        return np.zeros(0, np.int64), np.zeros(0)
     lab = labels[idx]
     order = np.lexsort((idx, lab))
     idx, lab = idx[order], lab[order]
@@ -76,6 +78,31 @@ def representatives(lights: LightSet, labels: np.ndarray, norms: np.ndarray, rng
     return chosen, weight
 
 
+def reduced_columns(R: np.ndarray) -> np.ndarray:
+    """Rows R (r, n, 3) → reduced columns ρ (n, 3r), RGB stacked per row."""
+    return R.transpose(1, 0, 2).reshape(R.shape[1], -1)
+
+
+def global_clustering(rho, norms, n_columns: int, lights: LightSet, rng):
+    """Labels (n,) int64 (−1 = dropped) and the summed cost of clustering reduced columns rho.
+
+    Columns with ‖ρ‖ = 0 are dropped; when the columns cover every seen light, each is its own
+    cluster and the spare columns go to unseen lights, brightest first (so c ≥ n is exact)."""
+    labels = np.full(len(rho), -1, np.int64)
+    nonzero = np.flatnonzero(norms > 0)
+    if n_columns >= len(nonzero):
+        labels[nonzero] = np.arange(len(nonzero))
+        spare = n_columns - len(nonzero)
+        unseen = np.flatnonzero(norms <= 0)
+        if spare > 0 and len(unseen):
+            brightest = unseen[np.argsort(-lights.power_luminance()[unseen], kind="stable")[:spare]]
+            labels[brightest] = len(nonzero) + np.arange(len(brightest))
+        return labels, 0.0
+    lab = clustering.cluster_columns(rho[nonzero], n_columns, rng, norms[nonzero])
+    labels[nonzero] = lab
+    return labels, clustering.total_cost(rho[nonzero], lab, norms[nonzero])
+
+
 def solve(gp: GatherPoints, window: Window, lights: LightSet, n_rows: int, n_columns: int, tracer,
           delta: float, rng: np.random.Generator, stats=None, progress=None) -> MRCSResult:
     """MRCS radiance for every gather point. progress(fraction, message)."""
@@ -85,41 +112,20 @@ def solve(gp: GatherPoints, window: Window, lights: LightSet, n_rows: int, n_col
     rows = pick_rows(gp, window, n_rows, rng)
     if stats is not None:
         stats.rows = len(rows)
-    with (stats.phase("rows") if stats is not None else _null()):
+    with phase(stats, "rows"):
         R = matrix.rows(gp.subset(rows), lights, tracer, delta, stats, report(0.0, 0.2, "Rows"))
-    rho = R.transpose(1, 0, 2).reshape(len(lights), -1)  # (n, 3r)
+    rho = reduced_columns(R)
     del R
-    with (stats.phase("cluster") if stats is not None else _null()):
+    with phase(stats, "cluster"):
         norms = clustering.column_norms(rho)
-        labels = np.full(len(lights), -1, np.int64)
+        labels, cost = global_clustering(rho, norms, n_columns, lights, rng)
         nonzero = np.flatnonzero(norms > 0)
-        if n_columns >= len(nonzero):
-            # every seen light is its own cluster; spare columns go to unseen lights, brightest first
-            labels[nonzero] = np.arange(len(nonzero))
-            spare = n_columns - len(nonzero)
-            unseen = np.flatnonzero(norms <= 0)
-            if spare > 0 and len(unseen):
-                brightest = unseen[np.argsort(-lights.power_luminance()[unseen], kind="stable")[:spare]]
-                labels[brightest] = len(nonzero) + np.arange(len(brightest))
-            cost = 0.0
-        else:
-            lab = clustering.cluster_columns(rho[nonzero], n_columns, rng, norms[nonzero])
-            labels[nonzero] = lab
-            cost = clustering.total_cost(rho[nonzero], lab, norms[nonzero])
         chosen, weight = representatives(lights, labels, norms, rng)
         reps = lights.scaled(chosen, weight)
     if stats is not None:
         stats.clusters = len(chosen)
         if len(nonzero) < len(lights):
             stats.skip(f"{len(lights) - len(nonzero)} lights contribute nothing to the sampled rows")
-    with (stats.phase("columns") if stats is not None else _null()):
+    with phase(stats, "columns"):
         radiance = matrix.shade_sum(gp, reps, tracer, delta, stats, report(0.2, 1.0, "Columns"))
     return MRCSResult(radiance, rows, reps, labels, cost)
-
-
-class _null:
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        return False

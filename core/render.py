@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import matrix, mrcs
+from . import lightslice, matrix, mrcs, visibility_clustering
 from .errors import RenderCancelled, SceneError
 from .gather import gather, render_window
 from .lights import build_light_set, emissive_triangles
@@ -87,6 +87,17 @@ def _check(scene: Scene, settings: RenderSettings):
         raise SceneError("The render border is empty: enlarge it or disable it")
 
 
+def _cheaper_solver(solver: str, settings: RenderSettings, n_lights: int, stats: RenderStats) -> str:
+    """Brute force when it casts no more rays than the chosen solver would (DESIGN.md §6)."""
+    budget = {"MRCS": settings.rows + settings.columns,
+              "VISIBILITY_CLUSTERING": settings.visibility_clusters,
+              "LIGHTSLICE": settings.slice_columns}.get(solver)
+    if budget is not None and n_lights <= budget:
+        stats.skip(f"{n_lights} lights ≤ the {solver} budget of {budget}: brute force is exact and no dearer")
+        return "BRUTE_FORCE"
+    return solver
+
+
 def render(scene: Scene, settings: RenderSettings | None = None, progress=None, cancelled=None) -> RenderOutput:
     """Render ``scene`` with ``settings``.
 
@@ -131,13 +142,19 @@ def render(scene: Scene, settings: RenderSettings | None = None, progress=None, 
             solver = "NONE"
             radiance = np.zeros((len(gp), 3))
         else:
-            if solver == "MRCS" and len(lights) <= settings.rows + settings.columns:
-                stats.skip(f"{len(lights)} lights ≤ rows + columns: brute force is cheaper than MRCS")
-                solver = "BRUTE_FORCE"
+            solver = _cheaper_solver(solver, settings, len(lights), stats)
+            sub = (lambda f, m: say(0.05 + 0.95 * f, m))
             if solver == "MRCS":
-                res = mrcs.solve(gp, film.window, lights, settings.rows, settings.columns, shadow, delta, rng,
-                                 stats, lambda f, m: say(0.05 + 0.95 * f, m))
-                radiance = res.radiance
+                radiance = mrcs.solve(gp, film.window, lights, settings.rows, settings.columns, shadow, delta,
+                                      rng, stats, sub).radiance
+            elif solver == "VISIBILITY_CLUSTERING":
+                radiance = visibility_clustering.solve(gp, film.window, lights, settings.rows,
+                                                       settings.visibility_clusters, shadow, delta,
+                                                       scene.diagonal(), rng, stats, sub).radiance
+            elif solver == "LIGHTSLICE":
+                radiance = lightslice.solve(gp, lights, settings.slices, settings.slice_neighbors,
+                                            settings.global_clusters, settings.slice_columns, shadow, delta,
+                                            scene.diagonal(), rng, stats, sub).radiance
             else:
                 with stats.phase("brute"):
                     radiance = matrix.shade_sum(gp, lights, shadow, delta, stats,

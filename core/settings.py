@@ -3,16 +3,22 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-SOLVERS = ("MRCS", "BRUTE_FORCE")
+SOLVERS = ("MRCS", "BRUTE_FORCE", "VISIBILITY_CLUSTERING", "LIGHTSLICE")
 
 
 @dataclass
 class RenderSettings:
     """What the panel sets.
 
-    solver: 'MRCS' or 'BRUTE_FORCE'
-    rows: sampled rows r (gather points whose full row is computed) for MRCS
+    solver: 'MRCS', 'BRUTE_FORCE', 'VISIBILITY_CLUSTERING' or 'LIGHTSLICE'
+    rows: sampled rows r (gather points whose full row is computed) for MRCS and visibility clustering
     columns: clusters c (representative lights whose full column is computed) for MRCS
+    visibility_clusters: shadow rays per gather point for visibility clustering (every light still
+        shades every gather point, unoccluded)
+    slices: LightSlice's groups of similar gather points, one sampled row each
+    slice_neighbors: neighbouring slices whose rows refine a slice's clustering
+    global_clusters: LightSlice's clusters from all rows, before per-slice refinement
+    slice_columns: LightSlice's representatives per slice (shadow rays per gather point)
     light_budget: samples K per area light, sphere light, sun disc, emissive mesh and world
     pixel_samples: N; N×N jittered gather points per pixel (1 = the pixel centre)
     seed: integer seed; the same seed gives the same image at any thread count
@@ -22,6 +28,11 @@ class RenderSettings:
     solver: str = "MRCS"
     rows: int = 300
     columns: int = 900
+    visibility_clusters: int = 300
+    slices: int = 300
+    slice_neighbors: int = 8
+    global_clusters: int = 300
+    slice_columns: int = 900
     light_budget: int = 64
     pixel_samples: int = 1
     seed: int = 0
@@ -34,6 +45,9 @@ class RenderSettings:
         if self.solver not in SOLVERS:
             problems.append(f"unknown solver {self.solver!r}; choose one of {', '.join(SOLVERS)}")
         for name, lo, hi in (("rows", 1, 1_000_000), ("columns", 1, 10_000_000),
+                             ("visibility_clusters", 1, 10_000_000), ("slices", 1, 1_000_000),
+                             ("slice_neighbors", 0, 1000), ("global_clusters", 1, 10_000_000),
+                             ("slice_columns", 1, 10_000_000),
                              ("light_budget", 1, 1_000_000), ("pixel_samples", 1, 64),
                              ("threads", 0, 1024), ("chunk_rays", 1024, 1 << 26)):
             v = getattr(self, name)

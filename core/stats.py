@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 import time
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass, field
 
 
@@ -13,6 +13,7 @@ class RenderStats:
     phase_seconds: wall time per phase name, in the order phases ran
     rays_cast: occlusion rays traced (shadow rays); camera_rays: primary rays
     rays_skipped: matrix elements whose unoccluded term was 0, so no ray was cast
+    shading_evaluations: unoccluded terms computed without a ray (visibility clustering)
     ray_seconds: wall time during which at least one occlusion query was running
     """
     solver: str = ""
@@ -24,6 +25,7 @@ class RenderStats:
     rays_cast: int = 0
     rays_skipped: int = 0
     ray_seconds: float = 0.0
+    shading_evaluations: int = 0
     nonfinite_values: int = 0
     phase_seconds: dict = field(default_factory=dict)
     skips: list = field(default_factory=list)
@@ -57,8 +59,10 @@ class RenderStats:
         parts = [f"{self.solver} {self.total_seconds:.2f} s",
                  f"{self.rays_cast / 1e6:.2f} M rays ({self.rays_skipped / 1e6:.2f} M skipped)",
                  f"{self.lights} lights"]
-        if self.solver == "MRCS":
+        if self.solver in ("MRCS", "LIGHTSLICE", "VISIBILITY_CLUSTERING"):
             parts.append(f"{self.rows} rows, {self.clusters} clusters")
+        if self.shading_evaluations:
+            parts.append(f"{self.shading_evaluations / 1e6:.1f} M shading terms")
         return " | ".join(parts)
 
     def report(self) -> str:
@@ -70,3 +74,8 @@ class RenderStats:
         if self.nonfinite_values:
             lines.append(f"  {self.nonfinite_values} non-finite values were set to 0")
         return "\n".join(lines)
+
+
+def phase(stats: "RenderStats | None", name: str):
+    """``stats.phase(name)``, or a no-op context when there are no stats."""
+    return stats.phase(name) if stats is not None else nullcontext()

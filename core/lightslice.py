@@ -1,0 +1,157 @@
+"""LightSlice (Ou & Pellacini 2011; DESIGN.md §5): MRCS with a clustering refined per image slice.
+
+1. Slices: the gather points are split by a kd-tree over position (in units of the scene
+   diagonal) and normal into ``slices`` groups of similar points.
+2. One random gather point per slice is a sampled row; all rows give reduced columns ρ_j and a
+   global clustering into ``columns`` clusters, exactly as MRCS.
+3. Per slice, the reduced columns restricted to the rows of that slice and its ``neighbors``
+   nearest slices (by centroid) refine the global clustering: clusters are split where that
+   lowers the local cost most, in vectorised rounds (``clustering.split_in_rounds``), until
+   ``slice_columns`` clusters. Lights those rows do not see are dropped for that slice, so
+   its columns go to the lights that matter there.
+4. Per slice and cluster a representative is drawn ∝ its local ‖ρ_k‖ with weight W/‖ρ_k‖ and
+   shades the slice's gather points only.
+
+With one slice it is MRCS with one row (same seed, same clusters, same image).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import clustering, matrix
+from .gather import GatherPoints
+from .lights import LightSet
+from .mrcs import global_clustering, reduced_columns, representatives
+from .stats import phase
+
+NORMAL_WEIGHT = 0.3  # a normal flip weighs as much as 0.6 scene diagonals of distance
+
+
+def slice_features(gp: GatherPoints, scale: float) -> np.ndarray:
+    """(m, 6) float64: position / scale and normal × NORMAL_WEIGHT."""
+    return np.concatenate([gp.position.astype(np.float64) / scale,
+                           gp.normal.astype(np.float64) * NORMAL_WEIGHT], 1)
+
+
+def make_slices(features: np.ndarray, n_slices: int) -> np.ndarray:
+    """kd-tree leaves over features (m, d): the most populous leaf is split at the median of its
+    widest dimension until there are n_slices leaves. Returns labels (m,) int64 in 0..k−1."""
+    m = len(features)
+    leaves = [np.arange(m)] if m else []
+    while len(leaves) < n_slices:
+        big = max(range(len(leaves)), key=lambda i: (len(leaves[i]), -i))
+        pts = leaves[big]
+        if len(pts) < 2:
+            break
+        f = features[pts]
+        dim = int(np.argmax(np.ptp(f, axis=0)))
+        order = np.argsort(f[:, dim], kind="stable")
+        half = len(pts) // 2
+        leaves[big] = pts[order[:half]]
+        leaves.append(pts[order[half:]])
+    labels = np.empty(m, np.int64)
+    for k, p in enumerate(leaves):
+        labels[p] = k
+    return labels
+
+
+def slice_rows(labels: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """One random gather point per slice (slice order), as ``mrcs.pick_rows`` draws per tile."""
+    key = rng.random(len(labels))
+    order = np.lexsort((key, labels))
+    first = np.ones(len(order), bool)
+    first[1:] = labels[order][1:] != labels[order][:-1]
+    return order[first]
+
+
+def neighbours(features: np.ndarray, labels: np.ndarray, k: int) -> np.ndarray:
+    """(s, min(k, s−1) + 1) int64: each slice followed by its k nearest slices by centroid."""
+    s = int(labels.max()) + 1
+    cnt = np.bincount(labels, minlength=s)[:, None]
+    cent = np.stack([np.bincount(labels, weights=features[:, d], minlength=s) for d in range(features.shape[1])], 1) / cnt
+    d2 = np.sum((cent[:, None, :] - cent[None, :, :]) ** 2, -1)
+    np.fill_diagonal(d2, -1.0)
+    return np.argsort(d2, axis=1, kind="stable")[:, :min(k, s - 1) + 1]
+
+
+def refine(rho_local: np.ndarray, global_labels: np.ndarray, n_clusters: int, rng):
+    """Split the global clusters further on one slice's reduced columns.
+
+    rho_local: (n, D) the lights' contributions to the slice's rows; global_labels: (n,) (−1 =
+    dropped globally). Returns (labels (n,) int64, −1 where the slice's rows see nothing; local norms
+    (n,); cost before; cost after)."""
+    norms = clustering.column_norms(rho_local)
+    seen = np.flatnonzero((norms > 0) & (global_labels >= 0))
+    labels = np.full(len(rho_local), -1, np.int64)
+    if not len(seen):
+        return labels, norms, 0.0, 0.0
+    _, start = np.unique(global_labels[seen], return_inverse=True)
+    start = start.astype(np.int64)
+    before = clustering.total_cost(rho_local[seen], start, norms[seen])
+    lab = clustering.split_in_rounds(rho_local[seen], norms[seen], start, n_clusters, rng)
+    labels[seen] = lab
+    after = clustering.total_cost(rho_local[seen], lab, norms[seen])
+    return labels, norms, before, after
+
+
+@dataclass
+class LightSliceResult:
+    """radiance (m, 3) float64; slices (m,) slice of each gather point; rows (s,) gather point per
+    slice; global_labels (n,); cost_before / cost_after: summed per-slice cost on the local rows
+    before and after refinement; columns: Σ over slices of representatives."""
+    radiance: np.ndarray
+    slices: np.ndarray
+    rows: np.ndarray
+    global_labels: np.ndarray
+    cost_before: float
+    cost_after: float
+    columns: int
+
+
+def solve(gp: GatherPoints, lights: LightSet, n_slices: int, n_neighbours: int, n_columns: int,
+          slice_columns: int, tracer, delta: float, scale: float, rng: np.random.Generator,
+          stats=None, progress=None) -> LightSliceResult:
+    """LightSlice radiance for every gather point. scale: scene diagonal [m]."""
+    def report(a, b, msg):
+        return None if progress is None else (lambda f: progress(a + (b - a) * f, msg))
+
+    with phase(stats, "slices"):
+        feats = slice_features(gp, scale)
+        labels = make_slices(feats, n_slices)
+        rows = slice_rows(labels, rng)
+        near = neighbours(feats, labels, n_neighbours)
+    if stats is not None:
+        stats.rows = len(rows)
+    with phase(stats, "rows"):
+        R = matrix.rows(gp.subset(rows), lights, tracer, delta, stats, report(0.0, 0.15, "Rows"))
+    with phase(stats, "cluster"):
+        rho = reduced_columns(R)
+        norms = clustering.column_norms(rho)
+        glabels, _ = global_clustering(rho, norms, n_columns, lights, rng)
+        tasks = []
+        before = after = 0.0
+        members = np.split(np.argsort(labels, kind="stable"),
+                           np.cumsum(np.bincount(labels, minlength=len(rows)))[:-1])
+        for s in range(len(rows)):
+            local = reduced_columns(R[near[s]])
+            if slice_columns > n_columns:
+                lab, lnorm, b, a = refine(local, glabels, slice_columns, rng)
+            else:
+                lnorm = clustering.column_norms(local) if len(rows) > 1 else norms
+                lab = np.where(lnorm > 0, glabels, -1) if len(rows) > 1 else glabels
+                b = a = 0.0
+            before += b
+            after += a
+            chosen, weight = representatives(lights, lab, lnorm, rng)
+            tasks.append((members[s], lights.scaled(chosen, weight)))
+            if progress is not None and s % 32 == 0:
+                progress(0.15 + 0.1 * s / len(rows), "Refining slices")
+        del R
+    columns = sum(len(t[1]) for t in tasks)
+    if stats is not None:
+        stats.clusters = columns // max(len(rows), 1)  # mean per slice
+    with phase(stats, "columns"):
+        radiance = matrix.shade_sum_tasks(gp, tasks, tracer, delta, stats, report(0.25, 1.0, "Columns"))
+    return LightSliceResult(radiance, labels, rows, glabels, before, after, columns)

@@ -1,0 +1,278 @@
+"""Visibility clustering (Davidovič, Křivánek, Hašan, Slusallek, Bala 2010; DESIGN.md §5).
+
+The matrix factors as A = V ⊙ S: binary visibility times unoccluded shading. Shading is cheap and
+exact; visibility costs a ray. So cluster only visibility: every light j of a cluster C borrows the
+visibility of the cluster's representative k,
+
+    Â_ij = S_ij · V_ik,    I_i ≈ Σ_C V_{i,k(C)} Σ_{j∈C} S_ij,
+
+which costs one shadow ray per gather point and cluster while every gather point is shaded by
+**all** lights.
+
+The clusters come from sampled rows (as in MRCS) by top-down splitting of the expected L2 error
+of the reduced matrix caused by the shared visibility, with the representative drawn ∝ w_k (its
+unoccluded shading on the rows):
+
+    cost(C) = E_k Σ_{j∈C} Σ_i S_ij² (V_ij − V_ik)²
+            = Σ_j A_j + (1/W) (Σ_k w_k v_k) · (Σ_j b_j − 2 Σ_j a_j),
+
+with, per light, b_j = (S_ij²)_i (RGB summed), a_j = b_j ⊙ v_j, A_j = Σ_i a_ij, v_j = (V_ij)_i and
+W = Σ_C w_k — sums over the cluster only, so prefix sums give every split point in O(r).
+"""
+from __future__ import annotations
+
+import heapq
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import matrix
+from .gather import GatherPoints
+from .lights import DIRECTIONAL, LightSet
+from .mrcs import pick_rows
+from .stats import phase
+
+
+@dataclass
+class RowTerms:
+    """Per-light sums over the sampled rows (r rows, n lights), float64.
+
+    b: (n, r) S², a: (n, r) S²·V, A: (n,) Σ_i a, v: (n, r) V, w: (n,) representative weight."""
+    b: np.ndarray
+    a: np.ndarray
+    A: np.ndarray
+    v: np.ndarray
+    w: np.ndarray
+
+    @staticmethod
+    def from_rows(S: np.ndarray, V: np.ndarray) -> "RowTerms":
+        """S: (r, n, 3) unoccluded RGB shading on the rows; V: (r, n) bool visibility."""
+        b = np.einsum("rnc,rnc->nr", S.astype(np.float64), S.astype(np.float64))
+        v = V.T.astype(np.float64)
+        a = b * v
+        return RowTerms(b, a, a.sum(1), v, S.astype(np.float64).sum(axis=(0, 2)))
+
+
+def cluster_cost(t: RowTerms, members) -> float:
+    """cost(C) for the lights ``members`` (index array), clamped at 0."""
+    W = float(t.w[members].sum())
+    if not W > 0:
+        return 0.0
+    vw = t.w[members] @ t.v[members]
+    c = t.A[members].sum() + vw @ (t.b[members].sum(0) - 2 * t.a[members].sum(0)) / W
+    return max(0.0, float(c))
+
+
+def direct_cost(S: np.ndarray, V: np.ndarray, members) -> float:
+    """The definition, E_k Σ_j Σ_i S_ij² (V_ij − V_ik)² with p_k = w_k / W (O(|C|² r); tests)."""
+    s2 = np.einsum("rnc,rnc->rn", S[:, members].astype(np.float64), S[:, members].astype(np.float64))
+    v = V[:, members].astype(np.float64)
+    w = S[:, members].astype(np.float64).sum(axis=(0, 2))
+    if not w.sum() > 0:
+        return 0.0
+    diff2 = (v[:, :, None] - v[:, None, :]) ** 2  # (r, j, k)
+    per_rep = np.einsum("rj,rjk->k", s2, diff2)
+    return float(per_rep @ (w / w.sum()))
+
+
+def _split_costs(t: RowTerms, order):
+    """Costs of the left and right parts for every split point of lights in ``order``."""
+    w = t.w[order]
+    W = np.cumsum(w)[:-1]
+    P = np.cumsum(w[:, None] * t.v[order], 0)
+    Bm2A = np.cumsum(t.b[order] - 2 * t.a[order], 0)
+    SA = np.cumsum(t.A[order])
+    WT, PT, BT, AT = w.sum(), P[-1], Bm2A[-1], SA[-1]
+    P, Bm2A, SA = P[:-1], Bm2A[:-1], SA[:-1]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        left = SA + np.where(W > 0, np.einsum("ij,ij->i", P, Bm2A) / W, 0.0)
+        WR = WT - W
+        PR, BR = PT - P, BT - Bm2A
+        right = (AT - SA) + np.where(WR > 0, np.einsum("ij,ij->i", PR, BR) / np.where(WR > 0, WR, 1), 0.0)
+    left = np.where(W > 0, left, 0.0)
+    right = np.where(WR > 1e-300, right, 0.0)
+    return np.maximum(left, 0.0), np.maximum(right, 0.0)
+
+
+def split_features(lights: LightSet, scale: float) -> np.ndarray:
+    """(n, 3) float64 positions to order lights along; directional lights sit far out along their
+    direction (10 × the scene size) so that they group by direction."""
+    f = lights.position.astype(np.float64).copy()
+    d = lights.kind == DIRECTIONAL
+    f[d] *= 10 * scale
+    return f
+
+
+def best_split(t: RowTerms, members, features, rng):
+    """Split ``members`` in two along the best of the three axes of ``features`` and one random
+    direction; returns (left, right, cost_left, cost_right) or None when no split lowers the cost
+    (e.g. all lights share their visibility)."""
+    best = None
+    f = features[members]
+    dirs = [np.eye(3)[a] for a in range(3)] + [rng.standard_normal(3)]
+    for line in dirs:
+        proj = f @ line
+        if not np.ptp(proj) > 0:
+            continue
+        order = np.argsort(proj, kind="stable")
+        cl, cr = _split_costs(t, members[order])
+        s = int(np.argmin(cl + cr))
+        if best is None or cl[s] + cr[s] < best[0]:
+            best = (cl[s] + cr[s], order, s, cl[s], cr[s])
+    if best is None:  # all lights at one place: split in the middle
+        order = np.arange(len(members))
+        s = len(members) // 2 - 1
+        cl, cr = _split_costs(t, members[order])
+        best = (cl[s] + cr[s], order, s, cl[s], cr[s])
+    _, order, s, cl, cr = best
+    return members[order[:s + 1]], members[order[s + 1:]], float(cl), float(cr)
+
+
+def cluster_visibility(t: RowTerms, n_clusters: int, features, rng) -> np.ndarray:
+    """Top-down splitting of the costliest cluster until n_clusters or zero cost. Returns labels
+    (n,) int64 in 0..k−1."""
+    n = len(t.w)
+    if n_clusters >= n:
+        return np.arange(n, dtype=np.int64)
+    members = [np.arange(n)]
+    heap = [(-cluster_cost(t, members[0]), 0)]
+    while len(members) < n_clusters and heap:
+        neg, k = heapq.heappop(heap)
+        if -neg <= 0 or len(members[k]) < 2:
+            break
+        left, right, cl, cr = best_split(t, members[k], features, rng)
+        members[k] = left
+        members.append(right)
+        heapq.heappush(heap, (-cl, k))
+        heapq.heappush(heap, (-cr, len(members) - 1))
+    labels = np.empty(n, np.int64)
+    for k, m in enumerate(members):
+        labels[m] = k
+    return labels
+
+
+def total_cost(t: RowTerms, labels) -> float:
+    order = np.argsort(labels, kind="stable")
+    bounds = np.flatnonzero(np.diff(labels[order])) + 1
+    return float(sum(cluster_cost(t, g) for g in np.split(order, bounds)))
+
+
+def pick_representatives(t: RowTerms, labels, lights: LightSet, rng) -> np.ndarray:
+    """One light per cluster, drawn ∝ w (the brightest by power where the rows saw none of it)."""
+    k = int(labels.max()) + 1 if len(labels) else 0
+    reps = np.empty(k, np.int64)
+    power = lights.power_luminance()
+    for c, m in enumerate(_members(labels, k)):
+        w = t.w[m]
+        if w.sum() > 0:
+            reps[c] = m[min(int(np.searchsorted(np.cumsum(w), rng.random() * w.sum(), side="right")), len(m) - 1)]
+        else:
+            reps[c] = m[int(np.argmax(power[m]))]
+    return reps
+
+
+def _members(labels, k):
+    order = np.argsort(labels, kind="stable")
+    return np.split(order, np.flatnonzero(np.diff(labels[order])) + 1) if k else []
+
+
+@dataclass
+class VCResult:
+    """radiance: (m, 3) float64; labels: (n,) cluster per light; representatives: (k,) light index;
+    cost: summed cluster cost on the rows; shading_evaluations: m × n unoccluded terms computed."""
+    radiance: np.ndarray
+    rows: np.ndarray
+    labels: np.ndarray
+    representatives: np.ndarray
+    cost: float
+    shading_evaluations: int
+
+
+def shade_with_clustered_visibility(gp: GatherPoints, lights: LightSet, labels, reps, tracer, delta,
+                                    stats=None, progress=None, block_elements=matrix.BLOCK_ELEMENTS):
+    """I_i = ρ_i/π Σ_C V_{i,k(C)} Σ_{j∈C} S_ij for every gather point: (m, 3) float64.
+
+    Every light is shaded (unoccluded, vectorised in blocks of ≈ block_elements); one shadow ray
+    per gather point and cluster whose shading sum is non-zero is cast toward the representative."""
+    m, n = len(gp), len(lights)
+    k = len(reps)
+    order = np.argsort(labels, kind="stable")
+    sorted_lights = lights.subset(order)
+    bounds = np.r_[0, np.flatnonzero(np.diff(labels[order])) + 1]
+    rep_lights = lights.subset(reps[labels[order][bounds]])
+    out = np.zeros((m, 3))
+    gb = max(1, block_elements // max(n, 1))
+    starts = list(range(0, m, gb))
+    pending = None
+
+    def finish(item):
+        sl, cs, idx, handle = item
+        blocked = handle.result()
+        vis = np.ones(cs.shape[0] * cs.shape[1], bool)
+        vis[idx[blocked]] = False
+        out[sl] += np.einsum("bkc,bk->bc", cs, vis.reshape(cs.shape[:2]))
+
+    for step, a in enumerate(starts):
+        sl = slice(a, min(a + gb, m))
+        pos, nrm, off = gp.position[sl], gp.normal[sl], gp.offset_normal[sl]
+        g, _ = matrix.geometry_term(pos, nrm, sorted_lights)
+        g64 = g.astype(np.float64)
+        cs = np.stack([np.add.reduceat(g64 * sorted_lights.intensity[:, c][None], bounds, axis=1)
+                       for c in range(3)], -1)  # (b, k, 3) shading per cluster
+        _, seg = matrix.geometry_term(pos, nrm, rep_lights)
+        idx = np.flatnonzero(np.any(cs > 0, axis=2).reshape(-1))
+        if stats is not None:
+            stats.rays_skipped += cs.shape[0] * k - len(idx)
+        handle = matrix.submit_shadow_rays(tracer, pos, off, seg, idx, delta)
+        if pending is not None:
+            finish(pending)
+        pending = (sl, cs, idx, handle)
+        if progress is not None:
+            progress((step + 0.5) / len(starts))
+    if pending is not None:
+        finish(pending)
+    if progress is not None:
+        progress(1.0)
+    return out * (gp.albedo.astype(np.float64) / np.pi)
+
+
+def rows_split(gp: GatherPoints, lights: LightSet, tracer, delta, stats=None, progress=None):
+    """Sampled rows as (S (r, n, 3) float32 unoccluded shading, V (r, n) bool visibility). V is
+    traced for every element, also where S = 0: a representative lends its visibility to the
+    lights of its cluster wherever they shade, whether or not it shades there itself."""
+    S = np.zeros((len(gp), len(lights), 3), np.float32)
+    V = np.zeros((len(gp), len(lights)), bool)
+    f = gp.albedo.astype(np.float64) / np.pi
+
+    def consume(t, gi, ls, gv, g, visible):
+        S[gi, ls] = (g[:, :, None] * f[gi][:, None, :] * lights.intensity[ls][None]).astype(np.float32)
+        V[gi, ls] = visible
+
+    matrix.evaluate(gp, [(None, lights)], tracer, delta, consume, stats, progress, raw=True)
+    return S, V
+
+
+def solve(gp: GatherPoints, window, lights: LightSet, n_rows: int, n_clusters: int, tracer, delta: float,
+          scale: float, rng: np.random.Generator, stats=None, progress=None) -> VCResult:
+    """Visibility-clustered radiance for every gather point. scale: scene diagonal [m]."""
+    def report(a, b, msg):
+        return None if progress is None else (lambda f: progress(a + (b - a) * f, msg))
+
+    rows = pick_rows(gp, window, n_rows, rng)
+    if stats is not None:
+        stats.rows = len(rows)
+    with phase(stats, "rows"):
+        S, V = rows_split(gp.subset(rows), lights, tracer, delta, stats, report(0.0, 0.1, "Rows"))
+    with phase(stats, "cluster"):
+        terms = RowTerms.from_rows(S, V)
+        del S, V
+        labels = cluster_visibility(terms, n_clusters, split_features(lights, scale), rng)
+        reps = pick_representatives(terms, labels, lights, rng)
+        cost = total_cost(terms, labels)
+    if stats is not None:
+        stats.clusters = len(reps)
+        stats.shading_evaluations += len(gp) * len(lights)
+    with phase(stats, "shade"):
+        radiance = shade_with_clustered_visibility(gp, lights, labels, reps, tracer, delta, stats,
+                                                   report(0.1, 1.0, "Shading"))
+    return VCResult(radiance, rows, labels, reps, cost, len(gp) * len(lights))

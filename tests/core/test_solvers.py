@@ -1,0 +1,161 @@
+"""Visibility clustering and LightSlice against brute force and MRCS (issue: the two solvers beyond MRCS)."""
+import numpy as np
+import pytest
+
+from core import clustering, lightslice, matrix, mrcs
+from core import visibility_clustering as vc
+from core.gather import gather
+from core.lights import build_light_set
+from core.render import clean_geometry, ray_offset, render
+from core.scene import PointLights
+from core.settings import RenderSettings
+from core.visibility import RayTracer
+from scenes import occluded_scene, plane_scene
+
+
+class Setup:
+    def __init__(self, scene, budget=16):
+        rng = np.random.default_rng(0)
+        keep = clean_geometry(scene, [])
+        self.scene = scene
+        self.lights = build_light_set(scene, budget, rng)
+        self.tracer = RayTracer(scene.vertices, scene.triangles[keep])
+        self.gp, self.film = gather(scene, self.tracer, 1, rng)
+        self.delta = ray_offset(scene)
+        self.scale = scene.diagonal()
+        self.reference = matrix.shade_sum(self.gp, self.lights, self.tracer, self.delta)
+
+    def vc(self, rows, clusters, seed):
+        return vc.solve(self.gp, self.film.window, self.lights, rows, clusters, self.tracer, self.delta,
+                        self.scale, np.random.default_rng(seed))
+
+    def ls(self, slices, neighbours, global_c, slice_c, seed):
+        return lightslice.solve(self.gp, self.lights, slices, neighbours, global_c, slice_c, self.tracer,
+                                self.delta, self.scale, np.random.default_rng(seed))
+
+    def mrcs(self, rows, cols, seed):
+        return mrcs.solve(self.gp, self.film.window, self.lights, rows, cols, self.tracer, self.delta,
+                          np.random.default_rng(seed))
+
+
+def rel(a, b):
+    return float(np.linalg.norm(a - b) / np.linalg.norm(b))
+
+
+@pytest.fixture(scope="module")
+def occluded():
+    return Setup(occluded_scene(300, 32))
+
+
+# -- visibility clustering ------------------------------------------------------------------------
+
+@pytest.mark.parametrize("clusters", [1, 7, 60])
+def test_visibility_clustering_is_exact_without_occluders(clusters):
+    rng = np.random.default_rng(4)
+    n = 200
+    pos = np.stack([rng.uniform(-3, 3, n), rng.uniform(-3, 3, n), rng.uniform(0.5, 3, n)], 1)
+    s = Setup(plane_scene(res=24, point_lights=PointLights(position=pos, power=rng.uniform(1, 30, (n, 3)))))
+    res = s.vc(20, clusters, seed=1)
+    # nothing is occluded, so sharing visibility costs nothing and no split is needed
+    assert res.cost == 0 and 1 <= len(res.representatives) <= clusters
+    np.testing.assert_allclose(res.radiance, s.reference, rtol=1e-5, atol=1e-10)
+
+
+def test_visibility_clustering_equals_brute_force_with_singleton_clusters(occluded):
+    res = occluded.vc(20, len(occluded.lights), seed=2)
+    np.testing.assert_allclose(res.radiance, occluded.reference, rtol=1e-5, atol=1e-10)
+
+
+def test_visibility_cost_matches_direct_evaluation(occluded):
+    gp = occluded.gp.subset(np.arange(0, len(occluded.gp), 40))
+    S, V = vc.rows_split(gp, occluded.lights, occluded.tracer, occluded.delta)
+    assert 0 < V.mean() < 1  # the box shadows some of these rows
+    t = vc.RowTerms.from_rows(S, V)
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        m = np.sort(rng.choice(len(occluded.lights), size=25, replace=False))
+        assert vc.cluster_cost(t, m) == pytest.approx(vc.direct_cost(S, V, m), rel=1e-9, abs=1e-12)
+
+
+def test_visibility_clustering_error_falls_with_clusters(occluded):
+    errs = [np.mean([rel(occluded.vc(30, c, s).radiance, occluded.reference) for s in range(3)])
+            for c in (2, 20, 100)]
+    assert errs[0] > errs[1] > errs[2], errs
+
+
+# -- LightSlice -----------------------------------------------------------------------------------
+
+def test_lightslice_with_one_slice_is_mrcs_with_one_row(occluded):
+    a = occluded.ls(1, 0, 40, 40, seed=5)
+    b = occluded.mrcs(1, 40, seed=5)
+    np.testing.assert_array_equal(a.radiance, b.radiance)
+    np.testing.assert_array_equal(a.global_labels, b.labels)
+
+
+def test_slices_split_by_position_and_normal():
+    f = np.concatenate([np.random.default_rng(0).random((100, 3)) * 0.1, np.tile([0, 0, 1.0], (100, 1))], 1)
+    f[50:, 3:] = [1.0, 0, 0]  # half the points face another way
+    lab = lightslice.make_slices(f, 2)
+    assert len(np.unique(lab[:50])) == 1 and len(np.unique(lab[50:])) == 1 and lab[0] != lab[99]
+
+
+def test_refinement_never_increases_the_local_cost(occluded):
+    res = occluded.ls(16, 3, 10, 40, seed=1)
+    assert res.cost_after <= res.cost_before + 1e-12
+    assert res.cost_after < res.cost_before  # and here it helps
+
+
+def test_split_rounds_never_increase_cost():
+    rng = np.random.default_rng(9)
+    rho = np.abs(rng.standard_normal((300, 12))) ** 2
+    norms = clustering.column_norms(rho)
+    lab = clustering.cluster_columns(rho, 10, np.random.default_rng(1), norms)
+    before = clustering.total_cost(rho, lab, norms)
+    out = clustering.split_in_rounds(rho, norms, lab, 60, np.random.default_rng(2))
+    assert out.max() + 1 <= 60 and out.max() + 1 > 10
+    assert clustering.total_cost(rho, out, norms) < before
+
+
+def test_lightslice_unbiased_over_seeds(occluded):
+    seeds = 60
+    totals = np.array([occluded.ls(8, 2, 10, 25, seed=s).radiance.sum(0) for s in range(seeds)])
+    ref = occluded.reference.sum(0)
+    mean, se = totals.mean(0), totals.std(0, ddof=1) / np.sqrt(seeds)
+    assert np.all(np.abs(mean - ref) < 4 * se + 1e-3 * ref), (mean, ref, se)
+
+
+# -- all solvers ----------------------------------------------------------------------------------
+
+def test_mrcs_cluster_cost_predicts_its_error_on_the_sampled_rows(occluded):
+    # E‖estimate − truth‖² on the sampled rows is Σ_C cost(C)/2 given the clustering
+    errs, preds = [], []
+    for s in range(30):
+        r = occluded.mrcs(24, 30, seed=s)
+        errs.append(np.sum((r.radiance[r.rows] - occluded.reference[r.rows]) ** 2))
+        preds.append(r.cost / 2)
+    assert np.mean(errs) == pytest.approx(np.mean(preds), rel=0.5)
+
+
+@pytest.mark.parametrize("solver,extra", [
+    ("MRCS", dict(rows=40, columns=120)),
+    ("VISIBILITY_CLUSTERING", dict(rows=40, visibility_clusters=120)),
+    ("LIGHTSLICE", dict(slices=40, slice_neighbors=4, global_clusters=40, slice_columns=120)),
+])
+def test_every_solver_agrees_with_brute_force_on_an_occluded_scene(solver, extra):
+    s = occluded_scene(400, 32)
+    ref = render(s, RenderSettings(solver="BRUTE_FORCE")).combined[..., :3]
+    errs = []
+    for seed in range(3):
+        out = render(s, RenderSettings(solver=solver, seed=seed, **extra))
+        assert out.stats.solver == solver
+        errs.append(rel(out.combined[..., :3], ref))
+    assert np.mean(errs) < 0.1, errs
+
+
+def test_solvers_report_what_they_did():
+    s = occluded_scene(400, 24)
+    v = render(s, RenderSettings(solver="VISIBILITY_CLUSTERING", rows=20, visibility_clusters=30)).stats
+    assert v.shading_evaluations == v.gather_points * v.lights and v.clusters == 30
+    assert "shading terms" in v.summary()
+    ls = render(s, RenderSettings(solver="LIGHTSLICE", slices=20, global_clusters=10, slice_columns=30)).stats
+    assert ls.rows == 20 and 0 < ls.clusters <= 30

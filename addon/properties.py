@@ -11,6 +11,15 @@ _SOLVERS = (
      "Matrix row-column sampling (Hasan et al. 2007): compute a few full rows to learn how the "
      "lights relate, cluster the lights and render one representative column per cluster. "
      "Cost rows × lights + columns × pixels shadow rays instead of pixels × lights"),
+    ('VISIBILITY_CLUSTERING', "Visibility Clustering",
+     "Visibility clustering (Davidovic et al. 2010): every light shades every pixel exactly "
+     "(no rays), only visibility is shared within clusters of lights. Cost rows × lights + "
+     "visibility clusters × pixels shadow rays plus pixels × lights shading terms; least error "
+     "where shadows are coherent but lights are many"),
+    ('LIGHTSLICE', "LightSlice",
+     "LightSlice (Ou and Pellacini 2011): row-column sampling whose light clustering is refined "
+     "per slice of similar pixels, so each part of the image gets representatives of the lights "
+     "that matter there. Cost slices × lights + slice columns × pixels shadow rays"),
     ('BRUTE_FORCE', "Brute Force",
      "Every pixel against every light with a shadow ray each: the exact reference, "
      "cost pixels × lights shadow rays"),
@@ -38,6 +47,42 @@ class RowColSettings(bpy.types.PropertyGroup):
         description=(
             "Light clusters, each rendered as one representative light's full column (a shadow "
             "map); more columns = less error and noise, cost columns × pixels shadow rays"),
+        default=900, min=1, soft_max=5000, max=10_000_000,
+    )
+    visibility_clusters: IntProperty(
+        name="Visibility Clusters",
+        description=(
+            "Visibility clustering: shadow rays per pixel, one toward each cluster's "
+            "representative; more clusters = more accurate shadows, cost clusters × pixels rays. "
+            "Shading from all lights is always exact"),
+        default=300, min=1, soft_max=5000, max=10_000_000,
+    )
+    slices: IntProperty(
+        name="Slices",
+        description=(
+            "LightSlice: groups of pixels with similar position and normal, one sampled row each; "
+            "more slices = clustering adapted more locally, cost slices × lights shadow rays"),
+        default=300, min=1, soft_max=4000, max=1_000_000,
+    )
+    slice_neighbors: IntProperty(
+        name="Neighbor Slices",
+        description=(
+            "LightSlice: nearby slices whose rows also refine a slice's clustering; more "
+            "neighbours = steadier per-slice clusters, less local; costs clustering time only"),
+        default=8, min=0, soft_max=32, max=1000,
+    )
+    global_clusters: IntProperty(
+        name="Global Clusters",
+        description=(
+            "LightSlice: light clusters from all sampled rows, the starting point of every "
+            "slice's refinement; costs clustering time only"),
+        default=300, min=1, soft_max=5000, max=10_000_000,
+    )
+    slice_columns: IntProperty(
+        name="Slice Columns",
+        description=(
+            "LightSlice: representative lights per slice after refinement; more = less error, "
+            "cost slice columns × pixels shadow rays"),
         default=900, min=1, soft_max=5000, max=10_000_000,
     )
     light_budget: IntProperty(
@@ -72,6 +117,10 @@ class RowColSettings(bpy.types.PropertyGroup):
     def to_render_settings(self) -> RenderSettings:
         """The core settings these properties describe (validate them before rendering)."""
         return RenderSettings(solver=self.solver, rows=int(self.rows), columns=int(self.columns),
+                              visibility_clusters=int(self.visibility_clusters), slices=int(self.slices),
+                              slice_neighbors=int(self.slice_neighbors),
+                              global_clusters=int(self.global_clusters),
+                              slice_columns=int(self.slice_columns),
                               light_budget=int(self.light_budget),
                               pixel_samples=int(self.pixel_samples), seed=int(self.seed),
                               threads=int(self.threads))

@@ -29,9 +29,19 @@ class ROWCOL_PT_sampling(RowColButtonsPanel, Panel):
 
         layout.prop(props, "solver")
         col = layout.column(align=True)
-        col.active = props.solver == 'MRCS'
-        col.prop(props, "rows")
-        col.prop(props, "columns")
+        solver = props.solver
+        col.active = solver != 'BRUTE_FORCE'
+        if solver in {'MRCS', 'BRUTE_FORCE', 'VISIBILITY_CLUSTERING'}:
+            col.prop(props, "rows")
+        if solver in {'MRCS', 'BRUTE_FORCE'}:
+            col.prop(props, "columns")
+        elif solver == 'VISIBILITY_CLUSTERING':
+            col.prop(props, "visibility_clusters")
+        elif solver == 'LIGHTSLICE':
+            col.prop(props, "slices")
+            col.prop(props, "slice_neighbors")
+            col.prop(props, "global_clusters")
+            col.prop(props, "slice_columns")
 
 
 class ROWCOL_PT_lights(RowColButtonsPanel, Panel):

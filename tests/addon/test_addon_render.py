@@ -61,6 +61,24 @@ def test_mrcs_and_brute_force_both_render_and_agree_on_a_small_light_set(tmp_pat
     assert np.allclose(mrcs, ref, rtol=1e-3, atol=1e-5)
 
 
+@pytest.mark.parametrize("solver,kw", [
+    ("MRCS", dict(rows=16, columns=24)),
+    ("VISIBILITY_CLUSTERING", dict(rows=16, visibility_clusters=24)),
+    ("LIGHTSLICE", dict(slices=16, slice_neighbors=3, global_clusters=8, slice_columns=24)),
+])
+def test_every_solver_renders_through_blender_as_core_does(tmp_path, keep_last_render, solver, kw):
+    scene = U.lit_plane_scene(24, 16)
+    U.add_light('AREA', (-1.0, 0.0, 2.0), 150.0, name="Panel", size=1.0)
+    U.add_cube(size=0.6, location=(0.3, 0.0, 0.3))
+    _settings(scene, solver, light_budget=64, seed=2, **kw)
+    img = U.rgba(U.render_still(scene, tmp_path / f"{solver}.exr"))
+    assert keep_last_render["settings"].solver == solver
+    out = _core_render(keep_last_render["scene"], keep_last_render["settings"])
+    assert out.stats.solver == solver  # 65 lights: more than each solver's budget
+    assert np.allclose(img, out.combined, rtol=1e-5, atol=1e-6)
+    assert img[..., :3].max() > 0.01
+
+
 def test_stats_line_is_kept_for_the_panel(tmp_path):
     from rowcol.addon import engine
     scene = U.lit_plane_scene(16, 16)

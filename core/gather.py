@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .brdf import receiver_parameters
 from .scene import Scene
 
 
@@ -65,9 +66,12 @@ class GatherPoints:
     position: (m, 3) float32, world [m]
     normal: (m, 3) float32, unit shading normal on the camera's side
     offset_normal: (m, 3) float32, unit geometric normal on the camera's side (ray offsets)
-    albedo: (m, 3) float32, Lambert ρ (the BRDF is ρ/π)
+    albedo: (m, 3) float32, diffuse reflectance ρ_d (the Lambert lobe is ρ_d/π)
     pixel: (m,) int64, index into the window's pixels (row-major, row 0 at the bottom)
     weight: float, film weight of one gather point (1/N²)
+    view: (m, 3) float32, unit direction toward the camera (None: no glossy receivers)
+    f0: (m, 3) float32, glossy lobe's normal-incidence Fresnel (0 = no lobe; see core.brdf)
+    alpha: (m,) float32, GGX roughness α = roughness²
     """
     position: np.ndarray
     normal: np.ndarray
@@ -75,13 +79,31 @@ class GatherPoints:
     albedo: np.ndarray
     pixel: np.ndarray
     weight: float
+    view: np.ndarray | None = None
+    f0: np.ndarray | None = None
+    alpha: np.ndarray | None = None
+
+    def __post_init__(self):
+        m = len(self.position)
+        if self.view is None:
+            self.view = np.zeros((m, 3), np.float32)
+            self.view[:, 2] = 1.0
+        if self.f0 is None:
+            self.f0 = np.zeros((m, 3), np.float32)
+        if self.alpha is None:
+            self.alpha = np.ones(m, np.float32)
 
     def __len__(self):
         return len(self.position)
 
+    @property
+    def glossy(self) -> bool:
+        return bool(np.any(self.f0 > 0))
+
     def subset(self, index) -> "GatherPoints":
         return GatherPoints(self.position[index], self.normal[index], self.offset_normal[index],
-                            self.albedo[index], self.pixel[index], self.weight)
+                            self.albedo[index], self.pixel[index], self.weight, self.view[index],
+                            self.f0[index], self.alpha[index])
 
 
 @dataclass
@@ -195,16 +217,21 @@ def gather(scene: Scene, tracer, pixel_samples: int, rng: np.random.Generator, c
         z = (t[hp] + cam.clip_start) * dscale[hp]
         depth[hp] = np.minimum(depth[hp], z.astype(np.float32))
         normal_sum[hp] += ns.astype(np.float32)
-        alb = albedo_m[mat]
-        refl = np.flatnonzero(np.any(alb > 0, 1))
-        parts.append((pos[refl], ns[refl], ng[refl], alb[refl], hp[refl]))
+        view = -d[hp]
+        mats = scene.materials
+        diffuse, f0, rough_alpha = receiver_parameters(albedo_m[mat], mats.metallic[mat], mats.roughness[mat],
+                                                 mats.specular_f0[mat], np.sum(ns * view, 1))
+        refl = np.flatnonzero(np.any(diffuse > 0, 1) | np.any(f0 > 0, 1))
+        parts.append((pos[refl], ns[refl], ng[refl], diffuse[refl], hp[refl], view[refl], f0[refl], rough_alpha[refl]))
     if parts:
-        pos, ns, ng, alb, pix = (np.concatenate(c) for c in zip(*parts))
+        pos, ns, ng, alb, pix, view, f0, rough_alpha = (np.concatenate(c) for c in zip(*parts))
     else:
-        pos = ns = ng = alb = np.zeros((0, 3))
+        pos = ns = ng = alb = view = f0 = np.zeros((0, 3))
         pix = np.zeros(0, np.int64)
+        rough_alpha = np.zeros(0)
     gp = GatherPoints(pos.astype(np.float32), ns.astype(np.float32), ng.astype(np.float32),
-                      np.asarray(alb, np.float32), pix.astype(np.int64), 1.0 / spp)
+                      np.asarray(alb, np.float32), pix.astype(np.int64), 1.0 / spp,
+                      view.astype(np.float32), f0.astype(np.float32), rough_alpha.astype(np.float32))
     nl = np.linalg.norm(normal_sum, axis=1, keepdims=True)
     film = Film(win, radiance, alpha, depth, np.where(nl > 0, normal_sum / np.maximum(nl, 1e-30), 0).astype(np.float32))
     return gp, film

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .brdf import lobe_terms
 from .gather import GatherPoints
 from .lights import DIRECTIONAL, NO_SPOT, ORIENTED, LightSet
 
@@ -127,12 +128,12 @@ def evaluate(gp: GatherPoints, tasks, tracer, delta: float, consume, stats=None,
     """Compute G·V for every (gather point, light) pair of each task and pass it on block by block.
 
     tasks: list of (gather (k,) int64 indices into gp, or None for all; LightSet).
-    consume(task, gather_block (b,) int64, light_slice, gv) receives gv (b, l) float32 in a fixed
-    order. delta: ray offset [m] tied to the scene size. progress(fraction) after each block.
+    consume(task, gather_block (b,) int64, light_slice, gv, seg) receives gv (b, l) float32 and
+    the block's Segments (for the BRDF's light directions, see ``lobes``) in a fixed order. delta: ray offset [m] tied to the scene size. progress(fraction) after each block.
     Ray queries of one block run while numpy prepares the next, across tasks too.
     raw: cast a ray for every element, even where G = 0, and call
-    consume(task, gather_block, light_slice, gv, g, visible) with the unoccluded G (b, l) and the
-    visibility (b, l) bool as well (visibility clustering needs V where S is 0)."""
+    consume(task, gather_block, light_slice, gv, seg, g, visible) with the unoccluded G (b, l) and
+    the visibility (b, l) bool as well (visibility clustering needs V where S is 0)."""
     plan = []
     for t, (gather, lights) in enumerate(tasks):
         gather = np.arange(len(gp)) if gather is None else np.asarray(gather, np.int64)
@@ -141,14 +142,14 @@ def evaluate(gp: GatherPoints, tasks, tracer, delta: float, consume, stats=None,
     pending = None
 
     def finish(item):
-        t, gi, ls, g, idx, handle = item
+        t, gi, ls, g, seg, idx, handle = item
         blocked = handle.result()
         if raw:
             visible = ~blocked.reshape(g.shape)
-            consume(t, gi, ls, g * visible, g, visible)
+            consume(t, gi, ls, g * visible, seg, g, visible)
             return
         g.reshape(-1)[idx[blocked]] = 0.0
-        consume(t, gi, ls, g)
+        consume(t, gi, ls, g, seg)
 
     for k, (t, gi, ls) in enumerate(plan):
         pos, nrm, off = gp.position[gi], gp.normal[gi], gp.offset_normal[gi]
@@ -157,10 +158,9 @@ def evaluate(gp: GatherPoints, tasks, tracer, delta: float, consume, stats=None,
         if stats is not None:
             stats.rays_skipped += g.size - len(idx)
         handle = submit_shadow_rays(tracer, pos, off, seg, idx, delta)
-        del seg
         if pending is not None:
             finish(pending)
-        pending = (t, gi, ls, g, idx, handle)
+        pending = (t, gi, ls, g, seg, idx, handle)
         if progress is not None:
             progress((k + 0.5) / len(plan))
     if pending is not None:
@@ -169,16 +169,25 @@ def evaluate(gp: GatherPoints, tasks, tracer, delta: float, consume, stats=None,
         progress(1.0)
 
 
+def lobes(gp: GatherPoints, gi, gv, seg: Segments):
+    """The BRDF of gather points gi applied to a block's G·V: [(weight (b, l), colour (b, 3)), ...]
+    with A_ij = Σ weight_ij · colour_i ⊗ L_j (see ``brdf.lobe_terms``)."""
+    return lobe_terms(gv, seg.w, seg.d2, gp.normal[gi], gp.view[gi], gp.albedo[gi].astype(np.float64),
+                      gp.f0[gi].astype(np.float64), gp.alpha[gi])
+
+
 def shade_sum_tasks(gp: GatherPoints, tasks, tracer, delta: float, stats=None, progress=None):
     """Σ_j A_ij over each task's lights, accumulated per gather point: (m, 3) float64 radiance
     [W/(m²·sr)]. tasks as in ``evaluate`` (a gather point may appear in several tasks)."""
     total = np.zeros((len(gp), 3))
 
-    def consume(t, gi, ls, gv):
-        total[gi] += gv.astype(np.float64) @ tasks[t][1].intensity[ls]  # gi has no repeats
+    def consume(t, gi, ls, gv, seg):
+        intensity = tasks[t][1].intensity[ls]
+        for weight, colour in lobes(gp, gi, gv, seg):
+            total[gi] += colour * (weight.astype(np.float64) @ intensity)  # gi has no repeats
 
     evaluate(gp, tasks, tracer, delta, consume, stats, progress)
-    return total * (gp.albedo.astype(np.float64) / np.pi)
+    return total
 
 
 def shade_sum(gp: GatherPoints, lights: LightSet, tracer, delta: float, stats=None, progress=None):
@@ -189,10 +198,12 @@ def shade_sum(gp: GatherPoints, lights: LightSet, tracer, delta: float, stats=No
 def rows(gp: GatherPoints, lights: LightSet, tracer, delta: float, stats=None, progress=None):
     """The full matrix rows of gather points gp: (r, n, 3) float32, A_ij in RGB."""
     out = np.zeros((len(gp), len(lights), 3), np.float32)
-    f = gp.albedo.astype(np.float64) / np.pi
 
-    def consume(t, gi, ls, gv):
-        out[gi, ls] = (gv[:, :, None] * f[gi][:, None, :] * lights.intensity[ls][None]).astype(np.float32)
+    def consume(t, gi, ls, gv, seg):
+        block = np.zeros((len(gi), gv.shape[1], 3))
+        for weight, colour in lobes(gp, gi, gv, seg):
+            block += weight[:, :, None] * colour[:, None, :]
+        out[gi, ls] = (block * lights.intensity[ls][None]).astype(np.float32)
 
     evaluate(gp, [(None, lights)], tracer, delta, consume, stats, progress)
     return out

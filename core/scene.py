@@ -160,17 +160,30 @@ class Materials:
     albedo: (k, 3) float32, Lambert reflectance ρ in [0, 1] (BRDF ρ/π)
     emission: (k, 3) float32, emitted radiance [W/(m²·sr)], both sides of the surface, as Cycles
     names: list of k str, for messages
+    roughness: (k,) float32 in [0, 1], the glossy lobe's roughness (GGX α = roughness²)
+    metallic: (k,) float32 in [0, 1]; a metal's lobe is tinted by albedo and it has no diffuse
+    specular_f0: (k,) float32, dielectric Fresnel at normal incidence (Principled:
+        ((ior − 1)/(ior + 1))² · 2 · Specular IOR Level, 0.04 by default); 0 with metallic 0 =
+        pure Lambert (the default)
     """
     albedo: np.ndarray = field(default_factory=lambda: np.float32([[0.8, 0.8, 0.8]]))
     emission: np.ndarray = field(default_factory=lambda: np.zeros((1, 3), np.float32))
     names: list = field(default_factory=lambda: ["default"])
+    roughness: np.ndarray | None = None
+    metallic: np.ndarray | None = None
+    specular_f0: np.ndarray | None = None
 
     def __post_init__(self):
         self.albedo = _f32(self.albedo, (3,))
         self.emission = _f32(self.emission, (3,))
         self.names = [str(n) for n in self.names]
-        if not (len(self.albedo) == len(self.emission) == len(self.names)):
-            raise ValueError("Materials: albedo, emission and names must have the same length")
+        k = len(self.albedo)
+        self.roughness = np.full(k, 0.5, np.float32) if self.roughness is None else _f32(self.roughness)
+        self.metallic = np.zeros(k, np.float32) if self.metallic is None else _f32(self.metallic)
+        self.specular_f0 = np.zeros(k, np.float32) if self.specular_f0 is None else _f32(self.specular_f0)
+        if not (k == len(self.emission) == len(self.names) == len(self.roughness) == len(self.metallic)
+                == len(self.specular_f0)):
+            raise ValueError("Materials: every field must have one entry per material")
 
     def __len__(self):
         return len(self.albedo)
@@ -259,6 +272,9 @@ class Scene:
         arrays["mat_albedo"] = self.materials.albedo
         arrays["mat_emission"] = self.materials.emission
         arrays["mat_names"] = np.array(self.materials.names, dtype=str)
+        arrays["mat_roughness"] = self.materials.roughness
+        arrays["mat_metallic"] = self.materials.metallic
+        arrays["mat_specular_f0"] = self.materials.specular_f0
         arrays["resolution"] = np.array(self.resolution, np.int64)
         arrays["border"] = np.array(self.border if self.border is not None else [], np.float64)
         arrays["film_transparent"] = np.array(self.film_transparent)
@@ -287,7 +303,8 @@ class Scene:
         return Scene(vertices=d["vertices"], triangles=d["triangles"],
                      corner_normals=d.get("corner_normals"), material_index=d["material_index"],
                      camera_visible=d["camera_visible"], casts_shadow=d["casts_shadow"],
-                     materials=Materials(d["mat_albedo"], d["mat_emission"], list(d["mat_names"])),
+                     materials=Materials(d["mat_albedo"], d["mat_emission"], list(d["mat_names"]),
+                                         d.get("mat_roughness"), d.get("mat_metallic"), d.get("mat_specular_f0")),
                      point_lights=group(PointLights, "point_"), sun_lights=group(SunLights, "sun_"),
                      area_lights=group(AreaLights, "area_"), world_color=d["world_color"],
                      camera=cam, resolution=tuple(d["resolution"].tolist()), border=border,

@@ -190,7 +190,7 @@ class VCResult:
 
 def shade_with_clustered_visibility(gp: GatherPoints, lights: LightSet, labels, reps, tracer, delta,
                                     stats=None, progress=None, block_elements=matrix.BLOCK_ELEMENTS):
-    """I_i = ρ_i/π Σ_C V_{i,k(C)} Σ_{j∈C} S_ij for every gather point: (m, 3) float64.
+    """I_i = Σ_C V_{i,k(C)} Σ_{j∈C} S_ij for every gather point: (m, 3) float64 (S includes the BRDF).
 
     Every light is shaded (unoccluded, vectorised in blocks of ≈ block_elements); one shadow ray
     per gather point and cluster whose shading sum is non-zero is cast toward the representative."""
@@ -215,10 +215,14 @@ def shade_with_clustered_visibility(gp: GatherPoints, lights: LightSet, labels, 
     for step, a in enumerate(starts):
         sl = slice(a, min(a + gb, m))
         pos, nrm, off = gp.position[sl], gp.normal[sl], gp.offset_normal[sl]
-        g, _ = matrix.geometry_term(pos, nrm, sorted_lights)
-        g64 = g.astype(np.float64)
-        cs = np.stack([np.add.reduceat(g64 * sorted_lights.intensity[:, c][None], bounds, axis=1)
-                       for c in range(3)], -1)  # (b, k, 3) shading per cluster
+        g, all_seg = matrix.geometry_term(pos, nrm, sorted_lights)
+        gi = np.arange(sl.start, sl.stop)
+        cs = np.zeros((len(gi), k, 3))  # (b, k, 3) unoccluded shading per cluster
+        for weight, colour in matrix.lobes(gp, gi, g, all_seg):
+            w64 = weight.astype(np.float64)
+            cs += colour[:, None, :] * np.stack(
+                [np.add.reduceat(w64 * sorted_lights.intensity[:, c][None], bounds, axis=1) for c in range(3)], -1)
+        del all_seg
         _, seg = matrix.geometry_term(pos, nrm, rep_lights)
         idx = np.flatnonzero(np.any(cs > 0, axis=2).reshape(-1))
         if stats is not None:
@@ -233,7 +237,7 @@ def shade_with_clustered_visibility(gp: GatherPoints, lights: LightSet, labels, 
         finish(pending)
     if progress is not None:
         progress(1.0)
-    return out * (gp.albedo.astype(np.float64) / np.pi)
+    return out
 
 
 def rows_split(gp: GatherPoints, lights: LightSet, tracer, delta, stats=None, progress=None):
@@ -242,10 +246,12 @@ def rows_split(gp: GatherPoints, lights: LightSet, tracer, delta, stats=None, pr
     lights of its cluster wherever they shade, whether or not it shades there itself."""
     S = np.zeros((len(gp), len(lights), 3), np.float32)
     V = np.zeros((len(gp), len(lights)), bool)
-    f = gp.albedo.astype(np.float64) / np.pi
 
-    def consume(t, gi, ls, gv, g, visible):
-        S[gi, ls] = (g[:, :, None] * f[gi][:, None, :] * lights.intensity[ls][None]).astype(np.float32)
+    def consume(t, gi, ls, gv, seg, g, visible):
+        block = np.zeros((len(gi), g.shape[1], 3))
+        for weight, colour in matrix.lobes(gp, gi, g, seg):
+            block += weight[:, :, None] * colour[:, None, :]
+        S[gi, ls] = (block * lights.intensity[ls][None]).astype(np.float32)
         V[gi, ls] = visible
 
     matrix.evaluate(gp, [(None, lights)], tracer, delta, consume, stats, progress, raw=True)

@@ -136,3 +136,68 @@ def test_mesh_light_matches_numerical_integral_at_grazing_angles():
             # L ∫ cos θ_l cos θ_r / d² dA with cos θ_l = cos θ_r = 1/d
             expected[i, j] = ALBEDO / np.pi * 20 * np.sum(1 / d2 ** 2) * (0.6 / 200) ** 2
     np.testing.assert_allclose(img, expected, rtol=1e-2)
+
+
+def _ggx_reference(n_dot_h, n_dot_l, n_dot_v, v_dot_h, alpha, f0):
+    # textbook forms, written independently of core.brdf
+    a2 = alpha ** 2
+    d = a2 / (np.pi * ((a2 - 1) * n_dot_h ** 2 + 1) ** 2)
+    lam_l = (-1 + np.sqrt(1 + a2 * (1 / n_dot_l ** 2 - 1))) / 2
+    lam_v = (-1 + np.sqrt(1 + a2 * (1 / n_dot_v ** 2 - 1))) / 2
+    g2 = 1 / (1 + lam_l + lam_v)
+    f = f0 + (1 - f0) * ((1 - v_dot_h) ** 5)[:, None]
+    return (d * g2 / (4 * n_dot_l * n_dot_v))[:, None] * f
+
+
+def test_ggx_highlight_of_a_point_light_on_a_metal_plane():
+    from core.scene import Camera, Materials
+    rough, h, power = 0.4, 1.0, 100.0
+    s = plane_scene(res=24, point_lights=PointLights(position=[[0.5, 0.0, h]], power=[[power] * 3]))
+    s.materials = Materials([[0.9, 0.6, 0.3]], [[0, 0, 0]], ["gold"], roughness=[rough], metallic=[1.0],
+                            specular_f0=[0.04])
+    # an orthographic camera looking down at 30° from the vertical: one view direction everywhere
+    tilt = np.radians(30)
+    s.camera = Camera.look_at([0, -10 * np.sin(tilt), 10 * np.cos(tilt)], [0, 0, 0], up=[0, 1, 0], ortho_scale=1.0)
+    out = render(s, RenderSettings(solver="BRUTE_FORCE"))
+    img = out.combined[..., :3].astype(np.float64)
+    # world positions of the pixel centres: the view plane hits z = 0 along −view
+    from core.gather import camera_rays
+    w = np.arange(24) + 0.5
+    px, py = (a.reshape(-1) for a in np.meshgrid(w, w))
+    o, d, _ = camera_rays(s, px, py)
+    p = o - d * (o[:, 2:3] / d[:, 2:3])
+    v = -d
+    lvec = np.array([0.5, 0.0, h]) - p
+    dist2 = np.sum(lvec ** 2, 1)
+    l = lvec / np.sqrt(dist2)[:, None]
+    hv = (l + v) / np.linalg.norm(l + v, axis=1, keepdims=True)
+    f = _ggx_reference(hv[:, 2], l[:, 2], v[:, 2], np.sum(v * hv, 1), rough ** 2,
+                       np.array([[0.9, 0.6, 0.3]]))
+    expected = f * (power / (4 * np.pi) * l[:, 2] / dist2)[:, None]
+    np.testing.assert_allclose(img.reshape(-1, 3), expected, rtol=2e-3, atol=1e-6)
+    assert img.max() > 5 * img.mean()  # a highlight, not a diffuse wash
+
+
+def test_glossy_furnace_reflects_the_lobes_directional_albedo():
+    # a white metal under a uniform sky reflects L · E(μ_o) ≤ L (single scattering)
+    from core import brdf
+    from core.scene import Camera, Materials
+    s = plane_scene(res=4, size=0.1)
+    s.world_color = np.float32([1.0, 1.0, 1.0])
+    s.materials = Materials([[1.0] * 3], [[0, 0, 0]], ["chrome"], roughness=[0.6], metallic=[1.0], specular_f0=[0.0])
+    tilt = np.radians(40)
+    s.camera = Camera.look_at([0, -10 * np.sin(tilt), 10 * np.cos(tilt)], [0, 0, 0], up=[0, 1, 0], ortho_scale=0.05)
+    img = radiance(s, light_budget=16384)
+    e = brdf.directional_albedo(np.array([np.cos(tilt)]), np.array([0.36]), np.ones((1, 3)))[0]
+    assert 0.7 < e[0] < 1.0
+    np.testing.assert_allclose(img, np.broadcast_to(e, img.shape), rtol=0.03)
+
+
+def test_dielectric_coat_conserves_energy():
+    # a white dielectric with a 4 % coat under a uniform sky: diffuse + glossy ≈ L, never more
+    from core.scene import Materials
+    s = plane_scene(res=4, size=0.1)
+    s.world_color = np.float32([1.0, 1.0, 1.0])
+    s.materials = Materials([[1.0] * 3], [[0, 0, 0]], ["plastic"], roughness=[0.5], metallic=[0.0], specular_f0=[0.04])
+    img = radiance(s, light_budget=16384)
+    assert np.all(img < 1.01) and np.all(img > 0.93)

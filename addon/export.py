@@ -93,11 +93,26 @@ def _float_input(node, name, what, warnings, default=0.0):
     return float(socket.default_value)
 
 
-def material_albedo_emission(mat, warnings) -> tuple[np.ndarray, np.ndarray]:
+LAMBERT = (0.5, 0.0, 0.0)  # (roughness, metallic, specular_f0) of a surface without a glossy lobe
+
+
+def principled_lobe(node, what, warnings) -> tuple[float, float, float]:
+    """(roughness, metallic, dielectric F0) of a Principled BSDF's glossy lobe: F0 =
+    ((ior − 1)/(ior + 1))² · 2 · Specular IOR Level, as Blender's Principled defines it."""
+    roughness = float(np.clip(_float_input(node, 'Roughness', what, warnings, 0.5), 0.0, 1.0))
+    metallic = float(np.clip(_float_input(node, 'Metallic', what, warnings), 0.0, 1.0))
+    ior = max(float(_float_input(node, 'IOR', what, warnings, 1.5)), 1.0)
+    level = max(float(_float_input(node, 'Specular IOR Level', what, warnings, 0.5)), 0.0)
+    f0 = float(np.clip(((ior - 1) / (ior + 1)) ** 2 * 2 * level, 0.0, 1.0))
+    return roughness, metallic, f0
+
+
+def material_albedo_emission(mat, warnings, lobe=None) -> tuple[np.ndarray, np.ndarray]:
     """(albedo (3,), emission radiance (3,)) of a Blender material as RowCol shades it.
 
     Diffuse BSDF → its colour; Principled BSDF → Base Color, plus Emission Color × Emission
-    Strength; Emission → colour × strength with black albedo; a material without a node tree →
+    Strength, and its glossy lobe (roughness, metallic, F0) stored into the list ``lobe`` when
+    given; Emission → colour × strength with black albedo; a material without a node tree →
     its viewport diffuse colour (as Cycles); anything else → grey 0.8 with a warning.
     """
     grey = np.float32(DEFAULT_ALBEDO)
@@ -127,11 +142,11 @@ def material_albedo_emission(mat, warnings) -> tuple[np.ndarray, np.ndarray]:
         emission = black
         if strength != 0.0:
             emission = _color_input(node, 'Emission Color', what, warnings, (0, 0, 0)) * np.float32(strength)
-        metallic = _float_input(node, 'Metallic', what, warnings)
+        if lobe is not None:
+            lobe[:] = principled_lobe(node, what, warnings)
         transmission = _float_input(node, 'Transmission Weight', what, warnings)
-        if metallic > 0 or transmission > 0:
-            warnings.add(f"{what}: metallic and transmission are not supported yet; shaded as "
-                         f"diffuse Base Color")
+        if transmission > 0:
+            warnings.add(f"{what}: transmission is not supported yet; shaded as opaque")
         return albedo, emission
     if kind == 'ShaderNodeEmission':
         color = _color_input(node, 'Color', what, warnings, (1, 1, 1))
@@ -148,6 +163,7 @@ class _MaterialTable:
         self.warnings = warnings
         self.albedo = [np.float32(DEFAULT_ALBEDO)]
         self.emission = [np.zeros(3, np.float32)]
+        self.lobes = [LAMBERT]
         self.names = ["default"]
         self._index = {None: 0}
 
@@ -155,7 +171,8 @@ class _MaterialTable:
         key = None if mat is None else getattr(mat, "original", mat).as_pointer()
         idx = self._index.get(key)
         if idx is None:
-            albedo, emission = material_albedo_emission(mat, self.warnings)
+            lobe = list(LAMBERT)
+            albedo, emission = material_albedo_emission(mat, self.warnings, lobe)
             bad = not (np.all(np.isfinite(albedo)) and np.all(np.isfinite(emission)))
             if bad:
                 self.warnings.add(f"Material '{mat.name}' has non-finite values; using grey 0.8")
@@ -167,13 +184,15 @@ class _MaterialTable:
             idx = len(self.names)
             self.albedo.append(np.clip(albedo, 0, 1))
             self.emission.append(np.maximum(emission, 0))
+            self.lobes.append(tuple(lobe) if np.all(np.isfinite(lobe)) else LAMBERT)
             self.names.append(mat.name)
             self._index[key] = idx
         return idx
 
     def materials(self) -> Materials:
+        lobes = np.array(self.lobes, np.float32).reshape(-1, 3)
         return Materials(np.array(self.albedo, np.float32), np.array(self.emission, np.float32),
-                         list(self.names))
+                         list(self.names), roughness=lobes[:, 0], metallic=lobes[:, 1], specular_f0=lobes[:, 2])
 
 
 # -- meshes --------------------------------------------------------------------------------------

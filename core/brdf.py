@@ -9,8 +9,10 @@ A receiver with base colour ρ, metallic m, roughness r (α = r²) and dielectri
 
 with D the GGX distribution, Vis = G₂/(4 cos θ_i cos θ_o) the height-correlated Smith term, and
 E(μ_o) = F0·A(μ_o, α) + B(μ_o, α) the lobe's directional albedo (split-sum tables integrated once
-at import), so the diffuse base only gets the energy the glossy coat lets through (as Cycles'
-Principled v2 does; multiple scattering inside the coat is not modelled).
+at import). Energy lost to single scattering comes back as the Kulla–Conty multiple-scattering
+lobe f_ms = F_ms (1 − E₁(μ_i))(1 − E₁(μ_o)) / (π (1 − E_avg)), E₁ the albedo with F0 = 1 — Cycles'
+Principled BSDF scatters multiply too (random-walk GGX), so rough metals keep their brightness.
+The diffuse base only gets the energy the glossy coat lets through, as in Principled v2.
 
 Rows of the matrix need f per (gather point, light) element; ``lobe_terms`` returns it as a sum of
 (b, l) scalar weights times per-receiver RGB colours so the solvers can keep their matrix products.
@@ -66,21 +68,39 @@ def _albedo_tables(n=_TABLE_N, samples=64):
 
 
 _A, _B = _albedo_tables()
+_E1 = _A + _B  # albedo with F0 = 1 (no Fresnel loss)
+_EAVG = 2 * np.mean(_E1 * ((np.arange(_TABLE_N) + 0.5) / _TABLE_N)[:, None], axis=0)  # (n_alpha,)
+
+
+def _lookup(table, mu, alpha):
+    """Bilinear lookup of a (n_mu, n_alpha) table at arrays mu, alpha of one shape."""
+    i = np.clip(np.asarray(mu) * _TABLE_N - 0.5, 0, _TABLE_N - 1)
+    j = np.clip(np.asarray(alpha) * _TABLE_N - 0.5, 0, _TABLE_N - 1)
+    i0, j0 = np.floor(i).astype(np.intp), np.floor(j).astype(np.intp)
+    i1, j1 = np.minimum(i0 + 1, _TABLE_N - 1), np.minimum(j0 + 1, _TABLE_N - 1)
+    fi, fj = i - i0, j - j0
+    return ((1 - fi) * (1 - fj) * table[i0, j0] + fi * (1 - fj) * table[i1, j0]
+            + (1 - fi) * fj * table[i0, j1] + fi * fj * table[i1, j1])
+
+
+def average_albedo(alpha):
+    """E_avg(α) = 2 ∫ E₁(μ) μ dμ."""
+    j = np.clip(np.asarray(alpha) * _TABLE_N - 0.5, 0, _TABLE_N - 1)
+    return np.interp(j, np.arange(_TABLE_N), _EAVG)
+
+
+def multiple_scattering(f0, alpha):
+    """(F_ms (k, 3), E_avg (k,)): the Kulla–Conty lobe's Fresnel factor and average albedo,
+    F_avg = (20 F0 + 1)/21 (Schlick's hemispherical average)."""
+    e_avg = average_albedo(alpha)
+    f_avg = (20 * f0 + 1) / 21
+    f_ms = f_avg * f_avg * e_avg[:, None] / (1 - f_avg * (1 - e_avg[:, None]))
+    return f_ms, e_avg
 
 
 def directional_albedo(mu, alpha, f0):
-    """E(μ_o) (k, 3) of the glossy lobe for cosines mu (k,), alpha (k,), f0 (k, 3)."""
-    i = np.clip((np.asarray(mu) * _TABLE_N - 0.5), 0, _TABLE_N - 1)
-    j = np.clip((np.asarray(alpha) * _TABLE_N - 0.5), 0, _TABLE_N - 1)
-    i0, j0 = np.floor(i).astype(int), np.floor(j).astype(int)
-    i1, j1 = np.minimum(i0 + 1, _TABLE_N - 1), np.minimum(j0 + 1, _TABLE_N - 1)
-    fi, fj = i - i0, j - j0
-
-    def bilerp(t):
-        return ((1 - fi) * (1 - fj) * t[i0, j0] + fi * (1 - fj) * t[i1, j0]
-                + (1 - fi) * fj * t[i0, j1] + fi * fj * t[i1, j1])
-
-    return np.clip(f0 * bilerp(_A)[:, None] + bilerp(_B)[:, None], 0.0, 1.0)
+    """E(μ_o) (k, 3) of the single-scattering lobe for cosines mu (k,), alpha (k,), f0 (k, 3)."""
+    return np.clip(f0 * _lookup(_A, mu, alpha)[:, None] + _lookup(_B, mu, alpha)[:, None], 0.0, 1.0)
 
 
 def receiver_parameters(base, metallic, roughness, f0_dielectric, mu_o):
@@ -93,8 +113,10 @@ def receiver_parameters(base, metallic, roughness, f0_dielectric, mu_o):
     glossy = np.any(f0 > 0, axis=1)
     e = np.zeros_like(f0)
     if np.any(glossy):
-        e[glossy] = directional_albedo(np.clip(mu_o[glossy], 0, 1), alpha[glossy], f0[glossy])
-    diffuse = (1 - m) * base * (1 - e)
+        mu = np.clip(mu_o[glossy], 0, 1)
+        f_ms, _ = multiple_scattering(f0[glossy], alpha[glossy])
+        e[glossy] = directional_albedo(mu, alpha[glossy], f0[glossy]) + f_ms * (1 - _lookup(_E1, mu, alpha[glossy]))[:, None]
+    diffuse = (1 - m) * base * np.clip(1 - e, 0, 1)
     return diffuse, np.where(glossy[:, None], f0, 0.0), alpha
 
 
@@ -106,7 +128,8 @@ def lobe_terms(g, w, d2, normal, view, diffuse, f0, alpha):
     alpha (b,).
     Returns [(weight (b, l) float32, colour (b, 3) float64), ...] with
     f·g = Σ weight ⊗ colour: the Lambert term (g, ρ_d/π) and, for glossy receivers,
-    (g·D·Vis·(1 − s), F0) and (g·D·Vis·s, 1) with s = (1 − ω_o·h)⁵."""
+    (g·D·Vis·(1 − s), F0), (g·D·Vis·s, 1) with s = (1 − ω_o·h)⁵, and the multiple-scattering term
+    (g·(1 − E₁(μ_i)), F_ms (1 − E₁(μ_o)) / (π (1 − E_avg)))."""
     terms = [(g, diffuse / np.pi)]
     rows = np.flatnonzero(np.any(f0 > 0, axis=1))
     if not len(rows):
@@ -137,4 +160,11 @@ def lobe_terms(g, w, d2, normal, view, diffuse, f0, alpha):
     white[rows] = 1.0
     terms.append((spec, f0))
     terms.append((fres, white))
+    al = alpha[rows].astype(np.float64)
+    f_ms, e_avg = multiple_scattering(f0[rows], al)
+    ms_w = np.zeros_like(g)
+    ms_w[rows] = g[rows] * (1 - _lookup(_E1, n_dot_l, a)).astype(np.float32)
+    ms_c = np.zeros_like(f0)
+    ms_c[rows] = f_ms * ((1 - _lookup(_E1, n_dot_v[:, 0], al)) / (np.pi * np.maximum(1 - e_avg, 1e-6)))[:, None]
+    terms.append((ms_w, ms_c))
     return terms

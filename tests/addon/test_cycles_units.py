@@ -66,7 +66,9 @@ def rowcol_image(scene, light_budget=256, pixel_samples=1):
     return out.combined[..., :3].astype(np.float64)
 
 
-def compare(scene, tmp_path, model, **kw):
+def compare(scene, tmp_path, model, mean_model=None, **kw):
+    """Assert RowCol ≈ Cycles (see the module docstring); mean_model: a separate, tighter model
+    tolerance for the mean brightness (default: model)."""
     c1 = cycles_image(scene, tmp_path, 1)
     c2 = cycles_image(scene, tmp_path, 2)
     c = 0.5 * (c1 + c2)
@@ -79,7 +81,7 @@ def compare(scene, tmp_path, model, **kw):
     msg = f"rel L2 {err:.4f} (Cycles noise {sigma:.4f}, model {model}), mean ratio {ratio:.4f}"
     print(msg)
     assert err <= 3 * sigma + model, msg
-    assert abs(ratio - 1) <= 3 * sigma_mean + model, msg
+    assert abs(ratio - 1) <= 3 * sigma_mean + (model if mean_model is None else mean_model), msg
     return err, ratio
 
 
@@ -172,3 +174,49 @@ def test_cornell_box_mesh_light(tmp_path):
     au.add_camera((0.0, -3.9, 1.0), (0.0, 0.0, 1.0), angle=math.radians(39.0))
     au.set_world((0.0, 0.0, 0.0))
     compare(scene, tmp_path, model=0.03, pixel_samples=8, light_budget=2048)
+
+
+def principled_material(name, color, metallic, roughness, specular_level=0.5):
+    import bpy
+    mat = bpy.data.materials.new(name)
+    tree = mat.node_tree
+    if tree is None:
+        mat.use_nodes = True
+        tree = mat.node_tree
+    tree.nodes.clear()
+    out = tree.nodes.new('ShaderNodeOutputMaterial')
+    bsdf = tree.nodes.new('ShaderNodeBsdfPrincipled')
+    bsdf.inputs['Base Color'].default_value = (*color, 1.0)
+    bsdf.inputs['Metallic'].default_value = metallic
+    bsdf.inputs['Roughness'].default_value = roughness
+    bsdf.inputs['Specular IOR Level'].default_value = specular_level
+    tree.links.new(bsdf.outputs['BSDF'], out.inputs['Surface'])
+    return mat
+
+
+def glossy_scene(*material):
+    scene = au.reset_scene(*RES)
+    au.add_plane(40.0, material=principled_material(*material))
+    au.add_camera((0.0, -3.0, 3.0), (0.0, 0.0, 0.0))
+    au.set_world((0.0, 0.0, 0.0))
+    au.add_light('POINT', (0.0, 0.8, 1.2), 300.0, shadow_soft_size=0.0)
+    return scene
+
+
+@pytest.mark.parametrize("roughness,model", [(0.35, 0.05), (0.5, 0.11), (0.7, 0.17)])
+def test_glossy_metal_highlight(tmp_path, roughness, model):
+    """Principled metallic = 1, white base (Fresnel 1): only the GGX lobe reflects.
+
+    Single scattering matches Cycles (3.6 % at roughness 0.35), but the energy light scatters
+    between microfacets grows with roughness (31 % of the image at 0.7). Cycles follows those
+    paths by a random walk; RowCol returns the same energy as the separable Kulla–Conty lobe, so
+    the mean brightness agrees within 1 % while the lobe's shape differs: measured 3.6 %, 9.4 % and
+    14.9 % relative L2 at roughness 0.35, 0.5 and 0.7 — the model tolerance, with 2 % on the mean."""
+    scene = glossy_scene("Chrome", (1.0, 1.0, 1.0), 1.0, roughness)
+    compare(scene, tmp_path, model=model, mean_model=0.02, pixel_samples=3)
+
+
+def test_principled_dielectric(tmp_path):
+    """A red Principled dielectric: Lambert base under a 4 % GGX coat whose energy the base loses."""
+    scene = glossy_scene("Plastic", (0.8, 0.2, 0.1), 0.0, 0.4)
+    compare(scene, tmp_path, model=0.04, pixel_samples=3)

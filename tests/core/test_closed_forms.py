@@ -171,15 +171,22 @@ def test_ggx_highlight_of_a_point_light_on_a_metal_plane():
     dist2 = np.sum(lvec ** 2, 1)
     l = lvec / np.sqrt(dist2)[:, None]
     hv = (l + v) / np.linalg.norm(l + v, axis=1, keepdims=True)
-    f = _ggx_reference(hv[:, 2], l[:, 2], v[:, 2], np.sum(v * hv, 1), rough ** 2,
-                       np.array([[0.9, 0.6, 0.3]]))
+    f0 = np.array([[0.9, 0.6, 0.3]])
+    f = _ggx_reference(hv[:, 2], l[:, 2], v[:, 2], np.sum(v * hv, 1), rough ** 2, f0)
+    # plus the Kulla–Conty multiple-scattering lobe (its tables are core's)
+    from core import brdf
+    a = np.full(len(l), rough ** 2)
+    f_ms, e_avg = brdf.multiple_scattering(np.repeat(f0, len(l), 0), a)
+    e1 = lambda mu: brdf._lookup(brdf._E1, mu, a)  # noqa: E731
+    f = f + f_ms * ((1 - e1(l[:, 2])) * (1 - e1(v[:, 2])) / (np.pi * (1 - e_avg)))[:, None]
     expected = f * (power / (4 * np.pi) * l[:, 2] / dist2)[:, None]
     np.testing.assert_allclose(img.reshape(-1, 3), expected, rtol=2e-3, atol=1e-6)
     assert img.max() > 5 * img.mean()  # a highlight, not a diffuse wash
 
 
-def test_glossy_furnace_reflects_the_lobes_directional_albedo():
-    # a white metal under a uniform sky reflects L · E(μ_o) ≤ L (single scattering)
+def test_glossy_furnace_white_metal_reflects_everything():
+    # a white metal under a uniform sky: single scattering reflects L · E(μ_o) < L, and the
+    # multiple-scattering lobe returns the rest, so the furnace reflects L
     from core import brdf
     from core.scene import Camera, Materials
     s = plane_scene(res=4, size=0.1)
@@ -189,8 +196,8 @@ def test_glossy_furnace_reflects_the_lobes_directional_albedo():
     s.camera = Camera.look_at([0, -10 * np.sin(tilt), 10 * np.cos(tilt)], [0, 0, 0], up=[0, 1, 0], ortho_scale=0.05)
     img = radiance(s, light_budget=16384)
     e = brdf.directional_albedo(np.array([np.cos(tilt)]), np.array([0.36]), np.ones((1, 3)))[0]
-    assert 0.7 < e[0] < 1.0
-    np.testing.assert_allclose(img, np.broadcast_to(e, img.shape), rtol=0.03)
+    assert 0.7 < e[0] < 0.97  # single scattering alone would lose this much
+    np.testing.assert_allclose(img, 1.0, rtol=0.03)
 
 
 def test_dielectric_coat_conserves_energy():

@@ -112,8 +112,8 @@ class LightSliceResult:
 
 def solve(gp: GatherPoints, lights: LightSet, n_slices: int, n_neighbours: int, n_columns: int,
           slice_columns: int, tracer, delta: float, scale: float, rng: np.random.Generator,
-          stats=None, progress=None) -> LightSliceResult:
-    """LightSlice radiance for every gather point. scale: scene diagonal [m]."""
+          stats=None, progress=None, preview=None) -> LightSliceResult:
+    """LightSlice radiance for every gather point. scale: scene diagonal [m]. preview as in MRCS."""
     def report(a, b, msg):
         return None if progress is None else (lambda f: progress(a + (b - a) * f, msg))
 
@@ -153,5 +153,5 @@ def solve(gp: GatherPoints, lights: LightSet, n_slices: int, n_neighbours: int, 
     if stats is not None:
         stats.clusters = columns // max(len(rows), 1)  # mean per slice
     with phase(stats, "columns"):
-        radiance = matrix.shade_sum_tasks(gp, tasks, tracer, delta, stats, report(0.25, 1.0, "Columns"))
+        radiance = matrix.shade_sum_tasks(gp, tasks, tracer, delta, stats, report(0.25, 1.0, "Columns"), preview)
     return LightSliceResult(radiance, labels, rows, glabels, before, after, columns)

@@ -11,6 +11,8 @@ light's ``intensity`` (I, Φ or E by kind).
 """
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
 from .brdf import lobe_terms
@@ -19,6 +21,21 @@ from .lights import DIRECTIONAL, NO_SPOT, ORIENTED, LightSet
 
 BLOCK_ELEMENTS = 1 << 19
 FAR = np.float32(1e30)
+PREVIEW_SECONDS = 1.0  # at most one intermediate image per second
+
+
+class Throttle:
+    """Calls ``callback(*args)`` at most once every ``seconds`` (None callback: never)."""
+
+    def __init__(self, callback, seconds: float = PREVIEW_SECONDS):
+        self.callback = callback
+        self.seconds = seconds
+        self.last = time.perf_counter()
+
+    def __call__(self, *args):
+        if self.callback is not None and time.perf_counter() - self.last >= self.seconds:
+            self.callback(*args)
+            self.last = time.perf_counter()
 
 
 def geometry_term(position, normal, lights: LightSet):
@@ -176,23 +193,26 @@ def lobes(gp: GatherPoints, gi, gv, seg: Segments):
                       gp.f0[gi].astype(np.float64), gp.alpha[gi])
 
 
-def shade_sum_tasks(gp: GatherPoints, tasks, tracer, delta: float, stats=None, progress=None):
+def shade_sum_tasks(gp: GatherPoints, tasks, tracer, delta: float, stats=None, progress=None, preview=None):
     """Σ_j A_ij over each task's lights, accumulated per gather point: (m, 3) float64 radiance
-    [W/(m²·sr)]. tasks as in ``evaluate`` (a gather point may appear in several tasks)."""
+    [W/(m²·sr)]. tasks as in ``evaluate`` (a gather point may appear in several tasks).
+    preview(partial (m, 3)) is called about once a second with the sums so far."""
     total = np.zeros((len(gp), 3))
+    show = Throttle(preview)
 
     def consume(t, gi, ls, gv, seg):
         intensity = tasks[t][1].intensity[ls]
         for weight, colour in lobes(gp, gi, gv, seg):
             total[gi] += colour * (weight.astype(np.float64) @ intensity)  # gi has no repeats
+        show(total)
 
     evaluate(gp, tasks, tracer, delta, consume, stats, progress)
     return total
 
 
-def shade_sum(gp: GatherPoints, lights: LightSet, tracer, delta: float, stats=None, progress=None):
+def shade_sum(gp: GatherPoints, lights: LightSet, tracer, delta: float, stats=None, progress=None, preview=None):
     """Σ_j A_ij for every gather point: (m, 3) float64 outgoing radiance [W/(m²·sr)]."""
-    return shade_sum_tasks(gp, [(None, lights)], tracer, delta, stats, progress)
+    return shade_sum_tasks(gp, [(None, lights)], tracer, delta, stats, progress, preview)
 
 
 def rows(gp: GatherPoints, lights: LightSet, tracer, delta: float, stats=None, progress=None):

@@ -104,8 +104,9 @@ def global_clustering(rho, norms, n_columns: int, lights: LightSet, rng):
 
 
 def solve(gp: GatherPoints, window: Window, lights: LightSet, n_rows: int, n_columns: int, tracer,
-          delta: float, rng: np.random.Generator, stats=None, progress=None) -> MRCSResult:
-    """MRCS radiance for every gather point. progress(fraction, message)."""
+          delta: float, rng: np.random.Generator, stats=None, progress=None, preview=None) -> MRCSResult:
+    """MRCS radiance for every gather point. progress(fraction, message); preview(partial (m, 3))
+    about once a second while the columns are summed."""
     def report(a, b, msg):
         return None if progress is None else (lambda f: progress(a + (b - a) * f, msg))
 
@@ -127,5 +128,5 @@ def solve(gp: GatherPoints, window: Window, lights: LightSet, n_rows: int, n_col
         if len(nonzero) < len(lights):
             stats.skip(f"{len(lights) - len(nonzero)} lights contribute nothing to the sampled rows")
     with phase(stats, "columns"):
-        radiance = matrix.shade_sum(gp, reps, tracer, delta, stats, report(0.2, 1.0, "Columns"))
+        radiance = matrix.shade_sum(gp, reps, tracer, delta, stats, report(0.2, 1.0, "Columns"), preview)
     return MRCSResult(radiance, rows, reps, labels, cost)

@@ -189,7 +189,8 @@ class VCResult:
 
 
 def shade_with_clustered_visibility(gp: GatherPoints, lights: LightSet, labels, reps, tracer, delta,
-                                    stats=None, progress=None, block_elements=matrix.BLOCK_ELEMENTS):
+                                    stats=None, progress=None, block_elements=matrix.BLOCK_ELEMENTS,
+                                    preview=None):
     """I_i = Σ_C V_{i,k(C)} Σ_{j∈C} S_ij for every gather point: (m, 3) float64 (S includes the BRDF).
 
     Every light is shaded (unoccluded, vectorised in blocks of ≈ block_elements); one shadow ray
@@ -201,6 +202,7 @@ def shade_with_clustered_visibility(gp: GatherPoints, lights: LightSet, labels, 
     bounds = np.r_[0, np.flatnonzero(np.diff(labels[order])) + 1]
     rep_lights = lights.subset(reps[labels[order][bounds]])
     out = np.zeros((m, 3))
+    show = matrix.Throttle(preview)
     gb = max(1, block_elements // max(n, 1))
     starts = list(range(0, m, gb))
     pending = None
@@ -211,6 +213,7 @@ def shade_with_clustered_visibility(gp: GatherPoints, lights: LightSet, labels, 
         vis = np.ones(cs.shape[0] * cs.shape[1], bool)
         vis[idx[blocked]] = False
         out[sl] += np.einsum("bkc,bk->bc", cs, vis.reshape(cs.shape[:2]))
+        show(out)
 
     for step, a in enumerate(starts):
         sl = slice(a, min(a + gb, m))
@@ -259,8 +262,9 @@ def rows_split(gp: GatherPoints, lights: LightSet, tracer, delta, stats=None, pr
 
 
 def solve(gp: GatherPoints, window, lights: LightSet, n_rows: int, n_clusters: int, tracer, delta: float,
-          scale: float, rng: np.random.Generator, stats=None, progress=None) -> VCResult:
-    """Visibility-clustered radiance for every gather point. scale: scene diagonal [m]."""
+          scale: float, rng: np.random.Generator, stats=None, progress=None, preview=None) -> VCResult:
+    """Visibility-clustered radiance for every gather point. scale: scene diagonal [m]. preview as
+    in MRCS."""
     def report(a, b, msg):
         return None if progress is None else (lambda f: progress(a + (b - a) * f, msg))
 
@@ -280,5 +284,5 @@ def solve(gp: GatherPoints, window, lights: LightSet, n_rows: int, n_clusters: i
         stats.shading_evaluations += len(gp) * len(lights)
     with phase(stats, "shade"):
         radiance = shade_with_clustered_visibility(gp, lights, labels, reps, tracer, delta, stats,
-                                                   report(0.1, 1.0, "Shading"))
+                                                   report(0.1, 1.0, "Shading"), preview=preview)
     return VCResult(radiance, rows, labels, reps, cost, len(gp) * len(lights))

@@ -83,6 +83,27 @@ def _lookup(table, mu, alpha):
             + (1 - fi) * fj * table[i0, j1] + fi * fj * table[i1, j1])
 
 
+def loss_rows(alpha):
+    """(k, n_mu) float32 rows of 1 − E₁(μ) at each α (k,), interpolated in α: a block then needs
+    only a 1D lookup in μ per element (``lookup_rows``)."""
+    j = np.clip(np.asarray(alpha) * _TABLE_N - 0.5, 0, _TABLE_N - 1)
+    j0 = np.floor(j).astype(np.intp)
+    j1 = np.minimum(j0 + 1, _TABLE_N - 1)
+    f = (j - j0)[:, None]
+    return ((1 - f) * (1 - _E1[:, j0].T) + f * (1 - _E1[:, j1].T)).astype(np.float32)
+
+
+def lookup_rows(rows, mu):
+    """Linear interpolation of per-receiver tables rows (b, n_mu) at cosines mu (b, l)."""
+    i = np.clip(mu * np.float32(_TABLE_N) - np.float32(0.5), 0, _TABLE_N - 1.001)
+    i0 = i.astype(np.int32)
+    f = i - i0
+    i0 += (np.arange(len(rows), dtype=np.int32) * _TABLE_N)[:, None]
+    flat = rows.reshape(-1)
+    lo = flat.take(i0)
+    return lo + (flat.take(i0 + 1) - lo) * f
+
+
 def average_albedo(alpha):
     """E_avg(α) = 2 ∫ E₁(μ) μ dμ."""
     j = np.clip(np.asarray(alpha) * _TABLE_N - 0.5, 0, _TABLE_N - 1)
@@ -163,7 +184,7 @@ def lobe_terms(g, w, d2, normal, view, diffuse, f0, alpha):
     al = alpha[rows].astype(np.float64)
     f_ms, e_avg = multiple_scattering(f0[rows], al)
     ms_w = np.zeros_like(g)
-    ms_w[rows] = g[rows] * (1 - _lookup(_E1, n_dot_l, a)).astype(np.float32)
+    ms_w[rows] = g[rows] * lookup_rows(loss_rows(al), n_dot_l)
     ms_c = np.zeros_like(f0)
     ms_c[rows] = f_ms * ((1 - _lookup(_E1, n_dot_v[:, 0], al)) / (np.pi * np.maximum(1 - e_avg, 1e-6)))[:, None]
     terms.append((ms_w, ms_c))

@@ -11,40 +11,12 @@ rays cast and skipped, share of wall time inside Embree queries, and the relativ
 from __future__ import annotations
 
 import argparse
-import csv
 import os
-import sys
-import time
 
-import numpy as np
+from common import OUT, RenderSettings, reference, rel_l2, timed_render, write_csv
 
-ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", ".."))
-sys.path.insert(0, ROOT)
-sys.path.insert(0, os.path.join(ROOT, "examples", "scenes"))
-
-import hall  # noqa: E402
+import hall  # noqa: E402  (examples/scenes, put on sys.path by common)
 from core.png import write_png  # noqa: E402
-from core.render import render  # noqa: E402
-from core.settings import RenderSettings  # noqa: E402
-
-
-def rel_l2(img, ref):
-    return float(np.linalg.norm(img[..., :3] - ref[..., :3]) / np.linalg.norm(ref[..., :3]))
-
-
-def reference(scene, key, threads):
-    """Brute-force image and its stats line, cached by key."""
-    cache = os.path.join(ROOT, ".cache", "bench")
-    os.makedirs(cache, exist_ok=True)
-    path = os.path.join(cache, key + ".npz")
-    if os.path.exists(path):
-        z = np.load(path)
-        return z["image"], float(z["seconds"]), int(z["rays"]), float(z["ray_share"])
-    t = time.perf_counter()
-    out = render(scene, RenderSettings(solver="BRUTE_FORCE", threads=threads))
-    sec = time.perf_counter() - t
-    np.savez(path, image=out.combined, seconds=sec, rays=out.stats.rays_cast, ray_share=out.stats.ray_share)
-    return out.combined, sec, out.stats.rays_cast, out.stats.ray_share
 
 
 def main(argv=None):
@@ -61,7 +33,7 @@ def main(argv=None):
     if a.quick:
         a.lights, a.width, a.height, a.settings = 5000, 160, 120, "300x900"
     scene = hall.build(a.lights, a.width, a.height)
-    out_dir = os.path.join(ROOT, "out", "bench")
+    out_dir = OUT
     os.makedirs(out_dir, exist_ok=True)
     key = f"hall_{a.lights}_{a.width}x{a.height}"
     print(f"hall: {a.lights} point lights, {len(scene.triangles)} triangles, {a.width}x{a.height}")
@@ -71,18 +43,14 @@ def main(argv=None):
                  ray_share=round(ref_share, 3), rel_l2=0.0, speedup=1.0)]
     for item in a.settings.split(","):
         r, c = (int(x) for x in item.lower().split("x"))
-        t = time.perf_counter()
-        out = render(scene, RenderSettings(solver="MRCS", rows=r, columns=c, seed=a.seed, threads=a.threads))
-        sec = time.perf_counter() - t
+        out, sec = timed_render(scene, RenderSettings(solver="MRCS", rows=r, columns=c, seed=a.seed,
+                                                      threads=a.threads))
         write_png(os.path.join(out_dir, f"{key}_mrcs_{r}x{c}.png"), out.combined)
         rows.append(dict(method="MRCS", rows=r, columns=c, seconds=round(sec, 3), rays=out.stats.rays_cast,
                          ray_share=round(out.stats.ray_share, 3), rel_l2=round(rel_l2(out.combined, ref), 5),
                          speedup=round(ref_sec / sec, 2)))
         print(out.stats.report())
-    with open(os.path.join(out_dir, key + ".csv"), "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
+    write_csv(os.path.join(out_dir, key + ".csv"), rows)
     print(f"\n{'method':<12}{'rows':>6}{'cols':>6}{'time s':>10}{'M rays':>9}{'in Embree':>11}{'rel L2':>9}{'speedup':>9}")
     for r in rows:
         print(f"{r['method']:<12}{r['rows']!s:>6}{r['columns']!s:>6}{r['seconds']:>10.2f}{r['rays'] / 1e6:>9.1f}"

@@ -16,10 +16,12 @@ from core import shapes  # noqa: E402
 from core.scene import Camera, Materials, PointLights, Scene  # noqa: E402
 
 
-def build(n_lights: int = 20000, width: int = 320, height: int = 240, seed: int = 1) -> Scene:
+def build(n_lights: int = 20000, width: int = 320, height: int = 240, seed: int = 1, glossy: bool = False) -> Scene:
     """A 24 m × 16 m × 10 m hall (floor, walls, ceiling) with a grid of stone blocks on the floor
     and the lights low in the gaps between them: each light is hidden from most of the floor by the
-    blocks but lights the walls and the vault above (the camera looks across and up)."""
+    blocks but lights the walls and the vault above (the camera looks across and up).
+    glossy: polished floor and blocks (GGX, roughness 0.15 and 0.3, F0 0.04 over the base colour)
+    and a brushed-metal back wall, so every light leaves a highlight."""
     rng = np.random.default_rng(seed)
     meshes = [(*shapes.box((-12, -8, -0.2), (12, 8, 0)), 0),          # floor
               (*shapes.box((-12, 8, 0), (12, 8.4, 8)), 1),            # back wall
@@ -48,7 +50,10 @@ def build(n_lights: int = 20000, width: int = 320, height: int = 240, seed: int 
     cam = Camera.look_at((0, -7.5, 4.5), (0, 4, 3), fov_y=np.radians(70), aspect=width / height)
     return Scene(vertices=v, triangles=t, material_index=m,
                  materials=Materials([[0.6, 0.6, 0.6], [0.5, 0.45, 0.4], [0.7, 0.65, 0.55]], np.zeros((3, 3)),
-                                     ["floor", "wall", "stone"]),
+                                     ["floor", "wall", "stone"],
+                                     roughness=[0.15, 0.35, 0.3] if glossy else None,
+                                     metallic=[0.0, 0.6, 0.0] if glossy else None,
+                                     specular_f0=[0.04, 0.04, 0.04] if glossy else None),
                  point_lights=PointLights(position=np.stack([x, y, z], 1), power=power),
                  camera=cam, resolution=(width, height))
 
@@ -59,6 +64,7 @@ if __name__ == "__main__":
     ap.add_argument("--lights", type=int, default=20000)
     ap.add_argument("--width", type=int, default=320)
     ap.add_argument("--height", type=int, default=240)
+    ap.add_argument("--glossy", action="store_true")
     a = ap.parse_args()
-    build(a.lights, a.width, a.height).save(a.output)
+    build(a.lights, a.width, a.height, glossy=a.glossy).save(a.output)
     print(f"wrote {a.output}")

@@ -178,8 +178,8 @@ def test_ggx_highlight_of_a_point_light_on_a_metal_plane():
     a = np.full(len(l), rough ** 2)
     f_ms, e_avg = brdf.multiple_scattering(np.repeat(f0, len(l), 0), a)
     e1 = lambda mu: brdf._lookup(brdf._E1, mu, a)  # noqa: E731
-    f = f + f_ms * ((1 - e1(l[:, 2])) * (1 - e1(v[:, 2])) / (np.pi * (1 - e_avg)))[:, None]
-    expected = f * (power / (4 * np.pi) * l[:, 2] / dist2)[:, None]
+    f_ms_lobe = f_ms * ((1 - e1(l[:, 2])) * (1 - e1(v[:, 2])) / (np.pi * (1 - e_avg)))[:, None]
+    expected = (f + f_ms_lobe) * (power / (4 * np.pi) * l[:, 2] / dist2)[:, None]
     np.testing.assert_allclose(img.reshape(-1, 3), expected, rtol=2e-3, atol=1e-6)
     assert img.max() > 5 * img.mean()  # a highlight, not a diffuse wash
 

@@ -104,12 +104,12 @@ def split_features(lights: LightSet, scale: float) -> np.ndarray:
 
 
 def best_split(t: RowTerms, members, features, rng):
-    """Split ``members`` in two along the best of the three axes of ``features`` and one random
-    direction; returns (left, right, cost_left, cost_right) or None when no split lowers the cost
-    (e.g. all lights share their visibility)."""
+    """Split ``members`` in two at the best point along the widest axis of ``features`` or along
+    one random direction (each candidate ordering costs O(|C|·r)); returns (left, right,
+    cost_left, cost_right)."""
     best = None
     f = features[members]
-    dirs = [np.eye(3)[a] for a in range(3)] + [rng.standard_normal(3)]
+    dirs = [np.eye(3)[int(np.argmax(np.ptp(f, axis=0)))], rng.standard_normal(3)]
     for line in dirs:
         proj = f @ line
         if not np.ptp(proj) > 0:

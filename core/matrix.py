@@ -22,6 +22,7 @@ from .lights import DIRECTIONAL, NO_SPOT, ORIENTED, LightSet
 BLOCK_ELEMENTS = 1 << 19
 FAR = np.float32(1e30)
 PREVIEW_SECONDS = 1.0  # at most one intermediate image per second
+PIPELINE_DEPTH = 2  # blocks whose rays are in flight while numpy prepares the next one
 
 
 class Throttle:
@@ -147,7 +148,7 @@ def evaluate(gp: GatherPoints, tasks, tracer, delta: float, consume, stats=None,
     tasks: list of (gather (k,) int64 indices into gp, or None for all; LightSet).
     consume(task, gather_block (b,) int64, light_slice, gv, seg) receives gv (b, l) float32 and
     the block's Segments (for the BRDF's light directions, see ``lobes``) in a fixed order. delta: ray offset [m] tied to the scene size. progress(fraction) after each block.
-    Ray queries of one block run while numpy prepares the next, across tasks too.
+    Ray queries of up to PIPELINE_DEPTH blocks run while numpy prepares the next, across tasks too.
     raw: cast a ray for every element, even where G = 0, and call
     consume(task, gather_block, light_slice, gv, seg, g, visible) with the unoccluded G (b, l) and
     the visibility (b, l) bool as well (visibility clustering needs V where S is 0)."""
@@ -156,7 +157,7 @@ def evaluate(gp: GatherPoints, tasks, tracer, delta: float, consume, stats=None,
         gather = np.arange(len(gp)) if gather is None else np.asarray(gather, np.int64)
         if len(gather) and len(lights):
             plan += [(t, gather[gs], ls) for gs, ls in block_plan(len(gather), len(lights), block_elements)]
-    pending = None
+    pending = []
 
     def finish(item):
         t, gi, ls, g, seg, idx, handle = item
@@ -175,13 +176,13 @@ def evaluate(gp: GatherPoints, tasks, tracer, delta: float, consume, stats=None,
         if stats is not None:
             stats.rays_skipped += g.size - len(idx)
         handle = submit_shadow_rays(tracer, pos, off, seg, idx, delta)
-        if pending is not None:
-            finish(pending)
-        pending = (t, gi, ls, g, seg, idx, handle)
+        pending.append((t, gi, ls, g, seg, idx, handle))
+        if len(pending) > PIPELINE_DEPTH:
+            finish(pending.pop(0))
         if progress is not None:
             progress((k + 0.5) / len(plan))
-    if pending is not None:
-        finish(pending)
+    while pending:
+        finish(pending.pop(0))
     if progress is not None:
         progress(1.0)
 

@@ -98,11 +98,28 @@ def _cheaper_solver(solver: str, settings: RenderSettings, n_lights: int, stats:
     return solver
 
 
-def render(scene: Scene, settings: RenderSettings | None = None, progress=None, cancelled=None) -> RenderOutput:
+def compose(film, gp, radiance) -> tuple[np.ndarray, int]:
+    """The window's (h, w, 4) float32 RGBA from the film and per-gather-point radiance (m, 3),
+    and the number of non-finite values that were set to 0."""
+    rgb = film.radiance.copy()
+    np.add.at(rgb, gp.pixel, radiance * gp.weight)
+    bad = ~np.isfinite(rgb)
+    rgb[bad] = 0.0
+    win = film.window
+    combined = np.empty((win.height, win.width, 4), np.float32)
+    combined[..., :3] = rgb.reshape(win.height, win.width, 3)
+    combined[..., 3] = film.alpha.reshape(win.height, win.width)
+    return combined, int(bad.sum())
+
+
+def render(scene: Scene, settings: RenderSettings | None = None, progress=None, cancelled=None,
+           image=None) -> RenderOutput:
     """Render ``scene`` with ``settings``.
 
     progress(fraction in [0, 1], message) is called between phases and ray batches;
-    cancelled() → True stops the render with RenderCancelled (polled before every ray batch).
+    cancelled() → True stops the render with RenderCancelled (polled before every ray batch);
+    image(combined (h, w, 4) float32) receives intermediate images: the background as soon as the
+    camera rays are traced, then the partial sums of the final pass about once a second.
     Raises SceneError with a user-facing message for unrenderable input."""
     settings = settings or RenderSettings()
     _check(scene, settings)
@@ -139,6 +156,12 @@ def render(scene: Scene, settings: RenderSettings | None = None, progress=None, 
         solver = settings.solver
         if not len(lights) or not len(gp):
             stats.skip("no lights or no lit surfaces: nothing to solve")
+        show = None
+        if image is not None:
+            image(compose(film, gp, np.zeros((len(gp), 3)))[0])
+
+            def show(partial):
+                image(compose(film, gp, partial)[0])
             solver = "NONE"
             radiance = np.zeros((len(gp), 3))
         else:
@@ -146,32 +169,25 @@ def render(scene: Scene, settings: RenderSettings | None = None, progress=None, 
             sub = (lambda f, m: say(0.05 + 0.95 * f, m))
             if solver == "MRCS":
                 radiance = mrcs.solve(gp, film.window, lights, settings.rows, settings.columns, shadow, delta,
-                                      rng, stats, sub).radiance
+                                      rng, stats, sub, show).radiance
             elif solver == "VISIBILITY_CLUSTERING":
                 radiance = visibility_clustering.solve(gp, film.window, lights, settings.rows,
                                                        settings.visibility_clusters, shadow, delta,
-                                                       scene.diagonal(), rng, stats, sub).radiance
+                                                       scene.diagonal(), rng, stats, sub, show).radiance
             elif solver == "LIGHTSLICE":
                 radiance = lightslice.solve(gp, lights, settings.slices, settings.slice_neighbors,
                                             settings.global_clusters, settings.slice_columns, shadow, delta,
-                                            scene.diagonal(), rng, stats, sub).radiance
+                                            scene.diagonal(), rng, stats, sub, show).radiance
             else:
                 with stats.phase("brute"):
                     radiance = matrix.shade_sum(gp, lights, shadow, delta, stats,
-                                                lambda f: say(0.05 + 0.95 * f, "Brute force"))
+                                                lambda f: say(0.05 + 0.95 * f, "Brute force"), show)
         stats.solver = solver
         with stats.phase("film"):
-            rgb = film.radiance.copy()
-            np.add.at(rgb, gp.pixel, radiance * gp.weight)
-            bad = ~np.isfinite(rgb)
-            if np.any(bad):
-                stats.nonfinite_values = int(bad.sum())
-                rgb[bad] = 0.0
+            combined, stats.nonfinite_values = compose(film, gp, radiance)
+            if stats.nonfinite_values:
                 warnings.append(f"{stats.nonfinite_values} non-finite pixel values were set to 0")
             win = film.window
-            combined = np.empty((win.height, win.width, 4), np.float32)
-            combined[..., :3] = rgb.reshape(win.height, win.width, 3)
-            combined[..., 3] = film.alpha.reshape(win.height, win.width)
         stats.ray_seconds = shadow.clock.seconds
     finally:
         shadow.close()

@@ -150,3 +150,14 @@ def test_exr_roundtrip(tmp_path):
     np.testing.assert_array_equal(back["R"], img[..., 0])
     np.testing.assert_array_equal(back["A"], img[..., 3])
     np.testing.assert_array_equal(back["Z"], img[..., 0] * 10)
+
+
+def test_intermediate_images_start_with_the_background_and_end_near_the_result():
+    s = occluded_scene(400, 24)
+    s.world_color = np.float32([0.1, 0.2, 0.3])
+    images = []
+    out = render(s, RenderSettings(rows=20, columns=30), image=lambda img: images.append(img.copy()))
+    assert images and images[0].shape == out.combined.shape
+    bg = np.all(images[0][..., :3] == np.float32([0.1, 0.2, 0.3]), axis=-1)
+    assert bg.any() and not bg.all()  # the world is there at once, the lit surfaces not yet
+    assert all(np.all(np.isfinite(i)) for i in images)

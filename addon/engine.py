@@ -33,6 +33,11 @@ def list_render_passes(view_layer):
         yield ("Normal", "XYZ", 'VECTOR')
 
 
+# Intermediate images while rendering: None = in the interactive UI only (not for `blender -b`,
+# the bpy module or animations, where nobody watches and each update costs a result copy).
+SHOW_INTERMEDIATE = None
+
+
 class RowColRenderEngine(bpy.types.RenderEngine):
     bl_idname = 'ROWCOL'
     bl_label = 'RowCol'
@@ -105,9 +110,18 @@ class RowColRenderEngine(bpy.types.RenderEngine):
             raise RenderCancelled()
 
         from ..core.render import render as core_render
+
+        def preview(combined):  # intermediate images in the Image Editor while F12 runs
+            self._write_result(depsgraph, combined, window)
+
+        window = None
+        show = SHOW_INTERMEDIATE if SHOW_INTERMEDIATE is not None else not bpy.app.background
+        if show and not self.is_animation:
+            from ..core.gather import render_window
+            window = render_window(exported.scene).as_tuple()
         out = core_render(exported.scene, settings, progress=self._progress,
-                          cancelled=self._cancelled)
-        self._write_result(depsgraph, out)
+                          cancelled=self._cancelled, image=preview if window is not None else None)
+        self._write_result(depsgraph, out.combined, out.window, out.depth, out.normal)
         for message in getattr(out, "warnings", ()) or ():
             self.report({'WARNING'}, str(message))
 
@@ -126,18 +140,18 @@ class RowColRenderEngine(bpy.types.RenderEngine):
         result = self.begin_result(0, 0, max(bw, 1), max(bh, 1), layer=depsgraph.view_layer.name)
         self.end_result(result)
 
-    def _write_result(self, depsgraph, out):
-        """Copy the core image and passes into Blender's render result for this view layer.
+    def _write_result(self, depsgraph, combined, window, depth=None, normal=None):
+        """Copy the core image (and passes) into Blender's render result for this view layer.
 
-        Blender's result covers the render border (or the full frame); core's ``out.window``
-        says where its arrays sit in the full frame. Both have row 0 at the bottom."""
+        Blender's result covers the render border (or the full frame); core's ``window``
+        (x0, y0, w, h) says where its arrays sit in the full frame. Both have row 0 at the bottom."""
         render = depsgraph.scene.render
         bx, by, bw, bh = export.border_pixels(render)
         layer_name = depsgraph.view_layer.name
         result = self.begin_result(0, 0, bw, bh, layer=layer_name)
         try:
             rw, rh = result.resolution_x, result.resolution_y
-            x0, y0, w, h = (int(v) for v in out.window)
+            x0, y0, w, h = (int(v) for v in window)
             # overlap of core's window and Blender's rect, in result coordinates
             ox, oy = x0 - bx, y0 - by
             cx0, cy0 = max(ox, 0), max(oy, 0)
@@ -154,8 +168,8 @@ class RowColRenderEngine(bpy.types.RenderEngine):
             passes = {}
             for p in layer.passes:
                 passes.setdefault(p.name, p)
-            sources = {"Combined": (out.combined, 4, 0.0), "Depth": (out.depth, 1, 1e10),
-                       "Normal": (out.normal, 3, 0.0)}
+            sources = {"Combined": (combined, 4, 0.0), "Depth": (depth, 1, 1e10),
+                       "Normal": (normal, 3, 0.0)}
             for name, (src, channels, fill) in sources.items():
                 p = passes.get(name)
                 if p is None or src is None:

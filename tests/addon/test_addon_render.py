@@ -79,6 +79,25 @@ def test_every_solver_renders_through_blender_as_core_does(tmp_path, keep_last_r
     assert img[..., :3].max() > 0.01
 
 
+def test_intermediate_images_leave_the_final_result_intact(tmp_path, keep_last_render, monkeypatch):
+    from rowcol.addon import engine
+    monkeypatch.setattr(engine, "SHOW_INTERMEDIATE", True)
+    original = engine.RowColRenderEngine._write_result
+    calls = []
+
+    def counting(self, *args, **kwargs):
+        calls.append(kwargs.get("depth", args[3] if len(args) > 3 else None) is not None)
+        return original(self, *args, **kwargs)
+
+    monkeypatch.setattr(engine.RowColRenderEngine, "_write_result", counting)
+    scene = U.lit_plane_scene(32, 24)
+    _settings(scene, "BRUTE_FORCE")
+    img = U.rgba(U.render_still(scene, tmp_path / "f12.exr"))
+    assert calls[0] is False and calls[-1] is True  # previews (no passes) first, the final image last
+    out = _core_render(keep_last_render["scene"], keep_last_render["settings"])
+    assert np.allclose(img, out.combined, rtol=1e-5, atol=1e-6)
+
+
 def test_stats_line_is_kept_for_the_panel(tmp_path):
     from rowcol.addon import engine
     scene = U.lit_plane_scene(16, 16)

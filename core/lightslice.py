@@ -24,7 +24,7 @@ from . import clustering, matrix
 from .gather import GatherPoints
 from .lights import LightSet
 from .mrcs import global_clustering, reduced_columns, representatives
-from .stats import phase
+from .stats import phase, sub_progress
 
 NORMAL_WEIGHT = 0.3  # a normal flip weighs as much as 0.6 scene diagonals of distance
 
@@ -114,9 +114,6 @@ def solve(gp: GatherPoints, lights: LightSet, n_slices: int, n_neighbours: int, 
           slice_columns: int, tracer, delta: float, scale: float, rng: np.random.Generator,
           stats=None, progress=None, preview=None) -> LightSliceResult:
     """LightSlice radiance for every gather point. scale: scene diagonal [m]. preview as in MRCS."""
-    def report(a, b, msg):
-        return None if progress is None else (lambda f: progress(a + (b - a) * f, msg))
-
     with phase(stats, "slices"):
         feats = slice_features(gp, scale)
         labels = make_slices(feats, n_slices)
@@ -125,7 +122,8 @@ def solve(gp: GatherPoints, lights: LightSet, n_slices: int, n_neighbours: int, 
     if stats is not None:
         stats.rows = len(rows)
     with phase(stats, "rows"):
-        R = matrix.rows(gp.subset(rows), lights, tracer, delta, stats, report(0.0, 0.15, "Rows"))
+        R = matrix.rows(gp.subset(rows), lights, tracer, delta, stats,
+                        sub_progress(progress, 0.0, 0.15, "Rows"))
     with phase(stats, "cluster"):
         rho = reduced_columns(R)
         norms = clustering.column_norms(rho)
@@ -153,5 +151,6 @@ def solve(gp: GatherPoints, lights: LightSet, n_slices: int, n_neighbours: int, 
     if stats is not None:
         stats.clusters = columns // max(len(rows), 1)  # mean per slice
     with phase(stats, "columns"):
-        radiance = matrix.shade_sum_tasks(gp, tasks, tracer, delta, stats, report(0.25, 1.0, "Columns"), preview)
+        radiance = matrix.shade_sum_tasks(gp, tasks, tracer, delta, stats,
+                                          sub_progress(progress, 0.25, 1.0, "Columns"), preview)
     return LightSliceResult(radiance, labels, rows, glabels, before, after, columns)

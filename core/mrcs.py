@@ -19,7 +19,7 @@ import numpy as np
 from . import clustering, matrix
 from .gather import GatherPoints, Window
 from .lights import LightSet
-from .stats import phase
+from .stats import phase, sub_progress
 
 
 @dataclass
@@ -107,14 +107,12 @@ def solve(gp: GatherPoints, window: Window, lights: LightSet, n_rows: int, n_col
           delta: float, rng: np.random.Generator, stats=None, progress=None, preview=None) -> MRCSResult:
     """MRCS radiance for every gather point. progress(fraction, message); preview(partial (m, 3))
     about once a second while the columns are summed."""
-    def report(a, b, msg):
-        return None if progress is None else (lambda f: progress(a + (b - a) * f, msg))
-
     rows = pick_rows(gp, window, n_rows, rng)
     if stats is not None:
         stats.rows = len(rows)
     with phase(stats, "rows"):
-        R = matrix.rows(gp.subset(rows), lights, tracer, delta, stats, report(0.0, 0.2, "Rows"))
+        R = matrix.rows(gp.subset(rows), lights, tracer, delta, stats,
+                        sub_progress(progress, 0.0, 0.2, "Rows"))
     rho = reduced_columns(R)
     del R
     with phase(stats, "cluster"):
@@ -128,5 +126,6 @@ def solve(gp: GatherPoints, window: Window, lights: LightSet, n_rows: int, n_col
         if len(nonzero) < len(lights):
             stats.skip(f"{len(lights) - len(nonzero)} lights contribute nothing to the sampled rows")
     with phase(stats, "columns"):
-        radiance = matrix.shade_sum(gp, reps, tracer, delta, stats, report(0.2, 1.0, "Columns"), preview)
+        radiance = matrix.shade_sum(gp, reps, tracer, delta, stats, sub_progress(progress, 0.2, 1.0, "Columns"),
+                                    preview)
     return MRCSResult(radiance, rows, reps, labels, cost)

@@ -8,10 +8,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import lightslice, matrix, mrcs, visibility_clustering
+from . import lightslice, matrix, mrcs, visibility_clustering, vpl
 from .errors import RenderCancelled, SceneError
 from .gather import gather, render_window
-from .lights import build_light_set, emissive_triangles
+from .lights import LightSet, build_light_set, emissive_triangles
 from .scene import Scene
 from .settings import RenderSettings
 from .stats import RenderStats
@@ -98,6 +98,26 @@ def _cheaper_solver(solver: str, settings: RenderSettings, n_lights: int, stats:
     return solver
 
 
+def _with_vpls(scene: Scene, settings: RenderSettings, lights: LightSet, tracer, tracer_triangles, delta: float,
+               stats: RenderStats, warnings: list, say) -> LightSet:
+    """The direct light set with the VPLs of indirect light appended (DESIGN.md §4), so every solver
+    clusters and shades them together; no light path at all without indirect bounces (§6)."""
+    if settings.indirect_bounces <= 0:
+        stats.skip("indirect bounces = 0: no light paths traced")
+        return lights
+    if not len(lights):
+        stats.skip("no emitters: no light paths traced")
+        return lights
+    say(0.0, "Light paths")
+    with stats.phase("vpl"):
+        v = vpl.trace(scene, tracer, tracer_triangles, settings.vpl_count, settings.indirect_bounces,
+                      settings.clamp, delta, vpl.vpl_rng(settings.seed), stats)
+    stats.vpls = len(v.lights)
+    if v.dropped:
+        warnings.append(f"{v.dropped} virtual point lights with non-finite values were left out")
+    return LightSet.concatenate([lights, v.lights])
+
+
 def compose(film, gp, radiance) -> tuple[np.ndarray, int]:
     """The window's (h, w, 4) float32 RGBA from the film and per-gather-point radiance (m, 3),
     and the number of non-finite values that were set to 0."""
@@ -149,6 +169,9 @@ def render(scene: Scene, settings: RenderSettings | None = None, progress=None, 
         cam_tracer = RayTracer(scene.vertices, scene.triangles[cam_sel], settings.threads, settings.chunk_rays,
                                cancelled, stats, pool=shadow.pool, clock=shadow.clock)
     try:
+        lights = _with_vpls(scene, settings, lights, shadow, keep[scene.casts_shadow[keep]], delta, stats,
+                            warnings, say)
+        stats.lights = len(lights)
         say(0.0, "Camera rays")
         with stats.phase("gather"):
             gp, film = gather(scene, cam_tracer, settings.pixel_samples, rng, camera_triangles=cam_sel)

@@ -24,6 +24,11 @@ class RenderSettings:
     seed: integer seed; the same seed gives the same image at any thread count
     threads: worker threads for ray queries (0 = all cores)
     chunk_rays: rays per Embree call (>= 65536 keeps the per-call overhead small)
+    indirect_bounces: diffuse bounces of indirect light by virtual point lights (0 = direct light
+        only, no light paths are traced)
+    vpl_count: light paths traced from the emitters; each deposits one VPL per diffuse bounce
+    clamp: d_clamp, the distance below which a VPL's 1/d² stops growing, as a fraction of the
+        scene diagonal; larger = fewer hot spots near corners but more energy lost there (bias)
     """
     solver: str = "MRCS"
     rows: int = 300
@@ -38,6 +43,9 @@ class RenderSettings:
     seed: int = 0
     threads: int = 0
     chunk_rays: int = 1 << 18
+    indirect_bounces: int = 0
+    vpl_count: int = 10000
+    clamp: float = 0.01
 
     def validate(self) -> list[str]:
         """Return a list of problems (empty when the settings are usable)."""
@@ -49,8 +57,12 @@ class RenderSettings:
                              ("slice_neighbors", 0, 1000), ("global_clusters", 1, 10_000_000),
                              ("slice_columns", 1, 10_000_000),
                              ("light_budget", 1, 1_000_000), ("pixel_samples", 1, 64),
-                             ("threads", 0, 1024), ("chunk_rays", 1024, 1 << 26)):
+                             ("threads", 0, 1024), ("chunk_rays", 1024, 1 << 26),
+                             ("indirect_bounces", 0, 64), ("vpl_count", 1, 100_000_000)):
             v = getattr(self, name)
             if not isinstance(v, int) or isinstance(v, bool) or not lo <= v <= hi:
                 problems.append(f"{name} = {v!r} is outside [{lo}, {hi}]")
+        c = self.clamp
+        if isinstance(c, bool) or not isinstance(c, (int, float)) or not 0.0 <= c <= 1.0:
+            problems.append(f"clamp = {c!r} is outside [0, 1] (a fraction of the scene diagonal)")
         return problems

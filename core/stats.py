@@ -15,6 +15,8 @@ class RenderStats:
     rays_skipped: matrix elements whose unoccluded term was 0, so no ray was cast
     shading_evaluations: unoccluded terms computed without a ray (visibility clustering)
     ray_seconds: wall time during which at least one occlusion query was running
+    vpls: virtual point lights (indirect light) among ``lights``; vpl_paths: light paths started;
+    path_rays: their closest-hit rays; vpl_dropped: VPLs left out for a non-finite value
     """
     solver: str = ""
     lights: int = 0
@@ -27,6 +29,10 @@ class RenderStats:
     ray_seconds: float = 0.0
     shading_evaluations: int = 0
     nonfinite_values: int = 0
+    vpls: int = 0
+    vpl_paths: int = 0
+    path_rays: int = 0
+    vpl_dropped: int = 0
     phase_seconds: dict = field(default_factory=dict)
     skips: list = field(default_factory=list)
     _t0: float = field(default_factory=time.perf_counter, repr=False)
@@ -58,7 +64,7 @@ class RenderStats:
         """One line for Blender's stats bar and the CLI."""
         parts = [f"{self.solver} {self.total_seconds:.2f} s",
                  f"{self.rays_cast / 1e6:.2f} M rays ({self.rays_skipped / 1e6:.2f} M skipped)",
-                 f"{self.lights} lights"]
+                 f"{self.lights} lights" + (f" ({self.vpls} VPLs)" if self.vpls else "")]
         if self.solver in ("MRCS", "LIGHTSLICE", "VISIBILITY_CLUSTERING"):
             parts.append(f"{self.rows} rows, {self.clusters} clusters")
         if self.shading_evaluations:
@@ -70,6 +76,10 @@ class RenderStats:
         lines = [self.summary()]
         lines += [f"  {k:<10} {v:8.3f} s" for k, v in self.phase_seconds.items()]
         lines.append(f"  in ray queries {self.ray_seconds:.3f} s ({100 * self.ray_share:.0f} % of wall time)")
+        if self.vpl_paths:
+            lines.append(f"  {self.vpl_paths} light paths, {self.path_rays} path rays, {self.vpls} VPLs")
+        if self.vpl_dropped:
+            lines.append(f"  {self.vpl_dropped} VPLs with non-finite values were left out")
         lines += [f"  skip: {s}" for s in self.skips]
         if self.nonfinite_values:
             lines.append(f"  {self.nonfinite_values} non-finite values were set to 0")
@@ -79,3 +89,11 @@ class RenderStats:
 def phase(stats: "RenderStats | None", name: str):
     """``stats.phase(name)``, or a no-op context when there are no stats."""
     return stats.phase(name) if stats is not None else nullcontext()
+
+
+def sub_progress(progress, start: float, end: float, message: str):
+    """progress(fraction, message) mapped onto [start, end] of an outer progress, as a
+    one-argument callback; None without an outer progress."""
+    if progress is None:
+        return None
+    return lambda f: progress(start + (end - start) * f, message)

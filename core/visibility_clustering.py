@@ -30,7 +30,7 @@ from . import matrix
 from .gather import GatherPoints
 from .lights import DIRECTIONAL, LightSet
 from .mrcs import pick_rows
-from .stats import phase
+from .stats import phase, sub_progress
 
 
 @dataclass
@@ -265,14 +265,12 @@ def solve(gp: GatherPoints, window, lights: LightSet, n_rows: int, n_clusters: i
           scale: float, rng: np.random.Generator, stats=None, progress=None, preview=None) -> VCResult:
     """Visibility-clustered radiance for every gather point. scale: scene diagonal [m]. preview as
     in MRCS."""
-    def report(a, b, msg):
-        return None if progress is None else (lambda f: progress(a + (b - a) * f, msg))
-
     rows = pick_rows(gp, window, n_rows, rng)
     if stats is not None:
         stats.rows = len(rows)
     with phase(stats, "rows"):
-        S, V = rows_split(gp.subset(rows), lights, tracer, delta, stats, report(0.0, 0.1, "Rows"))
+        S, V = rows_split(gp.subset(rows), lights, tracer, delta, stats,
+                          sub_progress(progress, 0.0, 0.1, "Rows"))
     with phase(stats, "cluster"):
         terms = RowTerms.from_rows(S, V)
         del S, V
@@ -284,5 +282,5 @@ def solve(gp: GatherPoints, window, lights: LightSet, n_rows: int, n_clusters: i
         stats.shading_evaluations += len(gp) * len(lights)
     with phase(stats, "shade"):
         radiance = shade_with_clustered_visibility(gp, lights, labels, reps, tracer, delta, stats,
-                                                   report(0.1, 1.0, "Shading"), preview=preview)
+                                                   sub_progress(progress, 0.1, 1.0, "Shading"), preview=preview)
     return VCResult(radiance, rows, labels, reps, cost, len(gp) * len(lights))

@@ -44,3 +44,39 @@ def mixed_scene(res=32) -> Scene:
     s.area_lights = AreaLights(matrix=[m], shape=[0], size=[[0.5, 0.5]], power=[[100, 80, 60]])
     s.world_color = np.float32([0.05, 0.06, 0.08])
     return s
+
+
+class Prepared:
+    """A scene's light set, gather points, tracer and brute-force radiance, built as render() does,
+    for calling the solvers directly."""
+
+    def __init__(self, scene: Scene, budget: int = 16):
+        from core import matrix
+        from core.gather import gather
+        from core.lights import build_light_set
+        from core.render import clean_geometry, ray_offset
+        from core.visibility import RayTracer
+        rng = np.random.default_rng(0)
+        keep = clean_geometry(scene, [])
+        self.scene = scene
+        self.lights = build_light_set(scene, budget, rng)
+        self.tracer = RayTracer(scene.vertices, scene.triangles[keep])
+        self.gp, self.film = gather(scene, self.tracer, 1, rng)
+        self.delta = ray_offset(scene)
+        self.scale = scene.diagonal()
+        self.reference = matrix.shade_sum(self.gp, self.lights, self.tracer, self.delta)
+
+    def mrcs(self, rows, cols, seed):
+        from core import mrcs
+        return mrcs.solve(self.gp, self.film.window, self.lights, rows, cols, self.tracer, self.delta,
+                          np.random.default_rng(seed))
+
+    def vc(self, rows, clusters, seed):
+        from core import visibility_clustering as vc
+        return vc.solve(self.gp, self.film.window, self.lights, rows, clusters, self.tracer, self.delta,
+                        self.scale, np.random.default_rng(seed))
+
+    def ls(self, slices, neighbours, global_c, slice_c, seed):
+        from core import lightslice
+        return lightslice.solve(self.gp, self.lights, slices, neighbours, global_c, slice_c, self.tracer,
+                                self.delta, self.scale, np.random.default_rng(seed))

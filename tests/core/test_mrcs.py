@@ -2,36 +2,15 @@
 import numpy as np
 import pytest
 
-from core import clustering, matrix, mrcs
-from core.gather import gather
-from core.lights import build_light_set
-from core.render import clean_geometry, ray_offset, render
+from core import clustering, mrcs
+from core.render import render
 from core.settings import RenderSettings
-from core.visibility import RayTracer
-from scenes import mixed_scene, occluded_scene
-
-
-class Setup:
-    """Light set, gather points and tracer of a scene, as render() builds them."""
-
-    def __init__(self, scene, budget=16):
-        rng = np.random.default_rng(0)
-        keep = clean_geometry(scene, [])
-        self.scene = scene
-        self.lights = build_light_set(scene, budget, rng)
-        self.tracer = RayTracer(scene.vertices, scene.triangles[keep])
-        self.gp, self.film = gather(scene, self.tracer, 1, rng)
-        self.delta = ray_offset(scene)
-        self.reference = matrix.shade_sum(self.gp, self.lights, self.tracer, self.delta)
-
-    def mrcs(self, rows, cols, seed):
-        return mrcs.solve(self.gp, self.film.window, self.lights, rows, cols, self.tracer, self.delta,
-                          np.random.default_rng(seed))
+from scenes import Prepared, mixed_scene, occluded_scene
 
 
 @pytest.fixture(scope="module")
 def occluded():
-    return Setup(occluded_scene(300, 32))
+    return Prepared(occluded_scene(300, 32))
 
 
 def rel_err(a, b):
@@ -46,7 +25,7 @@ def test_equals_brute_force_when_columns_cover_lights(occluded):
 
 
 def test_equals_brute_force_with_every_emitter_kind():
-    s = Setup(mixed_scene(24))
+    s = Prepared(mixed_scene(24))
     res = s.mrcs(16, len(s.lights) + 5, seed=2)
     np.testing.assert_allclose(res.radiance, s.reference, rtol=1e-5, atol=1e-9)
 

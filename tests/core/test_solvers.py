@@ -2,40 +2,12 @@
 import numpy as np
 import pytest
 
-from core import clustering, lightslice, matrix, mrcs
+from core import clustering, lightslice
 from core import visibility_clustering as vc
-from core.gather import gather
-from core.lights import build_light_set
-from core.render import clean_geometry, ray_offset, render
+from core.render import render
 from core.scene import PointLights
 from core.settings import RenderSettings
-from core.visibility import RayTracer
-from scenes import occluded_scene, plane_scene
-
-
-class Setup:
-    def __init__(self, scene, budget=16):
-        rng = np.random.default_rng(0)
-        keep = clean_geometry(scene, [])
-        self.scene = scene
-        self.lights = build_light_set(scene, budget, rng)
-        self.tracer = RayTracer(scene.vertices, scene.triangles[keep])
-        self.gp, self.film = gather(scene, self.tracer, 1, rng)
-        self.delta = ray_offset(scene)
-        self.scale = scene.diagonal()
-        self.reference = matrix.shade_sum(self.gp, self.lights, self.tracer, self.delta)
-
-    def vc(self, rows, clusters, seed):
-        return vc.solve(self.gp, self.film.window, self.lights, rows, clusters, self.tracer, self.delta,
-                        self.scale, np.random.default_rng(seed))
-
-    def ls(self, slices, neighbours, global_c, slice_c, seed):
-        return lightslice.solve(self.gp, self.lights, slices, neighbours, global_c, slice_c, self.tracer,
-                                self.delta, self.scale, np.random.default_rng(seed))
-
-    def mrcs(self, rows, cols, seed):
-        return mrcs.solve(self.gp, self.film.window, self.lights, rows, cols, self.tracer, self.delta,
-                          np.random.default_rng(seed))
+from scenes import Prepared, occluded_scene, plane_scene
 
 
 def rel(a, b):
@@ -44,7 +16,7 @@ def rel(a, b):
 
 @pytest.fixture(scope="module")
 def occluded():
-    return Setup(occluded_scene(300, 32))
+    return Prepared(occluded_scene(300, 32))
 
 
 # -- visibility clustering ------------------------------------------------------------------------
@@ -54,7 +26,7 @@ def test_visibility_clustering_is_exact_without_occluders(clusters):
     rng = np.random.default_rng(4)
     n = 200
     pos = np.stack([rng.uniform(-3, 3, n), rng.uniform(-3, 3, n), rng.uniform(0.5, 3, n)], 1)
-    s = Setup(plane_scene(res=24, point_lights=PointLights(position=pos, power=rng.uniform(1, 30, (n, 3)))))
+    s = Prepared(plane_scene(res=24, point_lights=PointLights(position=pos, power=rng.uniform(1, 30, (n, 3)))))
     res = s.vc(20, clusters, seed=1)
     # nothing is occluded, so sharing visibility costs nothing and no split is needed
     assert res.cost == 0 and 1 <= len(res.representatives) <= clusters

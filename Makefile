@@ -41,7 +41,7 @@ help:
 	@echo "make demo         render the demo scene (examples/demo.py) with the dev venv"
 	@echo "make test         all tests: tests/ in .venv, the extension smoke test in .venv-ext"
 	@echo "make test-compat  the smoke test, then the rest of tests/, on Python 3.11 + bpy 5.0.1 (.venv-compat)"
-	@echo "make bench        benchmarks (examples/bench/run.py)"
+	@echo "make bench        benchmarks: MRCS vs brute force, then all solvers (examples/bench/)"
 	@echo "make extension    build dist/rowcol-$(VERSION)-{$(PLATFORMS)}.zip"
 	@echo "make wheels       download the bundled embreex/OpenEXR wheels into wheels/"
 	@echo "make validate     check blender_manifest.toml with Blender's extension CLI"
@@ -108,6 +108,7 @@ demo: venv
 
 bench: venv
 	$(PY) examples/bench/run.py
+	$(PY) examples/bench/solvers.py
 
 # The smoke test (tests/addon/test_extension_install.py) runs its Blender work in a
 # child process on ROWCOL_EXT_PYTHON, a venv without embreex/OpenEXR, so they can only

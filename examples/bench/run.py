@@ -3,9 +3,9 @@
     .venv/bin/python examples/bench/run.py [--lights 20000] [--width 320 --height 240]
         [--settings 300x900,100x300] [--threads 0] [--quick]
 
-The brute-force reference is cached in .cache/bench/ (keyed by scene parameters and budget), so
-re-runs time only MRCS. For each setting it prints and writes to out/bench/hall.csv: wall time,
-rays cast and skipped, share of wall time inside Embree queries, and the relative L2 error
+The brute-force reference is cached in .cache/bench/ (keyed by a digest of the scene), so re-runs
+time only MRCS. For each setting it prints and writes to out/bench/hall_<lights>_<w>x<h>.csv:
+wall time, rays cast, share of wall time inside Embree queries, and the relative L2 error
 ‖I − I_ref‖/‖I_ref‖ on linear RGB against brute force; PNGs of the images go beside it.
 """
 from __future__ import annotations

@@ -140,9 +140,10 @@ def cluster_costs(rho: np.ndarray, norms: np.ndarray, labels: np.ndarray, k: int
 
 
 def splitting_phase(rho: np.ndarray, norms: np.ndarray, labels: np.ndarray, n_clusters: int,
-                    rng: np.random.Generator) -> np.ndarray:
+                    rng: np.random.Generator, check=None) -> np.ndarray:
     """Split the costliest cluster until there are n_clusters (or every cost is 0).
-    labels: (n,) int64 initial clusters 0..k−1. Returns new labels (n,) int64."""
+    labels: (n,) int64 initial clusters 0..k−1. check() is called every 64 splits (cancellation).
+    Returns new labels (n,) int64."""
     labels = labels.copy()
     members = [np.flatnonzero(labels == k) for k in range(int(labels.max()) + 1 if len(labels) else 0)]
     members = [m for m in members if len(m)]
@@ -153,6 +154,8 @@ def splitting_phase(rho: np.ndarray, norms: np.ndarray, labels: np.ndarray, n_cl
     heap = [(-float(c), k) for k, c in enumerate(costs)]
     heapq.heapify(heap)
     while len(members) < n_clusters and heap:
+        if check is not None and len(members) % 64 == 0:
+            check()  # e.g. raise RenderCancelled when the user pressed Esc
         neg_cost, k = heapq.heappop(heap)
         m = members[k]
         if -neg_cost <= 0 or len(m) < 2:
@@ -237,16 +240,16 @@ def split_in_rounds(rho: np.ndarray, norms: np.ndarray, labels: np.ndarray, n_cl
 
 
 def cluster_columns(rho: np.ndarray, n_clusters: int, rng: np.random.Generator,
-                    norms: np.ndarray | None = None) -> np.ndarray:
+                    norms: np.ndarray | None = None, check=None) -> np.ndarray:
     """Labels (n,) int64 in 0..k−1, k ≤ n_clusters: sampling phase with ⌊2c/3⌋ draws, then
-    splitting to c. Columns must have non-zero norm."""
+    splitting to c. Columns must have non-zero norm. check: see ``splitting_phase``."""
     n = len(rho)
     if norms is None:
         norms = column_norms(rho)
     if n_clusters >= n:
         return np.arange(n, dtype=np.int64)
     labels = sampling_phase(rho, norms, (2 * n_clusters) // 3, rng)
-    labels = splitting_phase(rho, norms, labels, n_clusters, rng)
+    labels = splitting_phase(rho, norms, labels, n_clusters, rng, check)
     return labels
 
 

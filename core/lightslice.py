@@ -127,12 +127,14 @@ def solve(gp: GatherPoints, lights: LightSet, n_slices: int, n_neighbours: int, 
     with phase(stats, "cluster"):
         rho = reduced_columns(R)
         norms = clustering.column_norms(rho)
-        glabels, _ = global_clustering(rho, norms, n_columns, lights, rng)
+        glabels, _ = global_clustering(rho, norms, n_columns, lights, rng, tracer.check_cancel)
         tasks = []
         before = after = 0.0
         members = np.split(np.argsort(labels, kind="stable"),
                            np.cumsum(np.bincount(labels, minlength=len(rows)))[:-1])
         for s in range(len(rows)):
+            if s % 16 == 0:
+                tracer.check_cancel()
             local = reduced_columns(R[near[s]])
             if slice_columns > n_columns:
                 lab, lnorm, b, a = refine(local, glabels, slice_columns, rng)

@@ -83,7 +83,7 @@ def reduced_columns(R: np.ndarray) -> np.ndarray:
     return R.transpose(1, 0, 2).reshape(R.shape[1], -1)
 
 
-def global_clustering(rho, norms, n_columns: int, lights: LightSet, rng):
+def global_clustering(rho, norms, n_columns: int, lights: LightSet, rng, check=None):
     """Labels (n,) int64 (−1 = dropped) and the summed cost of clustering reduced columns rho.
 
     Columns with ‖ρ‖ = 0 are dropped; when the columns cover every seen light, each is its own
@@ -98,7 +98,7 @@ def global_clustering(rho, norms, n_columns: int, lights: LightSet, rng):
             brightest = unseen[np.argsort(-lights.power_luminance()[unseen], kind="stable")[:spare]]
             labels[brightest] = len(nonzero) + np.arange(len(brightest))
         return labels, 0.0
-    lab = clustering.cluster_columns(rho[nonzero], n_columns, rng, norms[nonzero])
+    lab = clustering.cluster_columns(rho[nonzero], n_columns, rng, norms[nonzero], check)
     labels[nonzero] = lab
     return labels, clustering.total_cost(rho[nonzero], lab, norms[nonzero])
 
@@ -117,7 +117,7 @@ def solve(gp: GatherPoints, window: Window, lights: LightSet, n_rows: int, n_col
     del R
     with phase(stats, "cluster"):
         norms = clustering.column_norms(rho)
-        labels, cost = global_clustering(rho, norms, n_columns, lights, rng)
+        labels, cost = global_clustering(rho, norms, n_columns, lights, rng, tracer.check_cancel)
         nonzero = np.flatnonzero(norms > 0)
         chosen, weight = representatives(lights, labels, norms, rng)
         reps = lights.scaled(chosen, weight)

@@ -128,7 +128,7 @@ def best_split(t: RowTerms, members, features, rng):
     return members[order[:s + 1]], members[order[s + 1:]], float(cl), float(cr)
 
 
-def cluster_visibility(t: RowTerms, n_clusters: int, features, rng) -> np.ndarray:
+def cluster_visibility(t: RowTerms, n_clusters: int, features, rng, check=None) -> np.ndarray:
     """Top-down splitting of the costliest cluster until n_clusters or zero cost. Returns labels
     (n,) int64 in 0..k−1."""
     n = len(t.w)
@@ -137,6 +137,8 @@ def cluster_visibility(t: RowTerms, n_clusters: int, features, rng) -> np.ndarra
     members = [np.arange(n)]
     heap = [(-cluster_cost(t, members[0]), 0)]
     while len(members) < n_clusters and heap:
+        if check is not None and len(members) % 16 == 0:
+            check()  # cancellation
         neg, k = heapq.heappop(heap)
         if -neg <= 0 or len(members[k]) < 2:
             break
@@ -274,7 +276,7 @@ def solve(gp: GatherPoints, window, lights: LightSet, n_rows: int, n_clusters: i
     with phase(stats, "cluster"):
         terms = RowTerms.from_rows(S, V)
         del S, V
-        labels = cluster_visibility(terms, n_clusters, split_features(lights, scale), rng)
+        labels = cluster_visibility(terms, n_clusters, split_features(lights, scale), rng, tracer.check_cancel)
         reps = pick_representatives(terms, labels, lights, rng)
         cost = total_cost(terms, labels)
     if stats is not None:

@@ -161,3 +161,30 @@ def test_intermediate_images_start_with_the_background_and_end_near_the_result()
     bg = np.all(images[0][..., :3] == np.float32([0.1, 0.2, 0.3]), axis=-1)
     assert bg.any() and not bg.all()  # the world is there at once, the lit surfaces not yet
     assert all(np.all(np.isfinite(i)) for i in images)
+
+
+@pytest.mark.parametrize("solver,extra", [("MRCS", dict(rows=60, columns=200)),
+                                          ("VISIBILITY_CLUSTERING", dict(rows=60, visibility_clusters=200)),
+                                          ("LIGHTSLICE", dict(slices=60, global_clusters=50, slice_columns=200))])
+def test_cancel_is_polled_inside_clustering(solver, extra, monkeypatch):
+    # Esc while the lights are being clustered stops there, before the final pass starts
+    from core import clustering, lightslice, matrix, visibility_clustering
+    state = {"clustering": False, "final_pass": False}
+
+    def starts(fn, key):
+        def wrapped(*a, **k):
+            state[key] = True
+            return fn(*a, **k)
+        return wrapped
+
+    monkeypatch.setattr(clustering, "splitting_phase", starts(clustering.splitting_phase, "clustering"))
+    monkeypatch.setattr(visibility_clustering, "cluster_visibility",
+                        starts(visibility_clustering.cluster_visibility, "clustering"))
+    monkeypatch.setattr(lightslice, "refine", starts(lightslice.refine, "clustering"))
+    monkeypatch.setattr(matrix, "shade_sum_tasks", starts(matrix.shade_sum_tasks, "final_pass"))
+    monkeypatch.setattr(visibility_clustering, "shade_with_clustered_visibility",
+                        starts(visibility_clustering.shade_with_clustered_visibility, "final_pass"))
+    with pytest.raises(RenderCancelled):
+        render(occluded_scene(400, 24), RenderSettings(solver=solver, **extra),
+               cancelled=lambda: state["clustering"])
+    assert state["clustering"] and not state["final_pass"]

@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 import bpy
-from bpy.props import EnumProperty, IntProperty, PointerProperty
+from bpy.props import EnumProperty, FloatProperty, IntProperty, PointerProperty
 
 from ..core.settings import RenderSettings
 
@@ -113,6 +113,31 @@ class RowColSettings(bpy.types.PropertyGroup):
             "for other work at the cost of a slower render, the image does not change"),
         default=0, min=0, max=1024,
     )
+    indirect_bounces: IntProperty(
+        name="Indirect Bounces",
+        description=(
+            "Diffuse bounces of indirect light, by virtual point lights (instant radiosity): light "
+            "paths from the emitters leave a point light at every hit. 0 = direct light only, no "
+            "light paths; each bounce adds light paths' rays and up to VPL Count more lights"),
+        default=0, min=0, soft_max=8, max=64,
+    )
+    vpl_count: IntProperty(
+        name="VPL Count",
+        description=(
+            "Light paths traced from the emitters for indirect light, each leaving one virtual "
+            "point light per bounce; more = smoother indirect light (fewer blotches), cost more "
+            "lights (matrix columns) for the solver to cluster and shade"),
+        default=10000, min=1, soft_min=100, soft_max=200_000, max=100_000_000,
+    )
+    clamp: FloatProperty(
+        name="Clamp",
+        description=(
+            "Distance, as a fraction of the scene's diagonal, below which a virtual point light's "
+            "1/d² falloff stops growing. Larger = fewer bright spots near corners and less noise, "
+            "but more indirect light lost there (darker corners); smaller = more accurate corners, "
+            "more blotches. Costs nothing"),
+        default=0.01, min=0.0, max=1.0, soft_max=0.1, step=0.1, precision=3, subtype='FACTOR',
+    )
 
     def to_render_settings(self) -> RenderSettings:
         """The core settings these properties describe (validate them before rendering)."""
@@ -123,7 +148,9 @@ class RowColSettings(bpy.types.PropertyGroup):
                               slice_columns=int(self.slice_columns),
                               light_budget=int(self.light_budget),
                               pixel_samples=int(self.pixel_samples), seed=int(self.seed),
-                              threads=int(self.threads))
+                              threads=int(self.threads),
+                              indirect_bounces=int(self.indirect_bounces), vpl_count=int(self.vpl_count),
+                              clamp=float(self.clamp))
 
 
 def render_settings(scene) -> RenderSettings:

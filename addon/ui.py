@@ -58,6 +58,22 @@ class ROWCOL_PT_lights(RowColButtonsPanel, Panel):
         col.prop(props, "pixel_samples")
 
 
+class ROWCOL_PT_indirect(RowColButtonsPanel, Panel):
+    bl_label = "Indirect"
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        layout.use_property_decorate = False
+        props = context.scene.rowcol
+
+        layout.prop(props, "indirect_bounces")
+        col = layout.column(align=True)
+        col.active = props.indirect_bounces > 0
+        col.prop(props, "vpl_count")
+        col.prop(props, "clamp")
+
+
 class ROWCOL_PT_film(RowColButtonsPanel, Panel):
     bl_label = "Film"
     bl_options = {'DEFAULT_CLOSED'}
@@ -140,6 +156,7 @@ class ROWCOL_OBJECT_PT_visibility(RowColButtonsPanel, Panel):
 classes = (
     ROWCOL_PT_sampling,
     ROWCOL_PT_lights,
+    ROWCOL_PT_indirect,
     ROWCOL_PT_film,
     ROWCOL_PT_performance,
     ROWCOL_PT_last_render,

@@ -1,0 +1,194 @@
+"""RowCol's indirect light (virtual point lights) against Cycles: the Cornell box with one diffuse
+bounce, and the add-on's Indirect settings.
+
+Cycles renders the imported Cornell box (its emissive quad is the only light) with max_bounces =
+diffuse_bounces = 1 and every other bounce 0, no denoising, no adaptive sampling, no sample
+clamping, twice with different seeds: σ = ‖C₁ − C₂‖ / (2‖C‖) is the relative noise of their mean C
+and must be below 1 %. Its pixel filter is narrowed to 0.01 px, so both renderers see the pixel
+centre (RowCol's pixel_samples = 1): at Cycles' default 1.5 px the bright sliver of ceiling right
+above the lamp needs 8 × 8 gather points per pixel to match (test_cycles_units.py), 64× the rays.
+
+RowCol renders it with brute force, 10 000 light paths (≈ 9 100 VPLs; the box is open at the
+front) and 8192 lamp samples (4.7 mm apart, under the 1 cm gap between lamp and ceiling: the
+direct part is then within 0.6 % of Cycles), twice with different seeds for RowCol's own noise
+σ_R, at d_clamp = c and c/2. The clamp bias is about linear in d_clamp (tests/core/test_vpl.py),
+so R(c/2) − R(c) estimates the bias left at c/2, and twice that the bias at c. The tolerance is
+
+    ‖R − C‖/‖C‖ ≤ 3σ + 3σ_R + bias(c) + 1 %,   |mean R/mean C − 1| ≤ 3σ_mean + 3σ_R,mean + bias + 0.5 %,
+
+where the model terms are the direct light's point samples (the lamp's near field on the
+ceiling): rendered the same way with max_bounces = 0, RowCol's direct light is within 0.6 % in L2
+and 0.2 % in the mean of Cycles'. Halving d_clamp must move RowCol toward Cycles: checked at
+c = 0.1 (its bias, ≈ 0.8 % of the mean, is well above the VPL noise) and reported at the default
+c = 0.01 (its bias, < 0.01 %, is below the noise). A missing π or ρ in the VPL intensity, or a wrong path flux, is ≥ 15 % off
+in the mean (indirect light is 17 % of this image) and fails.
+"""
+import math
+
+import numpy as np
+import pytest
+
+import addon_util as au
+
+pytestmark = pytest.mark.usefixtures("rowcol")
+
+RES = (32, 32)
+CYCLES_SAMPLES = 2048
+MODEL, MODEL_MEAN = 0.01, 0.005
+CORNELL = au.ROOT.parent / "shared" / "data" / "cornell-box" / "CornellBox-Original.obj"
+
+
+def cornell_scene():
+    import bpy
+    scene = au.reset_scene(*RES)
+    bpy.ops.wm.obj_import(filepath=str(CORNELL), forward_axis='NEGATIVE_Z', up_axis='Y', use_split_groups=True)
+    lamp = [ob for ob in bpy.data.objects if ob.type == 'MESH' and "light" in ob.name.lower()]
+    assert len(lamp) == 1, [ob.name for ob in bpy.data.objects]
+    lamp[0].visible_camera = False  # its light, not its silhouette
+    au.add_camera((0.0, -3.9, 1.0), (0.0, 0.0, 1.0), angle=math.radians(39.0))
+    au.set_world((0.0, 0.0, 0.0))
+    return scene
+
+
+def cycles_one_bounce(scene, tmp_path, seed):
+    scene.render.engine = 'CYCLES'
+    c = scene.cycles
+    c.device = 'CPU'
+    c.samples = CYCLES_SAMPLES
+    c.seed = seed
+    c.use_denoising = False
+    c.use_adaptive_sampling = False
+    c.light_sampling_threshold = 0.0
+    c.sample_clamp_direct = c.sample_clamp_indirect = 0.0
+    c.max_bounces = c.diffuse_bounces = 1
+    c.glossy_bounces = c.transmission_bounces = c.volume_bounces = c.transparent_max_bounces = 0
+    c.pixel_filter_type = 'BLACKMAN_HARRIS'
+    c.filter_width = 0.01  # the pixel centre, as RowCol's single gather point per pixel
+    scene.view_settings.view_transform = 'Standard'
+    scene.render.threads_mode = 'FIXED'
+    scene.render.threads = 2
+    ch = au.render_still(scene, tmp_path / f"cycles_gi_{seed}.exr")
+    return au.rgba(ch)[..., :3].astype(np.float64)
+
+
+def rowcol_image(ex, clamp, seed):
+    """A brute-force render of the exported scene with one indirect bounce: (h, w, 3)."""
+    from rowcol.core.render import render
+    from rowcol.core.settings import RenderSettings
+    r = render(ex.scene, RenderSettings(solver="BRUTE_FORCE", light_budget=8192, indirect_bounces=1,
+                                        vpl_count=10000, clamp=clamp, seed=seed))
+    assert r.stats.vpls > 8000 and r.stats.path_rays == 10000
+    return r.combined[..., :3].astype(np.float64)
+
+
+def test_cornell_box_one_diffuse_bounce_against_cycles(tmp_path):
+    scene = cornell_scene()
+    c1 = cycles_one_bounce(scene, tmp_path, 1)
+    c2 = cycles_one_bounce(scene, tmp_path, 2)
+    cyc = 0.5 * (c1 + c2)
+    norm, mean = np.linalg.norm(cyc), cyc.mean()
+    sigma = np.linalg.norm(c1 - c2) / (2 * norm)
+    sigma_mean = abs(c1.mean() - c2.mean()) / (2 * mean) + sigma / math.sqrt(cyc.size)
+    print(f"\nCycles (one bounce, {CYCLES_SAMPLES} spp × 2): noise {sigma:.4f}, mean {mean:.5f}")
+    assert sigma < 0.01, "Cycles is not converged enough for this test"
+
+    scene.render.engine = 'ROWCOL'
+    ex = au.export_current(scene)
+    # c = 0.1 and c/2: the mean of two seeds each, whose difference is RowCol's noise
+    pairs = {c: (rowcol_image(ex, c, 0), rowcol_image(ex, c, 1)) for c in (0.1, 0.05)}
+    res = {}
+    for c, (a, b) in pairs.items():
+        res[c] = dict(img=0.5 * (a + b), sigma_r=np.linalg.norm(a - b) / (2 * norm),
+                      sigma_r_mean=abs(a.mean() - b.mean()) / (2 * mean))
+    # the default c = 0.01 and c/2: one seed, whose noise is √2 that of a two-seed mean
+    for c in (0.01, 0.005):
+        res[c] = dict(img=rowcol_image(ex, c, 0), sigma_r=math.sqrt(2) * res[0.05]["sigma_r"],
+                      sigma_r_mean=math.sqrt(2) * res[0.05]["sigma_r_mean"])
+    for c, r in res.items():
+        r["err"] = np.linalg.norm(r["img"] - cyc) / norm
+        r["ratio"] = r["img"].mean() / mean
+        print(f"RowCol clamp {c:<6}: rel L2 {r['err']:.4f}, mean ratio {r['ratio']:.4f} "
+              f"(RowCol noise {r['sigma_r']:.4f})")
+
+    for c, half in ((0.1, 0.05), (0.01, 0.005)):
+        a, b = res[c], res[half]
+        # the same VPLs at both clamps (same seeds): the step is the clamping bias, ≈ half the bias at c
+        step = np.linalg.norm(b["img"] - a["img"]) / norm
+        step_mean = (b["img"].mean() - a["img"].mean()) / mean
+        assert step_mean >= 0  # a smaller clamp only adds light
+        for r, bias, bias_mean, name in ((a, 2 * step, 2 * step_mean, f"clamp {c}"),
+                                         (b, step, step_mean, f"clamp {half}")):
+            tol = 3 * sigma + 3 * r["sigma_r"] + bias + MODEL
+            tol_mean = 3 * sigma_mean + 3 * r["sigma_r_mean"] + bias_mean + MODEL_MEAN
+            msg = (f"{name}: rel L2 {r['err']:.4f} (tolerance {tol:.4f}), mean ratio {r['ratio']:.4f} "
+                   f"(tolerance {tol_mean:.4f}), clamping bias ≈ {bias:.4f} in L2, {bias_mean:.4f} in the mean")
+            print(msg)
+            assert r["err"] <= tol, msg
+            assert abs(r["ratio"] - 1) <= tol_mean, msg
+    # halving d_clamp where its bias dominates moves RowCol toward Cycles, in L2 and in brightness
+    assert res[0.05]["err"] < res[0.1]["err"]
+    assert abs(res[0.05]["ratio"] - 1) < abs(res[0.1]["ratio"] - 1)
+    assert res[0.1]["ratio"] < 1  # the clamp loses light: darker corners
+
+
+def test_indirect_light_brightens_the_cornell_box():
+    # through scene.rowcol: the same seed shares the direct light set, so the difference is the VPLs'
+    # light alone. Cycles' one-bounce image above is 20.6 % brighter than its direct light; with
+    # 1024 lamp samples RowCol's direct light is ~1.5 % darker near the lamp, and 2000 paths are noisy.
+    from rowcol.core.render import render
+    scene = cornell_scene()
+    props = scene.rowcol
+    props.solver = 'BRUTE_FORCE'
+    props.light_budget = 1024
+    ex = au.export_current(scene)
+    direct = render(ex.scene, props.to_render_settings())
+    props.indirect_bounces, props.vpl_count = 1, 2000
+    one = render(ex.scene, props.to_render_settings())
+    assert direct.stats.vpls == 0 and one.stats.vpls > 1500
+    gain = one.combined[..., :3].mean() / direct.combined[..., :3].mean() - 1
+    assert 0.18 < gain < 0.26, gain
+
+
+def test_indirect_properties_map_to_render_settings():
+    import bpy
+    au.reset_scene()
+    props = bpy.context.scene.rowcol
+    assert (props.indirect_bounces, props.vpl_count) == (0, 10000)
+    assert props.clamp == pytest.approx(0.01)
+    rna = props.bl_rna.properties
+    for name in ("indirect_bounces", "vpl_count", "clamp"):
+        assert len(rna[name].description) > 60, name  # tooltips say what it costs and buys
+    assert "darker corners" in rna["clamp"].description
+    props.indirect_bounces, props.vpl_count, props.clamp = 3, 5000, 0.02
+    s = props.to_render_settings()
+    assert (s.indirect_bounces, s.vpl_count) == (3, 5000) and s.clamp == pytest.approx(0.02)
+    assert not s.validate()
+
+
+class _Layout:
+    """Records the properties a panel draws and whether they are active."""
+
+    def __init__(self, log, active=True):
+        self.log, self.active = log, active
+        self.use_property_split = self.use_property_decorate = None
+
+    def column(self, **kwargs):
+        return _Layout(self.log, self.active)
+
+    def prop(self, data, name, **kwargs):
+        assert hasattr(data, name), name
+        self.log.append((name, self.active))
+
+
+def test_indirect_panel_rows():
+    import bpy
+    from types import SimpleNamespace
+    from rowcol.addon import ui
+    au.reset_scene()
+    scene = bpy.context.scene
+    assert ui.ROWCOL_PT_indirect.is_registered and ui.ROWCOL_PT_indirect.bl_context == "render"
+    for bounces, active in ((0, False), (2, True)):
+        scene.rowcol.indirect_bounces = bounces
+        log = []
+        ui.ROWCOL_PT_indirect.draw(SimpleNamespace(layout=_Layout(log)), SimpleNamespace(scene=scene))
+        assert log == [("indirect_bounces", True), ("vpl_count", active), ("clamp", active)]

@@ -30,7 +30,9 @@ Emission, in the units of ``core.lights`` (Cycles'); each emitter e has a power 
   > 0 spreads the directions uniformly over the sun's cone, as ``core.lights`` does;
 - uniform world of radiance L: every direction ω carries L · π R² per steradian through the
   disc of the bounding sphere ⟂ ω, F = L · π R² · 4π = 4π² R² L (= πL, the irradiance of a
-  uniform sky, times the sphere's area 4π R²); ω uniform on the sphere.
+  uniform sky, times the sphere's area 4π R²); ω uniform on the sphere. An environment map
+  (``core.environment``) is importance-sampled instead: a path from direction ω_k carries
+  π R² · E_k with E_k = L(ω_k) / (m p(ω_k)) for the world's m paths.
 
 N paths are allotted to emitters by systematic sampling of F (mean over RGB): emitter e gets
 ⌊N p_e⌋ or ⌈N p_e⌉ paths, p_e = F̄_e / Σ F̄, each carrying F_e / (N p_e). Within an emitter the
@@ -144,6 +146,14 @@ def _triangle_geometry(scene: Scene, tri):
     return p0, p1, p2, cross
 
 
+def _environment(scene: Scene):
+    """``core.environment`` when the world is an environment map, else None."""
+    if int(getattr(scene, "world_texture", -1)) < 0:
+        return None
+    from . import environment
+    return environment if environment.has_environment(scene) else None
+
+
 def geometry_sphere(scene: Scene, triangles=None):
     """(centre (3,), radius) of a sphere holding the triangles' vertices (those that light paths can
     hit; all of the scene's by default)."""
@@ -198,8 +208,10 @@ def emitters(scene: Scene, radius: float) -> Emitters:
             ok = np.all(np.isfinite(sl.direction), 1) & (np.linalg.norm(sl.direction, axis=1) > 0)
             add(SUN, np.arange(len(sl)),
                 np.where(ok[:, None], sl.strength.astype(np.float64) * np.pi * radius ** 2, np.nan))
-        if np.any(scene.world_color > 0):
-            add(WORLD, [0], scene.world_color.astype(np.float64) * 4 * np.pi ** 2 * radius ** 2)
+        env = _environment(scene)
+        world = env.mean_radiance(scene) if env is not None else scene.world_color.astype(np.float64)
+        if np.any(world > 0):
+            add(WORLD, [0], world * 4 * np.pi ** 2 * radius ** 2)
     if not kinds:
         return Emitters(np.zeros(0, np.int8), np.zeros(0, np.int64), np.zeros((0, 3)))
     return Emitters(np.concatenate(kinds), np.concatenate(index), np.concatenate(power))
@@ -317,7 +329,20 @@ def emit(scene: Scene, em: Emitters, n_paths: int, centre, radius: float, delta:
 
     sel = np.flatnonzero(kind == WORLD)
     if len(sel):
-        w = sampling.uniform_sphere(u_dir[sel])
+        env = _environment(scene)
+        if env is None:
+            w = sampling.uniform_sphere(u_dir[sel])
+        else:
+            # the map's importance samples: E_k (Σ_k E_k ≈ ∫ L dω) through the disc, π R² E_k each,
+            # scaled as every path of this emitter is (m paths stand for m / (N p_e) of its power)
+            toward, e = env.sample(scene, len(sel), rng)
+            shuffle = rng.permutation(len(toward))  # its order follows its strata: pair with the disc at random
+            toward, e = toward[shuffle], e[shuffle]
+            w = np.tile([0.0, 0.0, 1.0], (len(sel), 1))
+            w[:len(toward)] = -toward
+            f = np.zeros((len(sel), 3))
+            f[:len(e)] = e * (np.pi * radius ** 2 * len(sel) / n_paths / p_e[picks[sel]])[:len(e), None]
+            flux[sel] = f
         direction[sel] = w
         origin[sel] = _disc_origin(u_pos[sel], w, centre, radius)
 
@@ -326,13 +351,18 @@ def emit(scene: Scene, em: Emitters, n_paths: int, centre, radius: float, delta:
 
 # -- tracing ---------------------------------------------------------------------------------------
 
-def _diffuse_albedo(scene: Scene, tri, cos_in):
-    """ρ_d (k, 3) of the materials at triangles ``tri`` for light arriving at |cos θ| = cos_in:
-    the Lambert part of the receiver model (``core.brdf``), what a diffuse bounce reflects.
-    Light a glossy lobe would reflect is not followed."""
+def _diffuse_albedo(scene: Scene, tri, b1, b2, cos_in):
+    """ρ_d (k, 3) at barycentrics (b1, b2) of triangles ``tri`` for light arriving at |cos θ| =
+    cos_in: the Lambert part of the receiver model (``core.brdf``, with the base colour's texture
+    where there is one), what a diffuse bounce reflects. Light a glossy lobe would reflect is not
+    followed."""
     mats = scene.materials
     mat = scene.material_index[tri]
-    base = mats.albedo[mat].astype(np.float64)
+    if getattr(scene, "uv", None) is not None and len(getattr(scene, "textures", ())):
+        from .textures import base_color
+        base = np.asarray(base_color(scene, tri, b1, b2), np.float64)
+    else:
+        base = mats.albedo[mat].astype(np.float64)
     metallic = getattr(mats, "metallic", None)
     if metallic is None:
         return base
@@ -390,7 +420,7 @@ def trace(scene: Scene, tracer, triangle_index, n_paths: int, bounces: int, clam
         ng = _unit(np.cross(p1 - p0, p2 - p0))
         cos_in = np.sum(ng * d_in, 1)
         n = ng * np.where(cos_in > 0, -1.0, 1.0)[:, None]  # the face the path arrived on
-        rho = _diffuse_albedo(scene, tri, np.abs(cos_in))
+        rho = _diffuse_albedo(scene, tri, b1[:, 0], b2[:, 0], np.abs(cos_in))
         phi = flux[hit]
         vpl_pos = pos + n * delta
         intensity = phi * rho / np.pi

@@ -301,3 +301,40 @@ def test_bad_indirect_settings_are_refused(field, value):
 def test_default_settings():
     s = RenderSettings()
     assert (s.indirect_bounces, s.vpl_count, s.clamp) == (0, 10000, 0.01) and not s.validate()
+
+
+# -- textures and environment maps (core.textures, core.environment) -----------------------------
+
+def _textured_box(texel):
+    textures = pytest.importorskip("core.textures")
+    s = closed_box(point_lights=PointLights(position=[[0.2, 0.1, 0.3]], power=[[100, 100, 100]]))
+    img = np.zeros((2, 2, 3), np.float32)
+    img[:, 0], img[:, 1] = texel  # left half, right half
+    s.materials = Materials([[0, 0, 0]], [[0, 0, 0]], ["tex"], albedo_texture=[0], albedo_texture_scale=[[1, 1, 1]])
+    s.textures = textures.Textures([img], closest=[True])
+    s.uv = np.tile(np.float32([[0.1, 0.5], [0.2, 0.5], [0.15, 0.6]]), (len(s.triangles), 1, 1))  # left half
+    return s
+
+
+def test_vpls_take_the_albedo_texture():
+    s = _textured_box(([0.3, 0.2, 0.1], [0.9, 0.9, 0.9]))
+    out, _ = trace(s)
+    np.testing.assert_allclose(out.lights.intensity.sum(0) * np.pi, 100 * np.array([0.3, 0.2, 0.1]), rtol=1e-5)
+
+
+def test_environment_map_paths_carry_its_power():
+    environment = pytest.importorskip("core.environment")
+    from core.textures import Textures
+    h, w = 32, 64
+    img = np.full((h, w, 3), 0.2, np.float32)
+    img[20:24, 10:14] = [40.0, 30.0, 20.0]  # a sun-like spot above the horizon
+    side = 2.0
+    v, t = shapes.plane(side)
+    s = Scene(vertices=v, triangles=t)
+    s.textures, s.world_texture = Textures([img]), 0
+    # both faces of the plane: Φ = A · ∫ L |cos θ| dω, by quadrature over a fine stratified sphere
+    u = (np.stack(np.meshgrid(np.arange(1000), np.arange(1000)), -1).reshape(-1, 2) + 0.5) / 1000
+    d = vpl.sampling.uniform_sphere(u)
+    expected = side ** 2 * 4 * np.pi * np.mean(environment.background(s, d) * np.abs(d[:, 2:3]), 0)
+    out, _ = trace(s, n=40000)
+    np.testing.assert_allclose(first_bounce_flux(out), expected, rtol=0.03)

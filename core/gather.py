@@ -3,8 +3,10 @@
 Each pixel of the render window gets N×N gather points (``pixel_samples`` = N): stratified,
 jittered sub-pixel positions mapped through the inverse CDF of Cycles' Blackman–Harris pixel filter
 (filter importance sampling, separable in x and y, so every sample has weight 1/N²). N = 1 is the
-pixel centre. Camera rays that miss take the world colour; hits on camera-visible emitters add their
-emission; only hits on reflecting surfaces become gather points.
+pixel centre. Camera rays that miss take the world's radiance in their direction (the uniform colour
+or the environment map, ``core.environment``); hits on camera-visible emitters add their emission;
+only hits on reflecting surfaces become gather points, with the base colour of their material's
+texture where it has one (``core.textures``).
 """
 from __future__ import annotations
 
@@ -13,7 +15,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from .brdf import receiver_parameters
+from .environment import background
 from .scene import Scene
+from .textures import base_color
 
 
 @dataclass
@@ -167,9 +171,7 @@ def gather(scene: Scene, tracer, pixel_samples: int, rng: np.random.Generator, c
     alpha = np.zeros(P, np.float32)
     depth = np.full(P, 1e10, np.float32)
     normal_sum = np.zeros((P, 3), np.float32)
-    world = scene.world_color.astype(np.float64)
     emission = scene.materials.emission.astype(np.float64)
-    albedo_m = scene.materials.albedo
     verts = scene.vertices
     tris = scene.triangles
     cam = scene.camera
@@ -186,7 +188,7 @@ def gather(scene: Scene, tracer, pixel_samples: int, rng: np.random.Generator, c
         prim, t, u, v = tracer.intersect(o.astype(np.float32), d.astype(np.float32))
         hit = (prim >= 0) & (t + cam.clip_start <= cam.clip_end)
         miss = ~hit
-        radiance[miss] += world / spp
+        radiance[miss] += background(scene, d[miss]) / spp
         alpha += np.where(miss, 0.0 if scene.film_transparent else 1.0, 1.0).astype(np.float32) / spp
         hp = np.flatnonzero(hit)
         if not len(hp):
@@ -219,7 +221,8 @@ def gather(scene: Scene, tracer, pixel_samples: int, rng: np.random.Generator, c
         normal_sum[hp] += ns.astype(np.float32)
         view = -d[hp]
         mats = scene.materials
-        diffuse, f0, rough_alpha = receiver_parameters(albedo_m[mat], mats.metallic[mat], mats.roughness[mat],
+        base = base_color(scene, tri, u[hp], v[hp])
+        diffuse, f0, rough_alpha = receiver_parameters(base, mats.metallic[mat], mats.roughness[mat],
                                                  mats.specular_f0[mat], np.sum(ns * view, 1))
         refl = np.flatnonzero(np.any(diffuse > 0, 1) | np.any(f0 > 0, 1))
         parts.append((pos[refl], ns[refl], ng[refl], diffuse[refl], hp[refl], view[refl], f0[refl], rough_alpha[refl]))

@@ -11,7 +11,8 @@ Three kinds of point-like light (DESIGN.md §4):
   element = f · E · max(0, n·ω), visibility tested toward infinity.
 
 Units follow Cycles (DESIGN.md §3); K, the light budget, is the number of samples per area light,
-sphere light, sun disc, emissive material and world.
+sphere light, sun disc, emissive material and uniform world; an environment map becomes
+``environment_lights`` importance-sampled directional lights (``core.environment``).
 """
 from __future__ import annotations
 
@@ -19,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import sampling
+from . import environment, sampling
 from .scene import AREA_DISK, AREA_ELLIPSE, Scene
 
 OMNI, ORIENTED, DIRECTIONAL = 0, 1, 2
@@ -238,7 +239,11 @@ def _mesh_lights(scene: Scene, k: int, rng) -> list[LightSet]:
                           d2_min=per_sample_area, two_sided=np.ones(total, bool))]
 
 
-def _world_lights(scene: Scene, k: int, rng) -> list[LightSet]:
+def _world_lights(scene: Scene, k: int, rng, environment_lights: int = environment.DEFAULT_LIGHTS) -> list[LightSet]:
+    if environment.has_environment(scene):
+        # E_k = L(ω_k) / (K p(ω_k)), directions importance-sampled from the map
+        dirs, e = environment.sample(scene, environment_lights, rng)
+        return [LightSet.make(DIRECTIONAL, dirs, e)] if len(dirs) else []
     L = scene.world_color.astype(np.float64)
     if not np.any(L > 0):
         return []
@@ -247,13 +252,15 @@ def _world_lights(scene: Scene, k: int, rng) -> list[LightSet]:
     return [LightSet.make(DIRECTIONAL, dirs, np.repeat(L[None] * (4 * np.pi / k), k, 0))]
 
 
-def build_light_set(scene: Scene, light_budget: int, rng: np.random.Generator) -> LightSet:
+def build_light_set(scene: Scene, light_budget: int, rng: np.random.Generator,
+                    environment_lights: int = environment.DEFAULT_LIGHTS) -> LightSet:
     """All emitters of ``scene`` as one LightSet (order: point/spot, sun, area, mesh, world).
 
-    Lights with zero or non-finite intensity are dropped."""
+    environment_lights: directional lights for an environment map. Lights with zero or
+    non-finite intensity are dropped."""
     k = max(1, int(light_budget))
     parts = (_point_lights(scene, k, rng) + _sun_lights(scene, k, rng) + _area_lights(scene, k, rng)
-             + _mesh_lights(scene, k, rng) + _world_lights(scene, k, rng))
+             + _mesh_lights(scene, k, rng) + _world_lights(scene, k, rng, max(1, int(environment_lights))))
     ls = LightSet.concatenate(parts)
     keep = np.all(np.isfinite(ls.intensity), 1) & np.any(ls.intensity > 0, 1) & np.all(np.isfinite(ls.position), 1)
     return ls if np.all(keep) else ls.subset(keep)

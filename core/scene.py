@@ -6,7 +6,8 @@ Everything is world space, metres, linear Rec.709 RGB, and in Cycles' light unit
 - sun lights: ``strength`` in W/m² (irradiance at normal incidence), ``angle`` in radians;
 - area lights: ``power`` in W, emitting along the light's local −Z;
 - emissive triangles: ``Material.emission`` radiance (colour × strength) in W/(m²·sr);
-- world: ``world_color`` radiance (Background colour × strength) in W/(m²·sr).
+- world: ``world_color`` radiance (Background colour × strength) in W/(m²·sr), or an
+  equirectangular environment map (``world_texture``, see ``core.environment``).
 
 A ``Scene`` is built by the Blender add-on (``addon/export.py``), by example scripts, or loaded
 from ``.npz`` (:meth:`Scene.save` / :meth:`Scene.load`).
@@ -17,6 +18,8 @@ import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from .textures import Textures
 
 AREA_SQUARE, AREA_RECTANGLE, AREA_DISK, AREA_ELLIPSE = 0, 1, 2, 3
 AREA_SHAPES = {"SQUARE": AREA_SQUARE, "RECTANGLE": AREA_RECTANGLE, "DISK": AREA_DISK, "ELLIPSE": AREA_ELLIPSE}
@@ -165,6 +168,9 @@ class Materials:
     specular_f0: (k,) float32, dielectric Fresnel at normal incidence (Principled:
         ((ior − 1)/(ior + 1))² · 2 · Specular IOR Level, 0.04 by default); 0 with metallic 0 =
         pure Lambert (the default)
+    albedo_texture: (k,) int32 index into ``Scene.textures`` for the base colour, −1 = none;
+        base colour = clip(albedo + albedo_texture_scale · texel(uv), 0, 1) (``core.textures``)
+    albedo_texture_scale: (k, 3) float32, the texture's factor (1 for an image linked straight)
     """
     albedo: np.ndarray = field(default_factory=lambda: np.float32([[0.8, 0.8, 0.8]]))
     emission: np.ndarray = field(default_factory=lambda: np.zeros((1, 3), np.float32))
@@ -172,6 +178,8 @@ class Materials:
     roughness: np.ndarray | None = None
     metallic: np.ndarray | None = None
     specular_f0: np.ndarray | None = None
+    albedo_texture: np.ndarray | None = None
+    albedo_texture_scale: np.ndarray | None = None
 
     def __post_init__(self):
         self.albedo = _f32(self.albedo, (3,))
@@ -181,8 +189,12 @@ class Materials:
         self.roughness = np.full(k, 0.5, np.float32) if self.roughness is None else _f32(self.roughness)
         self.metallic = np.zeros(k, np.float32) if self.metallic is None else _f32(self.metallic)
         self.specular_f0 = np.zeros(k, np.float32) if self.specular_f0 is None else _f32(self.specular_f0)
+        self.albedo_texture = (np.full(k, -1, np.int32) if self.albedo_texture is None
+                               else np.asarray(self.albedo_texture, np.int32).reshape(-1))
+        self.albedo_texture_scale = (np.ones((k, 3), np.float32) if self.albedo_texture_scale is None
+                                     else _f32(self.albedo_texture_scale, (3,)))
         if not (k == len(self.emission) == len(self.names) == len(self.roughness) == len(self.metallic)
-                == len(self.specular_f0)):
+                == len(self.specular_f0) == len(self.albedo_texture) == len(self.albedo_texture_scale)):
             raise ValueError("Materials: every field must have one entry per material")
 
     def __len__(self):
@@ -199,7 +211,14 @@ class Scene:
     material_index: (t,) int32 into ``materials``
     camera_visible: (t,) bool, triangle seen by camera rays (Object.visible_camera)
     casts_shadow: (t,) bool, triangle blocks shadow rays (Object.visible_shadow)
-    world_color: (3,) float32 radiance [W/(m²·sr)] of a uniform world
+    world_color: (3,) float32 radiance [W/(m²·sr)] of a uniform world; with an environment map,
+        its mean radiance (what code that cannot sample the map may use)
+    uv: (t, 3, 2) float32 texture coordinates per triangle corner, or None (no textures)
+    textures: images for materials and the world (``core.textures.Textures``)
+    world_texture: index into ``textures`` of an equirectangular environment map, −1 = the uniform
+        ``world_color`` (``core.environment``)
+    world_strength: (3,) float32 factor on the map's texels (Background strength × colour)
+    world_rotation: (3, 3) float32 orthogonal, world direction → map direction (a Mapping node)
     resolution: (width, height) in pixels after the resolution percentage
     border: (xmin, ymin, xmax, ymax) in [0, 1] of the frame, y up; None = full frame
     film_transparent: background pixels get alpha 0
@@ -216,6 +235,11 @@ class Scene:
     sun_lights: SunLights = field(default_factory=SunLights)
     area_lights: AreaLights = field(default_factory=AreaLights)
     world_color: np.ndarray = field(default_factory=lambda: np.zeros(3, np.float32))
+    uv: np.ndarray | None = None
+    textures: Textures = field(default_factory=Textures)
+    world_texture: int = -1
+    world_strength: np.ndarray = field(default_factory=lambda: np.ones(3, np.float32))
+    world_rotation: np.ndarray = field(default_factory=lambda: np.eye(3, dtype=np.float32))
     camera: Camera | None = field(default_factory=Camera)
     resolution: tuple = (64, 64)
     border: tuple | None = None
@@ -235,6 +259,13 @@ class Scene:
         self.casts_shadow = (np.ones(t, bool) if self.casts_shadow is None
                              else np.asarray(self.casts_shadow, bool).reshape(-1))
         self.world_color = np.asarray(self.world_color, np.float32).reshape(3)
+        if self.uv is not None:
+            self.uv = _f32(self.uv, (3, 2))
+            if len(self.uv) != t:
+                raise ValueError("Scene: uv must have one (3, 2) entry per triangle")
+        self.world_texture = int(self.world_texture)
+        self.world_strength = np.asarray(self.world_strength, np.float32).reshape(3)
+        self.world_rotation = np.asarray(self.world_rotation, np.float32).reshape(3, 3)
         self.resolution = (int(self.resolution[0]), int(self.resolution[1]))
 
     # -- derived -------------------------------------------------------------------------------
@@ -265,6 +296,16 @@ class Scene:
             arrays[name] = getattr(self, name)
         if self.corner_normals is not None:
             arrays["corner_normals"] = self.corner_normals
+        if self.uv is not None:
+            arrays["uv"] = self.uv
+        for i, image in enumerate(self.textures.images):
+            arrays[f"tex_image_{i}"] = image
+        arrays["tex_srgb"] = self.textures.srgb
+        arrays["tex_closest"] = self.textures.closest
+        arrays["tex_extension"] = self.textures.extension
+        arrays["world_texture"] = np.array(self.world_texture)
+        arrays["world_strength"] = self.world_strength
+        arrays["world_rotation"] = self.world_rotation
         for prefix, obj in (("point_", self.point_lights), ("sun_", self.sun_lights),
                             ("area_", self.area_lights)):
             for f in dataclasses.fields(obj):
@@ -275,6 +316,8 @@ class Scene:
         arrays["mat_roughness"] = self.materials.roughness
         arrays["mat_metallic"] = self.materials.metallic
         arrays["mat_specular_f0"] = self.materials.specular_f0
+        arrays["mat_albedo_texture"] = self.materials.albedo_texture
+        arrays["mat_albedo_texture_scale"] = self.materials.albedo_texture_scale
         arrays["resolution"] = np.array(self.resolution, np.int64)
         arrays["border"] = np.array(self.border if self.border is not None else [], np.float64)
         arrays["film_transparent"] = np.array(self.film_transparent)
@@ -300,13 +343,20 @@ class Scene:
             cam = Camera(d["cam_matrix"], bool(d["cam_ortho"]), d["cam_viewplane"],
                          float(d["cam_clip"][0]), float(d["cam_clip"][1]))
         border = tuple(d["border"].tolist()) if d["border"].size else None
+        n_tex = len(d.get("tex_srgb", ()))
+        textures = Textures([d[f"tex_image_{i}"] for i in range(n_tex)], d.get("tex_srgb"),
+                            d.get("tex_closest"), d.get("tex_extension"))
         return Scene(vertices=d["vertices"], triangles=d["triangles"],
                      corner_normals=d.get("corner_normals"), material_index=d["material_index"],
                      camera_visible=d["camera_visible"], casts_shadow=d["casts_shadow"],
                      materials=Materials(d["mat_albedo"], d["mat_emission"], list(d["mat_names"]),
-                                         d.get("mat_roughness"), d.get("mat_metallic"), d.get("mat_specular_f0")),
+                                         d.get("mat_roughness"), d.get("mat_metallic"), d.get("mat_specular_f0"),
+                                         d.get("mat_albedo_texture"), d.get("mat_albedo_texture_scale")),
                      point_lights=group(PointLights, "point_"), sun_lights=group(SunLights, "sun_"),
                      area_lights=group(AreaLights, "area_"), world_color=d["world_color"],
+                     uv=d.get("uv"), textures=textures, world_texture=int(d.get("world_texture", -1)),
+                     world_strength=d.get("world_strength", np.ones(3, np.float32)),
+                     world_rotation=d.get("world_rotation", np.eye(3, dtype=np.float32)),
                      camera=cam, resolution=tuple(d["resolution"].tolist()), border=border,
                      film_transparent=bool(d["film_transparent"]),
                      filter_width=float(d["filter_width"]))

@@ -19,7 +19,9 @@ class RenderSettings:
     slice_neighbors: neighbouring slices whose rows refine a slice's clustering
     global_clusters: LightSlice's clusters from all rows, before per-slice refinement
     slice_columns: LightSlice's representatives per slice (shadow rays per gather point)
-    light_budget: samples K per area light, sphere light, sun disc, emissive mesh and world
+    light_budget: samples K per area light, sphere light, sun disc, emissive mesh and uniform world
+    environment_lights: directional lights an environment map (world image) is importance-sampled
+        into; more = less noise in its light and softer shadows, cost more lights (matrix columns)
     pixel_samples: N; N×N jittered gather points per pixel (1 = the pixel centre)
     seed: integer seed; the same seed gives the same image at any thread count
     threads: worker threads for ray queries (0 = all cores)
@@ -39,6 +41,7 @@ class RenderSettings:
     global_clusters: int = 300
     slice_columns: int = 900
     light_budget: int = 64
+    environment_lights: int = 1024
     pixel_samples: int = 1
     seed: int = 0
     threads: int = 0
@@ -56,7 +59,8 @@ class RenderSettings:
                              ("visibility_clusters", 1, 10_000_000), ("slices", 1, 1_000_000),
                              ("slice_neighbors", 0, 1000), ("global_clusters", 1, 10_000_000),
                              ("slice_columns", 1, 10_000_000),
-                             ("light_budget", 1, 1_000_000), ("pixel_samples", 1, 64),
+                             ("light_budget", 1, 1_000_000), ("environment_lights", 1, 10_000_000),
+                             ("pixel_samples", 1, 64),
                              ("threads", 0, 1024), ("chunk_rays", 1024, 1 << 26),
                              ("indirect_bounces", 0, 64), ("vpl_count", 1, 100_000_000)):
             v = getattr(self, name)

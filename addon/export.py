@@ -4,6 +4,8 @@ Everything Blender-specific about reading a scene lives here, so ``core`` sees o
 in world space and Cycles' units (DESIGN.md §3). Geometry is read with ``foreach_get`` (no Python
 loop over vertices or triangles); each unique evaluated mesh is read once and transformed per
 instance in one vectorised step per group of instances that share mesh, materials and flags.
+Image textures (a material's base colour, the world's environment map) are read once per image
+with ``Image.pixels.foreach_get``; UVs only for meshes whose materials use a texture.
 """
 from __future__ import annotations
 
@@ -15,9 +17,11 @@ from dataclasses import dataclass, field
 import bpy
 import numpy as np
 
+from ..core import environment
 from ..core.errors import SceneError
 from ..core.scene import (AREA_SHAPES, AreaLights, Camera, Materials, PointLights, Scene,
                           SunLights)
+from ..core.textures import EXTENSIONS, REPEAT, Textures
 
 DEFAULT_ALBEDO = (0.8, 0.8, 0.8)
 _POINT_FIELDS = {f.name for f in dataclasses.fields(PointLights)}
@@ -64,6 +68,199 @@ def _follow(socket):
     return None
 
 
+def _follow_socket(socket):
+    """(node, output socket) feeding ``socket`` through reroutes and unmuted links, or (None, None)."""
+    seen = 0
+    while socket is not None and socket.is_linked and seen < 64:
+        links = [link for link in socket.links if link.is_valid and not link.is_muted]
+        if not links:
+            return None, None
+        node = links[0].from_node
+        if node.bl_idname == 'NodeReroute':
+            socket = node.inputs[0] if node.inputs else None
+            seen += 1
+            continue
+        return (None, None) if node.mute else (node, links[0].from_socket)
+    return None, None
+
+
+# -- images --------------------------------------------------------------------------------------
+
+MISSING_TEXTURE = (1.0, 0.0, 1.0)  # Cycles' colour for an image it cannot read (TEX_IMAGE_MISSING)
+# colour spaces whose values are used as they are (linear Rec.709 or data)
+_AS_IS_SPACES = {"Linear Rec.709", "Linear", "Linear CIE-XYZ E", "Working Space", "Non-Color", "Raw",
+                 "Generic Data", "scene_linear", "data"}
+
+
+def read_image(image, what, warnings):
+    """(texels (h, w, 3) float32, row 0 at the bottom; srgb) of a Blender image, or None when it
+    has no pixels. 8-bit images in sRGB keep their encoded values (srgb = True, decoded after
+    interpolation as Cycles does); float images hold linear values; Non-Color is data."""
+    name = f"{what}: image '{image.name}'"
+    if image.source not in {'FILE', 'GENERATED'}:
+        warnings.add(f"{name} is a {image.source.lower()} image; RowCol reads only its current "
+                     f"pixels (the first tile of a UDIM set)")
+    w, h = (int(x) for x in image.size)
+    n = len(image.pixels) if w * h else 0
+    if not n:
+        warnings.add(f"{name} could not be loaded; rendered magenta, as Cycles does")
+        return None
+    buf = np.empty(n, np.float32)
+    image.pixels.foreach_get(buf)
+    ch = n // (w * h)
+    px = buf[:w * h * ch].reshape(h, w, ch)
+    rgb = px[..., :3] if ch >= 3 else np.repeat(px[..., :1], 3, axis=2)
+    if ch == 4 and getattr(image, "alpha_mode", 'STRAIGHT') != 'NONE' and float(px[..., 3].min()) < 1.0:
+        warnings.add(f"{name} has transparent pixels; RowCol ignores image alpha")
+    space = image.colorspace_settings.name
+    srgb = False
+    if not image.is_float:
+        if space == 'sRGB':
+            srgb = True
+        elif space not in _AS_IS_SPACES:
+            srgb = 'sRGB' in space
+            warnings.add(f"{name} is in the '{space}' colour space, which RowCol does not convert; "
+                         f"read as {'sRGB' if srgb else 'linear'}")
+    elif space not in _AS_IS_SPACES and space != 'sRGB':
+        warnings.add(f"{name} is a float image in the '{space}' colour space; its pixels are read "
+                     f"as linear Rec.709")
+    bad = ~np.isfinite(rgb) | (rgb < 0)
+    if np.any(bad):
+        warnings.add(f"{name} has negative or non-finite pixels; they were set to 0")
+        rgb = np.where(bad, 0.0, rgb)
+    return np.ascontiguousarray(rgb, np.float32), srgb
+
+
+class _TextureTable:
+    """Scene-wide textures: one entry per (image, interpolation, extension) in use."""
+
+    def __init__(self, warnings):
+        self.warnings = warnings
+        self.textures = Textures()
+        self._index = {}
+        self._pixels = {}
+
+    def index(self, image, what, closest=False, extension=REPEAT):
+        """Index into ``textures`` of ``image`` read with this interpolation and extension, or
+        None when the image has no pixels (Cycles renders it magenta)."""
+        key = (image.as_pointer(), bool(closest), int(extension))
+        if key in self._index:
+            return self._index[key]
+        ptr = image.as_pointer()
+        if ptr not in self._pixels:
+            self._pixels[ptr] = read_image(image, what, self.warnings)
+        data = self._pixels[ptr]
+        idx = None if data is None else self.textures.add(data[0], data[1], closest, extension)
+        self._index[key] = idx
+        return idx
+
+
+class _Unsupported(Exception):
+    """A node set-up RowCol does not evaluate (the message says what)."""
+
+
+def _interpolation(node, what, warnings) -> bool:
+    """True for Closest; Linear, and Cubic/Smart with a warning, are bilinear."""
+    interp = getattr(node, "interpolation", 'Linear')
+    if interp in {'Cubic', 'Smart'}:
+        warnings.add(f"{what}: {interp} image interpolation is not supported yet; using Linear")
+    return interp == 'Closest'
+
+
+def _image_texture(node, what, warnings, textures):
+    """(texture index or None for a missing image, UV map name '' = the active render map) of an
+    Image Texture node feeding a colour; raises _Unsupported for projections, extensions and
+    texture coordinates RowCol does not evaluate."""
+    if getattr(node, "projection", 'FLAT') != 'FLAT':
+        raise _Unsupported(f"{node.projection.lower()} image projection")
+    extension = EXTENSIONS.get(getattr(node, "extension", 'REPEAT'))
+    if extension is None:
+        raise _Unsupported(f"image extension {node.extension}")
+    uv_name = ''
+    vector = node.inputs.get('Vector')
+    if vector is not None and vector.is_linked:
+        src, out = _follow_socket(vector)
+        if src is not None and src.bl_idname == 'ShaderNodeUVMap':
+            uv_name = str(src.uv_map)
+        elif not (src is not None and src.bl_idname == 'ShaderNodeTexCoord' and out.name == 'UV'):
+            raise _Unsupported(f"texture coordinates from a {src.bl_label if src else 'muted'} node")
+    if node.image is None:
+        warnings.add(f"{what}: an Image Texture node has no image; rendered magenta, as Cycles does")
+        return None, uv_name
+    return textures.index(node.image, what, _interpolation(node, what, warnings), extension), uv_name
+
+
+def _constant_color(socket, what):
+    """RGB (3,) float64 of an unlinked colour socket or one fed by an RGB node, else _Unsupported."""
+    if not socket.is_linked:
+        return np.float64(socket.default_value[:3])
+    src, _ = _follow_socket(socket)
+    if src is not None and src.bl_idname == 'ShaderNodeRGB':
+        return np.float64(src.outputs[0].default_value[:3])
+    raise _Unsupported(f"a {src.bl_label if src else 'muted'} node in a texture's Mix")
+
+
+def _constant_factor(socket, clamp):
+    if socket.is_linked:
+        src, _ = _follow_socket(socket)
+        if src is None or src.bl_idname != 'ShaderNodeValue':
+            raise _Unsupported("a Mix factor driven by a node")
+        f = float(src.outputs[0].default_value)
+    else:
+        f = float(socket.default_value)
+    return min(max(f, 0.0), 1.0) if clamp else f
+
+
+def texture_color(node, name, what, warnings, textures):
+    """A colour input driven by an image texture, as (constant (3,), texture index or None,
+    scale (3,), UV map name) with colour = constant + scale · texel; None when the input is not
+    textured (or the set-up is not supported, with a warning): the caller then reads it as a
+    constant. Supported: Image Texture → input, and a Mix (Mix or Multiply, constant factor) of an
+    Image Texture with a constant colour."""
+    socket = node.inputs.get(name)
+    if socket is None or not socket.is_linked or textures is None:
+        return None
+    src, out = _follow_socket(socket)
+    if src is None:
+        return None
+    try:
+        if src.bl_idname == 'ShaderNodeTexImage':
+            if out.name != 'Color':
+                raise _Unsupported("an image's Alpha output")
+            tex, uv = _image_texture(src, what, warnings, textures)
+            return np.zeros(3), tex, np.ones(3), uv
+        if src.bl_idname == 'ShaderNodeMix' and getattr(src, "data_type", '') == 'RGBA':
+            ins = {s.identifier: s for s in src.inputs}
+            fac, a, b = ins.get('Factor_Float'), ins.get('A_Color'), ins.get('B_Color')
+            clamp = bool(getattr(src, "clamp_factor", True))
+        elif src.bl_idname == 'ShaderNodeMixRGB':
+            fac, a, b = src.inputs.get('Fac'), src.inputs.get('Color1'), src.inputs.get('Color2')
+            clamp = True
+        else:
+            return None
+        if fac is None or a is None or b is None:
+            return None
+        feeds = [_follow_socket(x) for x in (a, b)]
+        is_tex = [n is not None and n.bl_idname == 'ShaderNodeTexImage' and o.name == 'Color' for n, o in feeds]
+        if is_tex.count(True) != 1:
+            return None
+        blend = getattr(src, "blend_type", 'MIX')
+        if blend not in {'MIX', 'MULTIPLY'}:
+            raise _Unsupported(f"a Mix node with blend mode {blend.title()}")
+        f = _constant_factor(fac, clamp)
+        tex_first = is_tex[0]
+        c = _constant_color(b if tex_first else a, what)
+        tex, uv = _image_texture(feeds[0 if tex_first else 1][0], what, warnings, textures)
+        if blend == 'MIX':  # (1 − f) A + f B
+            return (f * c, tex, np.full(3, 1 - f), uv) if tex_first else ((1 - f) * c, tex, np.full(3, f), uv)
+        # MULTIPLY: A · ((1 − f) + f B)
+        return (np.zeros(3), tex, (1 - f) + f * c, uv) if tex_first else ((1 - f) * c, tex, f * c, uv)
+    except _Unsupported as e:
+        warnings.add(f"{what}: '{name}' uses {e}, which RowCol does not evaluate yet; using the "
+                     f"socket's own colour")
+        return None
+
+
 def _color_input(node, name, what, warnings, default=DEFAULT_ALBEDO):
     """RGB of a colour input: its own value, or an RGB node's; textures are not supported yet."""
     socket = node.inputs.get(name)
@@ -107,13 +304,18 @@ def principled_lobe(node, what, warnings) -> tuple[float, float, float]:
     return roughness, metallic, f0
 
 
-def material_albedo_emission(mat, warnings, lobe=None) -> tuple[np.ndarray, np.ndarray]:
+def material_albedo_emission(mat, warnings, lobe=None, textures=None, texture=None) -> tuple[np.ndarray, np.ndarray]:
     """(albedo (3,), emission radiance (3,)) of a Blender material as RowCol shades it.
 
     Diffuse BSDF → its colour; Principled BSDF → Base Color, plus Emission Color × Emission
     Strength, and its glossy lobe (roughness, metallic, F0) stored into the list ``lobe`` when
     given; Emission → colour × strength with black albedo; a material without a node tree →
     its viewport diffuse colour (as Cycles); anything else → grey 0.8 with a warning.
+
+    With a texture table ``textures``, a base colour driven by an image texture (see
+    :func:`texture_color`) stores [texture index, scale (3,), UV map name] into the list
+    ``texture`` and returns its constant part as the albedo; a missing image gives Cycles'
+    magenta.
     """
     grey = np.float32(DEFAULT_ALBEDO)
     black = np.zeros(3, np.float32)
@@ -134,10 +336,22 @@ def material_albedo_emission(mat, warnings, lobe=None) -> tuple[np.ndarray, np.n
                      f"(as in Cycles)")
         return black, black
     kind = node.bl_idname
+
+    def base(name):
+        tc = texture_color(node, name, what, warnings, textures)
+        if tc is None:
+            return _color_input(node, name, what, warnings)
+        constant, tex, scale, uv = tc
+        if tex is None:
+            return np.float32(constant + scale * np.float64(MISSING_TEXTURE))
+        if texture is not None:
+            texture[:] = [tex, np.float32(scale), uv]
+        return np.float32(constant)
+
     if kind == 'ShaderNodeBsdfDiffuse':
-        return _color_input(node, 'Color', what, warnings), black
+        return base('Color'), black
     if kind == 'ShaderNodeBsdfPrincipled':
-        albedo = _color_input(node, 'Base Color', what, warnings)
+        albedo = base('Base Color')
         strength = _float_input(node, 'Emission Strength', what, warnings)
         emission = black
         if strength != 0.0:
@@ -159,12 +373,16 @@ def material_albedo_emission(mat, warnings, lobe=None) -> tuple[np.ndarray, np.n
 class _MaterialTable:
     """Scene-wide material list; index 0 is the default grey used where there is no material."""
 
-    def __init__(self, warnings):
+    def __init__(self, warnings, textures=None):
         self.warnings = warnings
+        self.textures = textures
         self.albedo = [np.float32(DEFAULT_ALBEDO)]
         self.emission = [np.zeros(3, np.float32)]
         self.lobes = [LAMBERT]
         self.names = ["default"]
+        self.texture = [-1]
+        self.texture_scale = [np.ones(3, np.float32)]
+        self.uv_maps = [None]
         self._index = {None: 0}
 
     def index(self, mat) -> int:
@@ -172,7 +390,8 @@ class _MaterialTable:
         idx = self._index.get(key)
         if idx is None:
             lobe = list(LAMBERT)
-            albedo, emission = material_albedo_emission(mat, self.warnings, lobe)
+            texture = [-1, np.ones(3, np.float32), None]
+            albedo, emission = material_albedo_emission(mat, self.warnings, lobe, self.textures, texture)
             bad = not (np.all(np.isfinite(albedo)) and np.all(np.isfinite(emission)))
             if bad:
                 self.warnings.add(f"Material '{mat.name}' has non-finite values; using grey 0.8")
@@ -186,13 +405,24 @@ class _MaterialTable:
             self.emission.append(np.maximum(emission, 0))
             self.lobes.append(tuple(lobe) if np.all(np.isfinite(lobe)) else LAMBERT)
             self.names.append(mat.name)
+            if bad or not np.all(np.isfinite(texture[1])):
+                texture = [-1, np.ones(3, np.float32), None]
+            self.texture.append(int(texture[0]))
+            self.texture_scale.append(np.float32(texture[1]))
+            self.uv_maps.append(texture[2])
             self._index[key] = idx
         return idx
+
+    def uv_map(self, idx):
+        """UV map name ('' = active render) material ``idx``'s texture reads, None untextured."""
+        return self.uv_maps[idx]
 
     def materials(self) -> Materials:
         lobes = np.array(self.lobes, np.float32).reshape(-1, 3)
         return Materials(np.array(self.albedo, np.float32), np.array(self.emission, np.float32),
-                         list(self.names), roughness=lobes[:, 0], metallic=lobes[:, 1], specular_f0=lobes[:, 2])
+                         list(self.names), roughness=lobes[:, 0], metallic=lobes[:, 1], specular_f0=lobes[:, 2],
+                         albedo_texture=np.array(self.texture, np.int32),
+                         albedo_texture_scale=np.array(self.texture_scale, np.float32).reshape(-1, 3))
 
 
 # -- meshes --------------------------------------------------------------------------------------
@@ -203,7 +433,8 @@ class _MeshData:
 
     vertices: (v, 3) float32; triangles: (t, 3) int32; corner_normals: (t, 3, 3) float32 unit;
     slot: (t,) int32 material slot index per triangle; removed / repaired: triangles dropped and
-    triangles whose normals were replaced by the geometric normal
+    triangles whose normals were replaced by the geometric normal; loops: (t, 3) int32 corner
+    (loop) indices of each triangle, for reading UVs
     """
     vertices: np.ndarray
     triangles: np.ndarray
@@ -211,6 +442,7 @@ class _MeshData:
     slot: np.ndarray
     removed: int = 0
     repaired: int = 0
+    loops: np.ndarray | None = None
 
 
 def read_mesh(mesh) -> _MeshData:
@@ -246,13 +478,49 @@ def read_mesh(mesh) -> _MeshData:
     corner = cn[tri_loops].reshape(nt, 3, 3) if nt else np.zeros((0, 3, 3), np.float32)
     keep, corner, repaired = clean_triangles(verts, tris, corner)
     removed = int(nt - np.count_nonzero(keep))
+    loops = tri_loops.reshape(-1, 3)
     if removed:
-        tris, slot = tris[keep], slot[keep]
+        tris, slot, loops = tris[keep], slot[keep], loops[keep]
         bad = ~np.all(np.isfinite(verts), axis=1)
         if np.any(bad):  # only removed triangles use them
             verts = verts.copy()
             verts[bad] = 0.0
-    return _MeshData(verts, np.ascontiguousarray(tris), corner, slot, removed, repaired)
+    return _MeshData(verts, np.ascontiguousarray(tris), corner, slot, removed, repaired, loops)
+
+
+def read_uvs(mesh, md: _MeshData, slot_uv, what, warnings) -> np.ndarray:
+    """(t, 3, 2) float32 texture coordinates of the kept triangles of ``md``: for each material
+    slot whose texture reads UV map slot_uv[slot] ('' = the active render map; None = untextured,
+    left 0). A mesh without that map reads (0, 0), as Cycles."""
+    out = np.zeros((len(md.triangles), 3, 2), np.float32)
+    layers = mesh.uv_layers
+    cache = {}
+
+    def layer_uvs(name):
+        if name not in cache:
+            layer = layers.get(name) if name else None
+            if name and layer is None:
+                warnings.add(f"{what} has no UV map '{name}'; using its active render UV map")
+            if layer is None:
+                layer = next((lay for lay in layers if lay.active_render), None)
+            if layer is None:
+                warnings.add(f"{what} has no UV map; its textures are read at (0, 0), as in Cycles")
+                cache[name] = None
+            else:
+                buf = np.empty(len(mesh.loops) * 2, np.float32)
+                layer.uv.foreach_get('vector', buf)
+                cache[name] = buf.reshape(-1, 2)
+        return cache[name]
+
+    slots = np.clip(md.slot, 0, len(slot_uv) - 1)
+    for s, name in enumerate(slot_uv):
+        if name is None:
+            continue
+        sel = np.flatnonzero(slots == s)
+        uvs = layer_uvs(name) if len(sel) else None
+        if uvs is not None:
+            out[sel] = uvs[md.loops[sel]]
+    return out
 
 
 def _object_materials(ob, mesh) -> list:
@@ -270,6 +538,7 @@ class _Group:
     camera_visible: bool
     casts_shadow: bool
     matrices: list = field(default_factory=list)
+    uv: np.ndarray | None = None  # (t, 3, 2) of the mesh when a slot's material is textured
 
 
 def _transform_group(md: _MeshData, mats: np.ndarray):
@@ -456,32 +725,165 @@ class _LightLists:
 
 # -- world and camera ----------------------------------------------------------------------------
 
-def world_color(world, warnings) -> np.ndarray:
-    """Uniform world radiance (3,) float32: Background colour × strength; black without a world."""
+@dataclass
+class WorldExport:
+    """The world as core sees it: uniform ``color`` (3,) radiance, or the environment map
+    ``texture`` (index into the texture table, −1 = none) × ``strength`` (3,) looked up along
+    ``rotation`` (3, 3) · direction."""
+    color: np.ndarray = field(default_factory=lambda: np.zeros(3, np.float32))
+    texture: int = -1
+    strength: np.ndarray = field(default_factory=lambda: np.ones(3, np.float32))
+    rotation: np.ndarray = field(default_factory=lambda: np.eye(3, dtype=np.float32))
+
+
+def _mapping_rotation(node, what, warnings) -> np.ndarray:
+    """(3, 3) orthogonal matrix M of a Mapping node for directions: vector out = M · vector in
+    (Cycles: Point/Vector R·(S·v) + T, Texture R⁻¹·(v − T)/S, Normal R·(v/S) normalised; the
+    environment normalises, so translation is ignored and a uniform scale only flips signs)."""
+    from mathutils import Euler
+
+    def value(name):
+        socket = node.inputs.get(name)
+        if socket is None:
+            return None
+        if socket.is_linked:
+            warnings.add(f"{what}: the Mapping node's {name} is driven by a node, which RowCol does "
+                         f"not evaluate yet; using its own value")
+        return np.float64(socket.default_value[:3])
+
+    kind = node.vector_type
+    rot = value('Rotation')
+    R = np.array(Euler(tuple(rot), 'XYZ').to_matrix(), np.float64) if rot is not None else np.eye(3)
+    loc = value('Location') if kind in {'POINT', 'TEXTURE'} else None
+    if loc is not None and np.any(np.abs(loc) > 1e-9):
+        warnings.add(f"{what}: the Mapping node's location is ignored for the environment "
+                     f"(RowCol maps directions)")
+    scale = value('Scale')
+    scale = np.ones(3) if scale is None else scale
+    if kind == 'TEXTURE':
+        with np.errstate(divide='ignore'):
+            M = np.diag(1.0 / scale) @ R.T
+    elif kind == 'NORMAL':
+        with np.errstate(divide='ignore'):
+            M = R @ np.diag(1.0 / scale)
+    else:
+        M = R @ np.diag(scale)
+    det = np.linalg.det(M) if np.all(np.isfinite(M)) else 0.0
+    if det != 0:
+        Mn = M / np.cbrt(abs(det))
+        if np.allclose(Mn @ Mn.T, np.eye(3), atol=1e-5):
+            return Mn
+    warnings.add(f"{what}: the Mapping node's non-uniform or zero scale is not supported for the "
+                 f"environment; only its rotation is used")
+    return R.T if kind == 'TEXTURE' else R
+
+
+def _environment_rotation(env, what, warnings) -> np.ndarray:
+    """World direction → map direction of an Environment Texture node's Vector input: unlinked
+    (the view direction), or a Mapping node fed by Texture Coordinate Generated/Object."""
+    vector = env.inputs.get('Vector')
+    if vector is None or not vector.is_linked:
+        return np.eye(3)
+    src, out = _follow_socket(vector)
+    M = np.eye(3)
+    if src is not None and src.bl_idname == 'ShaderNodeMapping':
+        M = _mapping_rotation(src, what, warnings)
+        inner = src.inputs.get('Vector')
+        src, out = _follow_socket(inner) if inner is not None and inner.is_linked else (None, None)
+        if inner is None or not inner.is_linked:
+            warnings.add(f"{what}: the Mapping node has no input vector; RowCol uses the view "
+                         f"direction (Texture Coordinate Generated)")
+            return M
+    if src is not None and src.bl_idname == 'ShaderNodeTexCoord' and out.name in {'Generated', 'Object'} \
+            and (out.name == 'Generated' or getattr(src, "object", None) is None):
+        return M
+    warnings.add(f"{what}: environment coordinates from "
+                 f"{'a ' + (src.bl_label or src.bl_idname) + ' node' if src is not None else 'a muted link'}"
+                 f"{' (' + out.name + ')' if out is not None else ''} are not supported yet; the map is "
+                 f"used unrotated")
+    return np.eye(3)
+
+
+def export_world(world, warnings, textures=None) -> WorldExport:
+    """The world's Background (or Emission) node: colour × strength, an Environment Texture
+    (equirectangular image, with a Mapping node's rotation) × strength, or black without a world.
+    A Sky Texture falls back to the world's viewport colour × strength with a warning."""
     black = np.zeros(3, np.float32)
+    result = WorldExport()
     if world is None:
-        return black
+        return result
     tree = world.node_tree
     if tree is None:
-        return np.float32(world.color[:3])
+        result.color = np.float32(world.color[:3])
+        return result
     out = tree.get_output_node('CYCLES')
     if out is None:
-        return black
+        return result
     socket = out.inputs.get('Surface')
     node = _follow(socket) if socket is not None else None
     if node is None:
-        return black
+        return result
     what = f"World '{world.name}'"
-    if node.bl_idname in {'ShaderNodeBackground', 'ShaderNodeEmission'}:
-        color = _color_input(node, 'Color', what, warnings, (0, 0, 0))
-        value = color * np.float32(_float_input(node, 'Strength', what, warnings, 1.0))
-        if not np.all(np.isfinite(value)) or np.any(value < 0):
-            warnings.add(f"{what}: negative or non-finite background ignored")
-            return black
-        return value.astype(np.float32)
-    warnings.add(f"{what}: the {node.bl_label or node.bl_idname} node is not supported as a world "
-                 f"shader yet; the world is black")
-    return black
+    if node.bl_idname not in {'ShaderNodeBackground', 'ShaderNodeEmission'}:
+        warnings.add(f"{what}: the {node.bl_label or node.bl_idname} node is not supported as a world "
+                     f"shader yet; the world is black")
+        return result
+    strength = np.float32(_float_input(node, 'Strength', what, warnings, 1.0))
+    if not np.isfinite(strength) or strength < 0:
+        warnings.add(f"{what}: negative or non-finite background ignored")
+        return result
+    color_socket = node.inputs.get('Color')
+    src, src_out = _follow_socket(color_socket) if color_socket is not None else (None, None)
+    if src is not None and src.bl_idname == 'ShaderNodeTexEnvironment' and src_out.name == 'Color':
+        if src.image is None:
+            warnings.add(f"{what}: the Environment Texture has no image; the world is magenta, as "
+                         f"in Cycles")
+            result.color = np.float32(MISSING_TEXTURE) * strength
+            return result
+        table = textures if textures is not None else _TextureTable(warnings)
+        tex = table.index(src.image, what, _interpolation(src, what, warnings), REPEAT)
+        if tex is None:
+            result.color = np.float32(MISSING_TEXTURE) * strength
+            return result
+        result.texture = tex
+        result.strength = np.full(3, strength, np.float32)
+        result.rotation = _environment_rotation(src, what, warnings).astype(np.float32)
+        view = _EnvView(table.textures, tex, result.strength, result.rotation)
+        mean = environment.mean_radiance(view)
+        if getattr(src, "projection", 'EQUIRECTANGULAR') != 'EQUIRECTANGULAR':
+            warnings.add(f"{what}: the Environment Texture's {src.projection.replace('_', ' ').lower()} "
+                         f"projection is not supported; the world is the map's mean colour")
+            result.texture = -1
+        result.color = mean.astype(np.float32)
+        return result
+    if src is not None and src.bl_idname == 'ShaderNodeTexSky':
+        warnings.add(f"{what}: RowCol cannot evaluate the Sky Texture; the world is a uniform colour "
+                     f"instead (the world's viewport colour × Background strength)")
+        result.color = (np.float32(world.color[:3]) * strength).astype(np.float32)
+        return result
+    color = _color_input(node, 'Color', what, warnings, (0, 0, 0))
+    value = color * strength
+    if not np.all(np.isfinite(value)) or np.any(value < 0):
+        warnings.add(f"{what}: negative or non-finite background ignored")
+        return result
+    result.color = value.astype(np.float32)
+    return result
+
+
+@dataclass
+class _EnvView:
+    """The few Scene fields core.environment reads, for computing the map's mean at export."""
+    textures: Textures
+    world_texture: int
+    world_strength: np.ndarray
+    world_rotation: np.ndarray
+    world_color: np.ndarray = field(default_factory=lambda: np.zeros(3, np.float32))
+
+
+def world_color(world, warnings) -> np.ndarray:
+    """Uniform world radiance (3,) float32: Background colour × strength (an environment map's
+    mean radiance); black without a world."""
+    return export_world(world, warnings).color
 
 
 def render_size(render) -> tuple[int, int]:
@@ -571,9 +973,11 @@ def export_scene(depsgraph, camera_override=None) -> ExportResult:
         cam_ob = cam_ob.evaluated_get(depsgraph) if not cam_ob.is_evaluated else cam_ob
     camera = export_camera(cam_ob, render)
 
-    mats = _MaterialTable(warnings)
+    textures = _TextureTable(warnings)
+    mats = _MaterialTable(warnings, textures)
     lights = _LightLists(warnings)
     meshes: dict = {}
+    uvs: dict = {}  # (mesh key, UV map per slot) → (t, 3, 2)
     groups: dict = {}
     n_instances = 0
     removed = repaired = 0
@@ -618,14 +1022,28 @@ def export_scene(depsgraph, camera_override=None) -> ExportResult:
             continue
         slot_mats = _object_materials(ob, ob.data if kind == 'MESH' else None)
         slot_index = tuple(mats.index(m) for m in slot_mats) or (0,)
+        slot_uv = tuple(mats.uv_map(i) for i in slot_index)
+        uv_key = (key, slot_uv)
+        if any(name is not None for name in slot_uv) and uv_key not in uvs:
+            what = f"Object '{ob.name}'"
+            if kind == 'MESH':
+                uvs[uv_key] = read_uvs(ob.data, md, slot_uv, what, warnings)
+            else:
+                try:
+                    mesh = ob.to_mesh()
+                except RuntimeError:
+                    mesh = None
+                uvs[uv_key] = read_uvs(mesh, md, slot_uv, what, warnings) if mesh is not None else None
+                if mesh is not None:
+                    ob.to_mesh_clear()
         gkey = (key, slot_index, bool(ob.visible_camera), bool(ob.visible_shadow))
         group = groups.get(gkey)
         if group is None:
-            group = groups[gkey] = _Group(key, slot_index, gkey[2], gkey[3])
+            group = groups[gkey] = _Group(key, slot_index, gkey[2], gkey[3], uv=uvs.get(uv_key))
         group.matrices.append(np.array(inst.matrix_world, np.float64))
         n_instances += 1
 
-    verts, tris, normals, mat_idx, cam_vis, shadow = [], [], [], [], [], []
+    verts, tris, normals, mat_idx, cam_vis, shadow, uv_parts = [], [], [], [], [], [], []
     offset = 0
     for group in groups.values():
         md = meshes[group.mesh_key]
@@ -646,6 +1064,16 @@ def export_scene(depsgraph, camera_override=None) -> ExportResult:
         mi = np.tile(slot_map[slots], k)
         if keep is not None:
             mi = mi[keep]
+        if group.uv is not None:
+            uvk = np.empty((k,) + group.uv.shape, np.float32)
+            uvk[:] = group.uv[None]
+            flip = det < 0
+            if np.any(flip):  # _transform_group swapped corners 1 and 2 of mirrored instances
+                uvk[flip] = uvk[flip][:, :, [0, 2, 1]]
+            uvk = uvk.reshape(-1, 3, 2)
+            uv_parts.append(uvk[keep] if keep is not None else uvk)
+        else:
+            uv_parts.append(None)
         verts.append(v.astype(np.float32))
         tris.append(t + offset)
         normals.append(n)
@@ -664,7 +1092,12 @@ def export_scene(depsgraph, camera_override=None) -> ExportResult:
         material_index = np.concatenate(mat_idx).astype(np.int32)
         camera_visible = np.concatenate(cam_vis)
         casts_shadow = np.concatenate(shadow)
+        uv = None
+        if any(part is not None for part in uv_parts):
+            uv = np.concatenate([part if part is not None else np.zeros((len(mi), 3, 2), np.float32)
+                                 for part, mi in zip(uv_parts, mat_idx)])
     else:
+        uv = None
         vertices = np.zeros((0, 3), np.float32)
         triangles = np.zeros((0, 3), np.int32)
         corner_normals = np.zeros((0, 3, 3), np.float32)
@@ -690,12 +1123,14 @@ def export_scene(depsgraph, camera_override=None) -> ExportResult:
                   float(render.border_max_x), float(render.border_max_y))
     cycles = getattr(scene, "cycles", None)
     filter_width = float(getattr(cycles, "filter_width", 1.5)) if cycles is not None else 1.5
+    world = export_world(scene.world, warnings, textures)
 
     core_scene = Scene(
         vertices=vertices, triangles=triangles, corner_normals=corner_normals,
         material_index=material_index, camera_visible=camera_visible, casts_shadow=casts_shadow,
         materials=mats.materials(), point_lights=points, sun_lights=suns, area_lights=areas,
-        world_color=world_color(scene.world, warnings), camera=camera,
+        world_color=world.color, uv=uv, textures=textures.textures, world_texture=world.texture,
+        world_strength=world.strength, world_rotation=world.rotation, camera=camera,
         resolution=render_size(render), border=border,
         film_transparent=bool(render.film_transparent), filter_width=filter_width)
     counts = dict(instances=n_instances,

@@ -92,6 +92,15 @@ class RowColSettings(bpy.types.PropertyGroup):
             "samples = smoother soft shadows and area lighting, cost more lights (matrix columns)"),
         default=64, min=1, soft_max=1024, max=1_000_000,
     )
+    environment_lights: IntProperty(
+        name="Environment Lights",
+        description=(
+            "Directional lights a world environment image is importance-sampled into (bright "
+            "parts of the image get more); more = less noise in its light and smoother soft "
+            "shadows, cost more lights (matrix columns) for the solver to cluster and shade. "
+            "A uniform world colour uses the light budget instead"),
+        default=1024, min=1, soft_min=64, soft_max=16384, max=10_000_000,
+    )
     pixel_samples: IntProperty(
         name="Pixel Samples",
         description=(
@@ -147,6 +156,7 @@ class RowColSettings(bpy.types.PropertyGroup):
                               global_clusters=int(self.global_clusters),
                               slice_columns=int(self.slice_columns),
                               light_budget=int(self.light_budget),
+                              environment_lights=int(self.environment_lights),
                               pixel_samples=int(self.pixel_samples), seed=int(self.seed),
                               threads=int(self.threads),
                               indirect_bounces=int(self.indirect_bounces), vpl_count=int(self.vpl_count),

@@ -55,6 +55,7 @@ class ROWCOL_PT_lights(RowColButtonsPanel, Panel):
 
         col = layout.column(align=True)
         col.prop(props, "light_budget")
+        col.prop(props, "environment_lights")
         col.prop(props, "pixel_samples")
 
 

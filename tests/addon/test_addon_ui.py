@@ -89,7 +89,7 @@ def test_sampling_panel_greys_out_rows_and_columns_for_brute_force():
 
 def test_other_panels_draw():
     from rowcol.addon import ui
-    assert [e[1] for e in _draw(ui.ROWCOL_PT_lights)] == ["light_budget", "pixel_samples"]
+    assert [e[1] for e in _draw(ui.ROWCOL_PT_lights)] == ["light_budget", "environment_lights", "pixel_samples"]
     assert [e[1] for e in _draw(ui.ROWCOL_PT_performance)] == ["threads", "seed"]
     assert [e[1] for e in _draw(ui.ROWCOL_PT_passes)] == ["use_pass_combined", "use_pass_z", "use_pass_normal"]
     assert [e[1] for e in _draw(ui.ROWCOL_PT_film)] == ["film_transparent"]

@@ -176,15 +176,15 @@ def render(scene: Scene, settings: RenderSettings | None = None, progress=None, 
         with stats.phase("gather"):
             gp, film = gather(scene, cam_tracer, settings.pixel_samples, rng, camera_triangles=cam_sel)
         stats.gather_points = len(gp)
-        solver = settings.solver
-        if not len(lights) or not len(gp):
-            stats.skip("no lights or no lit surfaces: nothing to solve")
         show = None
         if image is not None:
             image(compose(film, gp, np.zeros((len(gp), 3)))[0])
 
             def show(partial):
                 image(compose(film, gp, partial)[0])
+        solver = settings.solver
+        if not len(lights) or not len(gp):
+            stats.skip("no lights or no lit surfaces: nothing to solve")
             solver = "NONE"
             radiance = np.zeros((len(gp), 3))
         else:

@@ -210,7 +210,7 @@ def gather(scene: Scene, tracer, pixel_samples: int, rng: np.random.Generator, c
             ln = np.linalg.norm(ns, axis=1, keepdims=True)
             ns = np.where(ln > 1e-12, ns / np.maximum(ln, 1e-30), ng)
         else:
-            ns = ng
+            ns = ng.copy()  # flat: the geometric normal (its own array: both are flipped below)
         side = np.where(np.sum(ng * d[hp], 1) > 0, -1.0, 1.0)[:, None]
         ng *= side
         ns *= side

@@ -188,3 +188,13 @@ def test_cancel_is_polled_inside_clustering(solver, extra, monkeypatch):
         render(occluded_scene(400, 24), RenderSettings(solver=solver, **extra),
                cancelled=lambda: state["clustering"])
     assert state["clustering"] and not state["final_pass"]
+
+
+def test_flat_triangles_seen_from_behind_are_lit_on_the_camera_side():
+    # a plane wound away from the camera, no corner normals, lit from the camera's side
+    s = plane_scene(res=8, point_lights=PointLights(position=[[0, 0, 1]], power=[[100] * 3]))
+    front = render(s).combined
+    s.triangles = s.triangles[:, ::-1].copy()
+    back = render(s).combined
+    np.testing.assert_allclose(back, front, rtol=1e-5)
+    assert back[..., 0].min() > 0

@@ -158,7 +158,7 @@ def render(scene: Scene, settings: RenderSettings | None = None, progress=None, 
         tris = scene.triangles[keep]
         shadow_tris = tris[scene.casts_shadow[keep]]
         cam_sel = keep[scene.camera_visible[keep]]
-        lights = build_light_set(scene, settings.light_budget, rng)
+        lights = build_light_set(scene, settings.light_budget, rng, settings.environment_lights)
         stats.lights = len(lights)
         if not len(lights):
             lit = len(emissive_triangles(scene)) > 0

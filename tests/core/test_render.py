@@ -198,3 +198,14 @@ def test_flat_triangles_seen_from_behind_are_lit_on_the_camera_side():
     back = render(s).combined
     np.testing.assert_allclose(back, front, rtol=1e-5)
     assert back[..., 0].min() > 0
+
+
+def test_environment_lights_setting_decides_the_number_of_environment_lights():
+    from core.textures import Textures
+    s = plane_scene(res=4)
+    img = np.ones((8, 16, 3), np.float32)
+    img[2, 3] = 50.0
+    s.textures = Textures([img])
+    s.world_texture = 0
+    counts = [render(s, RenderSettings(solver="BRUTE_FORCE", environment_lights=k)).stats.lights for k in (64, 256)]
+    assert counts == [64, 256]

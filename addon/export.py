@@ -14,7 +14,6 @@ import math
 import time
 from dataclasses import dataclass, field
 
-import bpy
 import numpy as np
 
 from ..core import environment
@@ -808,7 +807,6 @@ def export_world(world, warnings, textures=None) -> WorldExport:
     """The world's Background (or Emission) node: colour × strength, an Environment Texture
     (equirectangular image, with a Mapping node's rotation) × strength, or black without a world.
     A Sky Texture falls back to the world's viewport colour × strength with a warning."""
-    black = np.zeros(3, np.float32)
     result = WorldExport()
     if world is None:
         return result

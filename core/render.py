@@ -179,9 +179,7 @@ def render(scene: Scene, settings: RenderSettings | None = None, progress=None, 
         show = None
         if image is not None:
             image(compose(film, gp, np.zeros((len(gp), 3)))[0])
-
-            def show(partial):
-                image(compose(film, gp, partial)[0])
+            show = lambda partial: image(compose(film, gp, partial)[0])  # noqa: E731
         solver = settings.solver
         if not len(lights) or not len(gp):
             stats.skip("no lights or no lit surfaces: nothing to solve")

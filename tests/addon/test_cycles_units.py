@@ -35,7 +35,6 @@ def floor_scene():
 
 
 def cycles_image(scene, tmp_path, seed):
-    import bpy
     scene.render.engine = 'CYCLES'
     c = scene.cycles
     c.device = 'CPU'

@@ -65,8 +65,10 @@ class RenderStats:
         parts = [f"{self.solver} {self.total_seconds:.2f} s",
                  f"{self.rays_cast / 1e6:.2f} M rays ({self.rays_skipped / 1e6:.2f} M skipped)",
                  f"{self.lights} lights" + (f" ({self.vpls} VPLs)" if self.vpls else "")]
-        if self.solver in ("MRCS", "LIGHTSLICE", "VISIBILITY_CLUSTERING"):
+        if self.solver in ("MRCS", "VISIBILITY_CLUSTERING"):
             parts.append(f"{self.rows} rows, {self.clusters} clusters")
+        elif self.solver == "LIGHTSLICE":
+            parts.append(f"{self.rows} slices, {self.clusters} clusters per slice")
         if self.shading_evaluations:
             parts.append(f"{self.shading_evaluations / 1e6:.1f} M shading terms")
         return " | ".join(parts)

@@ -131,3 +131,4 @@ def test_solvers_report_what_they_did():
     assert "shading terms" in v.summary()
     ls = render(s, RenderSettings(solver="LIGHTSLICE", slices=20, global_clusters=10, slice_columns=30)).stats
     assert ls.rows == 20 and 0 < ls.clusters <= 30
+    assert "20 slices" in ls.summary()

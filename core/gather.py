@@ -6,7 +6,8 @@ jittered sub-pixel positions mapped through the inverse CDF of Cycles' Blackmanâ
 pixel centre. Camera rays that miss take the world's radiance in their direction (the uniform colour
 or the environment map, ``core.environment``); hits on camera-visible emitters add their emission;
 only hits on reflecting surfaces become gather points, with the base colour of their material's
-texture where it has one (``core.textures``).
+texture where it has one (``core.textures``); emission seen by the camera reads its emission
+texture the same way.
 """
 from __future__ import annotations
 
@@ -17,7 +18,7 @@ import numpy as np
 from .brdf import receiver_parameters
 from .environment import background
 from .scene import Scene
-from .textures import base_color
+from .textures import base_color, emission_color
 
 
 @dataclass
@@ -171,7 +172,7 @@ def gather(scene: Scene, tracer, pixel_samples: int, rng: np.random.Generator, c
     alpha = np.zeros(P, np.float32)
     depth = np.full(P, 1e10, np.float32)
     normal_sum = np.zeros((P, 3), np.float32)
-    emission = scene.materials.emission.astype(np.float64)
+    emits = scene.materials.emits(len(scene.textures))
     verts = scene.vertices
     tris = scene.triangles
     cam = scene.camera
@@ -215,7 +216,9 @@ def gather(scene: Scene, tracer, pixel_samples: int, rng: np.random.Generator, c
         ng *= side
         ns *= side
         mat = scene.material_index[tri]
-        radiance[hp] += emission[mat] / spp
+        glow = np.flatnonzero(emits[mat])
+        if len(glow):  # emission seen by the camera, with its texture where it has one
+            radiance[hp[glow]] += emission_color(scene, tri[glow], u[hp[glow]], v[hp[glow]]) / spp
         z = (t[hp] + cam.clip_start) * dscale[hp]
         depth[hp] = np.minimum(depth[hp], z.astype(np.float32))
         normal_sum[hp] += ns.astype(np.float32)

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import environment, sampling
+from . import environment, sampling, textures
 from .scene import AREA_DISK, AREA_ELLIPSE, Scene
 
 OMNI, ORIENTED, DIRECTIONAL = 0, 1, 2
@@ -194,7 +194,7 @@ def emissive_triangles(scene: Scene) -> np.ndarray:
     """Indices (e,) of triangles whose material emits."""
     if not len(scene.triangles):
         return np.zeros(0, np.int64)
-    emits = np.any(scene.materials.emission > 0, axis=1)
+    emits = scene.materials.emits(len(scene.textures))
     return np.flatnonzero(emits[scene.material_index])
 
 
@@ -210,8 +210,11 @@ def _mesh_lights(scene: Scene, k: int, rng) -> list[LightSet]:
     tri, p0, p1, p2, cross, area = tri[ok], p0[ok], p1[ok], p2[ok], cross[ok], area[ok]
     if not len(tri):
         return []
-    radiance = scene.materials.emission[scene.material_index[tri]].astype(np.float64)
-    n_mats = len(np.unique(scene.material_index[tri]))
+    mat = scene.material_index[tri]
+    # triangles are chosen by their material's mean radiance (an emission texture's mean texel);
+    # each sample then carries the radiance at its own point, so a texture is sampled exactly
+    radiance = textures.mean_emission(scene)[mat]
+    n_mats = len(np.unique(mat))
     total = k * n_mats
     # power-proportional, systematic (stratified) choice of triangles
     weight = (radiance @ LUMINANCE) * area
@@ -233,9 +236,18 @@ def _mesh_lights(scene: Scene, k: int, rng) -> list[LightSet]:
     pos = sampling.triangle_points(u, p0[picks], p1[picks], p2[picks])
     normal = cross[picks] / np.linalg.norm(cross[picks], axis=1, keepdims=True)
     p_tri = weight[picks] / weight.sum()
-    # each sample stands for area/(total·p) of the emitter: Φ = L · A / (total · p)
+    # each sample stands for area/(total·p) of the emitter: Φ = L(x) · A / (total · p)
     per_sample_area = area[picks] / (total * p_tri)
-    return [LightSet.make(ORIENTED, pos, radiance[picks] * per_sample_area[:, None], normal,
+    textured = textures.textured_emission(scene)[mat[picks]]
+    sample_radiance = radiance[picks]
+    if np.any(textured):
+        # L at each sample's own point: its barycentrics are those of sampling.triangle_points
+        sel = np.flatnonzero(textured)
+        s = np.sqrt(u[sel, 0])
+        b1 = u[sel, 1] * s
+        b2 = s - b1
+        sample_radiance[sel] = textures.emission_color(scene, tri[picks][sel], b1, b2)
+    return [LightSet.make(ORIENTED, pos, sample_radiance * per_sample_area[:, None], normal,
                           d2_min=per_sample_area, two_sided=np.ones(total, bool))]
 
 

@@ -171,6 +171,11 @@ class Materials:
     albedo_texture: (k,) int32 index into ``Scene.textures`` for the base colour, −1 = none;
         base colour = clip(albedo + albedo_texture_scale · texel(uv), 0, 1) (``core.textures``)
     albedo_texture_scale: (k, 3) float32, the texture's factor (1 for an image linked straight)
+    emission_texture: (k,) int32 index into ``Scene.textures`` for the emitted colour, −1 = none;
+        emitted radiance = max(emission + emission_texture_scale · texel(uv), 0)
+        (``core.textures.emission_color``); the texture reads the same UVs as the base colour's
+    emission_texture_scale: (k, 3) float32, the texture's factor (Emission Strength, or colour ×
+        strength through a Mix)
     """
     albedo: np.ndarray = field(default_factory=lambda: np.float32([[0.8, 0.8, 0.8]]))
     emission: np.ndarray = field(default_factory=lambda: np.zeros((1, 3), np.float32))
@@ -180,6 +185,8 @@ class Materials:
     specular_f0: np.ndarray | None = None
     albedo_texture: np.ndarray | None = None
     albedo_texture_scale: np.ndarray | None = None
+    emission_texture: np.ndarray | None = None
+    emission_texture_scale: np.ndarray | None = None
 
     def __post_init__(self):
         self.albedo = _f32(self.albedo, (3,))
@@ -193,12 +200,24 @@ class Materials:
                                else np.asarray(self.albedo_texture, np.int32).reshape(-1))
         self.albedo_texture_scale = (np.ones((k, 3), np.float32) if self.albedo_texture_scale is None
                                      else _f32(self.albedo_texture_scale, (3,)))
+        self.emission_texture = (np.full(k, -1, np.int32) if self.emission_texture is None
+                                 else np.asarray(self.emission_texture, np.int32).reshape(-1))
+        self.emission_texture_scale = (np.ones((k, 3), np.float32) if self.emission_texture_scale is None
+                                       else _f32(self.emission_texture_scale, (3,)))
         if not (k == len(self.emission) == len(self.names) == len(self.roughness) == len(self.metallic)
-                == len(self.specular_f0) == len(self.albedo_texture) == len(self.albedo_texture_scale)):
+                == len(self.specular_f0) == len(self.albedo_texture) == len(self.albedo_texture_scale)
+                == len(self.emission_texture) == len(self.emission_texture_scale)):
             raise ValueError("Materials: every field must have one entry per material")
 
     def __len__(self):
         return len(self.albedo)
+
+    def emits(self, n_textures: int | None = None) -> np.ndarray:
+        """(k,) bool: materials that emit — a positive constant emission or an emission texture
+        (index valid for ``n_textures`` textures when given) with a positive factor."""
+        tex = self.emission_texture
+        valid = tex >= 0 if n_textures is None else (tex >= 0) & (tex < n_textures)
+        return np.any(self.emission > 0, axis=1) | (valid & np.any(self.emission_texture_scale > 0, axis=1))
 
 
 @dataclass
@@ -318,6 +337,8 @@ class Scene:
         arrays["mat_specular_f0"] = self.materials.specular_f0
         arrays["mat_albedo_texture"] = self.materials.albedo_texture
         arrays["mat_albedo_texture_scale"] = self.materials.albedo_texture_scale
+        arrays["mat_emission_texture"] = self.materials.emission_texture
+        arrays["mat_emission_texture_scale"] = self.materials.emission_texture_scale
         arrays["resolution"] = np.array(self.resolution, np.int64)
         arrays["border"] = np.array(self.border if self.border is not None else [], np.float64)
         arrays["film_transparent"] = np.array(self.film_transparent)
@@ -351,7 +372,8 @@ class Scene:
                      camera_visible=d["camera_visible"], casts_shadow=d["casts_shadow"],
                      materials=Materials(d["mat_albedo"], d["mat_emission"], list(d["mat_names"]),
                                          d.get("mat_roughness"), d.get("mat_metallic"), d.get("mat_specular_f0"),
-                                         d.get("mat_albedo_texture"), d.get("mat_albedo_texture_scale")),
+                                         d.get("mat_albedo_texture"), d.get("mat_albedo_texture_scale"),
+                                         d.get("mat_emission_texture"), d.get("mat_emission_texture_scale")),
                      point_lights=group(PointLights, "point_"), sun_lights=group(SunLights, "sun_"),
                      area_lights=group(AreaLights, "area_"), world_color=d["world_color"],
                      uv=d.get("uv"), textures=textures, world_texture=int(d.get("world_texture", -1)),

@@ -16,7 +16,9 @@ Float and Non-Color images hold linear values and are returned as they are.
 Materials use textures for the base colour: ``Materials.albedo_texture`` (k,) index (−1 = none)
 and ``Materials.albedo_texture_scale`` (k, 3): base colour = clip(albedo + scale · texel, 0, 1),
 which covers an image linked straight to the colour (albedo 0, scale 1) and a Mix node with a
-constant factor and colour. Texture coordinates are ``Scene.uv`` (t, 3, 2) per triangle corner.
+constant factor and colour. Emission works the same way (``Materials.emission_texture`` and
+``emission_texture_scale``: emitted radiance = max(emission + scale · texel, 0),
+:func:`emission_color`). Texture coordinates are ``Scene.uv`` (t, 3, 2) per triangle corner.
 """
 from __future__ import annotations
 
@@ -155,6 +157,24 @@ def interpolate_uv(scene, tri, b1, b2) -> np.ndarray:
     return (1 - b1 - b2) * c[:, 0] + b1 * c[:, 1] + b2 * c[:, 2]
 
 
+def _add_texture(scene, value, tri, mat, b1, b2, tex_of, scale_of) -> np.ndarray:
+    """value (k, 3) float64 plus scale · texel where material ``mat`` (k,) has a texture in
+    ``tex_of`` (a texture index out of range, or a scene without UVs, adds nothing)."""
+    textures = getattr(scene, "textures", None)
+    if tex_of is None or scene.uv is None or textures is None or not len(textures) or not len(tri):
+        return value
+    tex = tex_of[mat]
+    sel = np.flatnonzero((tex >= 0) & (tex < len(textures)))
+    if not len(sel):
+        return value
+    uv = interpolate_uv(scene, tri[sel], np.asarray(b1).reshape(-1)[sel], np.asarray(b2).reshape(-1)[sel])
+    scale = scale_of[mat[sel]].astype(np.float64)
+    for t in np.unique(tex[sel]):
+        rows = np.flatnonzero(tex[sel] == t)
+        value[sel[rows]] += scale[rows] * textures.lookup(int(t), uv[rows])
+    return value
+
+
 def base_color(scene, tri, b1, b2) -> np.ndarray:
     """Base colour ρ (k, 3) float64 in [0, 1] of the surface at barycentrics (b1, b2) of triangles
     ``tri`` of ``scene``: the material's constant albedo, plus its texture where it has one (a
@@ -164,16 +184,45 @@ def base_color(scene, tri, b1, b2) -> np.ndarray:
     mat = scene.material_index[tri]
     base = mats.albedo[mat].astype(np.float64)
     tex_of = getattr(mats, "albedo_texture", None)
-    textures = getattr(scene, "textures", None)
-    if tex_of is None or scene.uv is None or textures is None or not len(textures) or not len(tri):
+    if tex_of is None or scene.uv is None or not len(getattr(scene, "textures", ())) or not len(tri):
         return base
-    tex = tex_of[mat]
-    sel = np.flatnonzero((tex >= 0) & (tex < len(textures)))
-    if not len(sel):
-        return base
-    uv = interpolate_uv(scene, tri[sel], np.asarray(b1)[sel], np.asarray(b2)[sel])
-    scale = mats.albedo_texture_scale[mat[sel]].astype(np.float64)
-    for t in np.unique(tex[sel]):
-        rows = np.flatnonzero(tex[sel] == t)
-        base[sel[rows]] += scale[rows] * textures.lookup(int(t), uv[rows])
+    base = _add_texture(scene, base, tri, mat, b1, b2, tex_of, mats.albedo_texture_scale)
     return np.clip(base, 0.0, 1.0)
+
+
+def emission_color(scene, tri, b1, b2) -> np.ndarray:
+    """Emitted radiance (k, 3) float64 ≥ 0 [W/(m²·sr)] at barycentrics (b1, b2) of triangles
+    ``tri``: the material's constant emission plus scale · texel of its emission texture
+    (``Materials.emission_texture``) where it has one."""
+    mats = scene.materials
+    tri = np.asarray(tri, np.int64)
+    mat = scene.material_index[tri]
+    value = mats.emission[mat].astype(np.float64)
+    value = _add_texture(scene, value, tri, mat, b1, b2, getattr(mats, "emission_texture", None),
+                         getattr(mats, "emission_texture_scale", None))
+    return np.maximum(value, 0.0)
+
+
+def textured_emission(scene) -> np.ndarray:
+    """(k,) bool: materials whose emission reads a texture the scene can look up (valid index, UVs)."""
+    mats = scene.materials
+    tex = getattr(mats, "emission_texture", None)
+    textures = getattr(scene, "textures", None)
+    if tex is None or scene.uv is None or textures is None:
+        return np.zeros(len(mats), bool)
+    return (tex >= 0) & (tex < len(textures))
+
+
+def mean_emission(scene) -> np.ndarray:
+    """(k, 3) float64 per material: the constant emission plus scale × the mean texel of its
+    emission texture (the texture's average over its UV square), ≥ 0 — what a light sampler can
+    use to choose triangles before it looks up the texture at each sample."""
+    mats = scene.materials
+    value = mats.emission.astype(np.float64).copy()
+    textured = textured_emission(scene)
+    for m in np.flatnonzero(textured):
+        t = int(mats.emission_texture[m])
+        img = scene.textures.images[t]
+        texels = srgb_to_linear(img) if scene.textures.srgb[t] else img
+        value[m] += mats.emission_texture_scale[m].astype(np.float64) * texels.reshape(-1, 3).mean(0)
+    return np.maximum(value, 0.0)

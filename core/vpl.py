@@ -24,7 +24,8 @@ Emission, in the units of ``core.lights`` (Cycles'); each emitter e has a power 
 - area light of power P: F = P (radiance P/(πA) over the one-sided shape); uniform point on the
   shape, cosine-weighted direction around local −Z;
 - emissive triangle of radiance L and area A: F = 2π L A (both faces); uniform point, a face
-  with probability ½, cosine-weighted direction;
+  with probability ½, cosine-weighted direction; with an emission texture L is the material's
+  mean radiance L̄ and a path's flux is weighted by L(x)/L̄ at its start point x;
 - sun of irradiance E (at normal incidence): parallel rays through a disc of radius R (the
   geometry's bounding sphere) perpendicular to each sampled direction: F = E · π R²; an angle
   > 0 spreads the directions uniformly over the sun's cone, as ``core.lights`` does;
@@ -47,7 +48,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import sampling
+from . import sampling, textures
 from .lights import ORIENTED, LightSet
 from .scene import AREA_DISK, AREA_ELLIPSE, Scene
 
@@ -195,12 +196,13 @@ def emitters(scene: Scene, radius: float) -> Emitters:
         area = np.array([_area_light_area(al, i) for i in range(len(al))])
         ok = (area > 0) & np.all(np.isfinite(al.matrix.reshape(-1, 16)), 1)
         add(AREA, np.arange(len(al)), np.where(ok[:, None], al.power.astype(np.float64), np.nan))
-    emits = np.any(scene.materials.emission > 0, axis=1)
+    emits = scene.materials.emits(len(scene.textures))
     if len(scene.triangles) and np.any(emits):
         tri = np.flatnonzero(emits[scene.material_index])
         *_, cross = _triangle_geometry(scene, tri)
         area = 0.5 * np.linalg.norm(cross, axis=1)
-        radiance = scene.materials.emission[scene.material_index[tri]].astype(np.float64)
+        # an emission texture: its mean texel here, the texel at each path's start in ``emit``
+        radiance = textures.mean_emission(scene)[scene.material_index[tri]]
         add(TRIANGLE, tri, 2 * np.pi * radiance * area[:, None])
     if radius > 0:
         sl = scene.sun_lights
@@ -310,6 +312,18 @@ def emit(scene: Scene, em: Emitters, n_paths: int, centre, radius: float, delta:
     if len(sel):
         p0, p1, p2, cross = _triangle_geometry(scene, idx[sel])
         pos = sampling.triangle_points(u_pos[sel], p0, p1, p2)
+        textured = textures.textured_emission(scene)[scene.material_index[idx[sel]]]
+        if np.any(textured):
+            # F_e used the material's mean radiance L̄: weight by L(x)/L̄ at the start point x
+            # (E over x = the triangle's mean / L̄, so the emitted power is the texture's)
+            t_sel = np.flatnonzero(textured)
+            s = np.sqrt(u_pos[sel][t_sel, 0])
+            b1 = u_pos[sel][t_sel, 1] * s
+            tri = idx[sel][t_sel]
+            here = textures.emission_color(scene, tri, b1, s - b1)
+            mean = textures.mean_emission(scene)[scene.material_index[tri]]
+            ratio = np.divide(here, mean, out=np.zeros_like(here), where=mean > 0)
+            flux[sel[t_sel]] *= ratio
         # one face or the other with probability ½, the rest of the coordinate for the direction
         front = u_dir[sel, 0] < 0.5
         u = np.stack([np.mod(2.0 * u_dir[sel, 0], 1.0), u_dir[sel, 1]], 1)

@@ -52,15 +52,24 @@ def scene_digest(scene) -> str:
     return h.hexdigest()[:12]
 
 
-def reference(scene, key: str, threads: int = 0):
+def reference(scene, key: str, threads: int = 0, settings: RenderSettings | None = None, progress=None):
     """Brute-force (image, seconds, rays, ray share) of ``scene``, cached under
-    .cache/bench/<key>_<scene digest> (RowCol's default light budget and pixel samples)."""
+    .cache/bench/<key>_<scene digest> (RowCol's default light budget and pixel samples, or the
+    light set of ``settings`` — its solver is replaced by brute force; progress(fraction, message)
+    as for ``core.render.render``)."""
+    import dataclasses
     os.makedirs(CACHE, exist_ok=True)
-    path = os.path.join(CACHE, f"{key}_{scene_digest(scene)}.npz")
+    digest = scene_digest(scene)
+    if settings is not None:
+        settings = dataclasses.replace(settings, solver="BRUTE_FORCE", threads=threads)
+        digest += "_" + scene_digest(settings)[:8]
+    path = os.path.join(CACHE, f"{key}_{digest}.npz")
     if os.path.exists(path):
         z = np.load(path)
         return z["image"], float(z["seconds"]), int(z["rays"]), float(z["ray_share"])
-    out, sec = timed_render(scene, RenderSettings(solver="BRUTE_FORCE", threads=threads))
+    t = time.perf_counter()
+    out = render(scene, settings or RenderSettings(solver="BRUTE_FORCE", threads=threads), progress=progress)
+    sec = time.perf_counter() - t
     np.savez(path, image=out.combined, seconds=sec, rays=out.stats.rays_cast, ray_share=out.stats.ray_share)
     return out.combined, sec, out.stats.rays_cast, out.stats.ray_share
 

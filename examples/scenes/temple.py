@@ -6,7 +6,7 @@ Blender for Cycles.
 
     python examples/scenes/temple.py out/temple.npz [--width 320 --height 240]
 
-``SETTINGS`` holds the light counts of the full setting: 40 000 sky lights, the sun and 150 000
+``SETTINGS`` holds the light counts of the full setting: 40 000 sky lights, the sun and 180 000
 light paths (about 60 000 of them hit the temple or the ground and leave a VPL) ≈ 100 k lights.
 """
 from __future__ import annotations
@@ -22,7 +22,7 @@ from core import shapes  # noqa: E402
 from core.scene import Camera, Materials, Scene, SunLights  # noqa: E402
 from core.textures import Textures  # noqa: E402
 
-SETTINGS = dict(environment_lights=40000, indirect_bounces=1, vpl_count=150000)
+SETTINGS = dict(environment_lights=40000, indirect_bounces=1, vpl_count=180000)
 SUN_STRENGTH = 4.0  # W/m² at normal incidence
 SUN_ELEVATION, SUN_AZIMUTH = np.radians(38.0), np.radians(-125.0)  # the sun stands left in front
 MATERIALS = [("ground", (0.45, 0.40, 0.32)), ("marble", (0.75, 0.72, 0.66)), ("stone", (0.60, 0.55, 0.48)),

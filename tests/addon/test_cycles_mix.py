@@ -100,3 +100,32 @@ def test_emission_texture_matches_cycles(tmp_path):
     i = s.materials.names.index("TexLamp")
     assert s.materials.emission_texture[i] == 0
     np.testing.assert_allclose(s.materials.emission_texture_scale[i], 4.0)
+
+
+def test_mix_of_diffuse_and_glossy_principled_is_approximate(tmp_path):
+    """Mix 0.5 of a grey Diffuse and a red Principled dielectric (roughness 0.4): RowCol keeps one
+    Lambert lobe of the mixed albedo and one GGX lobe with F0 by weight (0.02), so the mix is
+    approximate — Schlick's (1 − F0)(1 − cos)⁵ grazing term is not scaled by the weight, and the
+    base loses the energy of the half-weight coat. Measured 1.8 % relative L2, mean ratio 0.991;
+    model term 3 %."""
+    scene = floor_scene()
+    au.set_world((0.0, 0.0, 0.0))
+    mat, tree, out = _material("HalfPlastic")
+    grey = tree.nodes.new('ShaderNodeBsdfDiffuse')
+    grey.inputs['Color'].default_value = (0.5, 0.5, 0.5, 1.0)
+    plastic = tree.nodes.new('ShaderNodeBsdfPrincipled')
+    plastic.inputs['Base Color'].default_value = (0.8, 0.2, 0.1, 1.0)
+    plastic.inputs['Roughness'].default_value = 0.4
+    mix = tree.nodes.new('ShaderNodeMixShader')
+    mix.inputs['Fac'].default_value = 0.5
+    tree.links.new(grey.outputs[0], _shaders(mix)[0])
+    tree.links.new(plastic.outputs[0], _shaders(mix)[1])
+    tree.links.new(mix.outputs[0], out.inputs['Surface'])
+    floor = next(ob for ob in scene.objects if ob.type == 'MESH')
+    floor.data.materials.clear()
+    floor.data.materials.append(mat)
+    scene.camera.location = (0.0, -3.0, 3.0)
+    au.look_at(scene.camera, (0.0, 0.0, 0.0))
+    au.add_light('POINT', (0.0, 0.8, 1.2), 300.0, shadow_soft_size=0.0)
+    compare(scene, tmp_path, model=0.03, pixel_samples=3)
+

@@ -98,3 +98,14 @@ def test_light_paths_leave_only_the_white_half_with_the_texture_power():
         np.testing.assert_allclose(flux.sum(0), 2 * np.pi * L * 0.5, rtol=0.02)
         carries = np.any(flux > 0, 1)
         assert np.all(origin[carries, 0] > -1e-4)
+
+
+def test_emission_texture_survives_save_and_load(tmp_path):
+    s = _scene(True)
+    s.save(tmp_path / "lamp.npz")
+    t = Scene.load(tmp_path / "lamp.npz")
+    np.testing.assert_array_equal(t.materials.emission_texture, s.materials.emission_texture)
+    np.testing.assert_array_equal(t.materials.emission_texture_scale, s.materials.emission_texture_scale)
+    lamp = np.flatnonzero(s.material_index == 1)
+    b = np.full(len(lamp), 1 / 3)
+    np.testing.assert_array_equal(emission_color(t, lamp, b, b), emission_color(s, lamp, b, b))

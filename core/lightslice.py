@@ -96,6 +96,46 @@ def refine(rho_local: np.ndarray, global_labels: np.ndarray, n_clusters: int, rn
     return labels, norms, before, after
 
 
+GLOBAL_MIX = 0.1  # share of the global norms in a slice's representative probabilities
+
+
+def keep_unseen(labels, local_norms, global_labels, global_norms, beta: float = GLOBAL_MIX):
+    """Per-slice clusters that keep every light the global clustering kept, and the probabilities
+    to draw their representatives with.
+
+    Lights the slice's rows do not see (local norm 0) would otherwise be dropped for the slice —
+    a bias wherever they do light its pixels (5 % darker on the hall). They join the first local
+    cluster that holds members of their global cluster; a global cluster none of whose lights the
+    rows see stays one cluster of its own (one more column; a single catch-all cluster for all of
+    them was tried and doubled the variance). Each cluster's
+    representative is drawn with p_k = (1 − β) ℓ_k / Σℓ + β g_k / Σg (ℓ local, g global norms;
+    p = g / Σg where the rows see nothing): every globally seen light can be drawn, so the weight
+    1/p_k keeps the estimate unbiased. Returns (labels (n,) int64, −1 = dropped; p (n,))."""
+    labels = labels.copy()
+    unseen = (global_labels >= 0) & (labels < 0)
+    k = int(labels.max()) + 1 if np.any(labels >= 0) else 0
+    if np.any(unseen):
+        first = np.full(int(global_labels.max()) + 1, np.iinfo(np.int64).max, np.int64)
+        local = labels >= 0
+        np.minimum.at(first, global_labels[local], labels[local])
+        target = first[global_labels[unseen]]
+        orphan = target == np.iinfo(np.int64).max
+        # a global cluster none of whose lights the slice's rows see stays one cluster of its own
+        _, own = np.unique(global_labels[unseen][orphan], return_inverse=True)
+        target[orphan] = k + own.reshape(-1)
+        labels[unseen] = target
+    valid = labels >= 0
+    n_clusters = int(labels[valid].max()) + 1 if np.any(valid) else 0
+    lab = np.where(valid, labels, 0)
+    L = np.bincount(lab[valid], weights=local_norms[valid], minlength=n_clusters)
+    G = np.bincount(lab[valid], weights=global_norms[valid], minlength=n_clusters)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        local_p = np.where(L[lab] > 0, local_norms / L[lab], 0.0)
+        global_p = np.where(G[lab] > 0, global_norms / G[lab], 0.0)
+    p = np.where(L[lab] > 0, (1 - beta) * local_p + beta * global_p, global_p)
+    return labels, np.where(valid, p, 0.0)
+
+
 @dataclass
 class LightSliceResult:
     """radiance (m, 3) float64; slices (m,) slice of each gather point; rows (s,) gather point per
@@ -144,6 +184,8 @@ def solve(gp: GatherPoints, lights: LightSet, n_slices: int, n_neighbours: int, 
                 b = a = 0.0
             before += b
             after += a
+            if len(rows) > 1:
+                lab, lnorm = keep_unseen(lab, lnorm, glabels, norms)
             chosen, weight = representatives(lights, lab, lnorm, rng)
             tasks.append((members[s], lights.scaled(chosen, weight)))
             if progress is not None and s % 32 == 0:

@@ -132,3 +132,30 @@ def test_solvers_report_what_they_did():
     ls = render(s, RenderSettings(solver="LIGHTSLICE", slices=20, global_clusters=10, slice_columns=30)).stats
     assert ls.rows == 20 and 0 < ls.clusters <= 30
     assert "20 slices" in ls.summary()
+
+
+def test_keep_unseen_gives_every_globally_seen_light_a_chance():
+    glabels = np.array([0, 0, 0, 1, 1, 2, -1])
+    gnorms = np.array([1.0, 2.0, 3.0, 1.0, 1.0, 5.0, 0.0])
+    local = np.array([0, -1, 1, -1, -1, -1, -1])  # the slice's rows see lights 0 and 2 only
+    lnorms = np.array([0.5, 0.0, 0.7, 0.0, 0.0, 0.0, 0.0])
+    lab, p = lightslice.keep_unseen(local, lnorms, glabels, gnorms)
+    assert lab[6] == -1 and p[6] == 0  # dropped globally stays dropped
+    assert np.all(p[:6] > 0)
+    assert lab[1] == 0  # joins a local cluster of its global cluster
+    assert lab[3] == lab[4] != lab[5]  # unseen global clusters stay apart
+    for c in np.unique(lab[lab >= 0]):
+        assert p[lab == c].sum() == pytest.approx(1.0)
+
+
+def test_lightslice_unbiased_where_slices_miss_lights():
+    import os
+    import sys
+    sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "..", "examples", "scenes"))
+    import hall
+    s = Prepared(hall.build(1500, 48, 36))
+    seeds = 40
+    totals = np.array([s.ls(40, 2, 20, 60, seed=k).radiance.sum(0) for k in range(seeds)])
+    ref = s.reference.sum(0)
+    mean, se = totals.mean(0), totals.std(0, ddof=1) / np.sqrt(seeds)
+    assert np.all(np.abs(mean - ref) < 4 * se + 1e-3 * ref), (mean / ref, se / ref)

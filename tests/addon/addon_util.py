@@ -234,3 +234,49 @@ def matrix_np(m) -> np.ndarray:
 
 def radians(deg):
     return math.radians(deg)
+
+
+# -- Cycles references ----------------------------------------------------------------------------
+
+CORNELL_BOX = ROOT.parent / "shared" / "data" / "cornell-box" / "CornellBox-Original.obj"
+
+
+def import_cornell_box(width=32, height=32, hide_lamp=True):
+    """A factory scene holding the imported Cornell box (one object per OBJ group), its customary
+    camera (file (0, 1, 3.9) looking at (0, 1, 0), 39°) and a black world; the lamp quad hidden
+    from the camera when hide_lamp (its light, not its silhouette)."""
+    import bpy
+    scene = reset_scene(width, height)
+    bpy.ops.wm.obj_import(filepath=str(CORNELL_BOX), forward_axis='NEGATIVE_Z', up_axis='Y',
+                          use_split_groups=True)
+    lamp = [ob for ob in bpy.data.objects if ob.type == 'MESH' and "light" in ob.name.lower()]
+    assert len(lamp) == 1, [ob.name for ob in bpy.data.objects]
+    if hide_lamp:
+        lamp[0].visible_camera = False
+    add_camera((0.0, -3.9, 1.0), (0.0, 0.0, 1.0), angle=math.radians(39.0))
+    set_world((0.0, 0.0, 0.0))
+    return scene
+
+
+def cycles_render(scene, path, samples, seed, diffuse_bounces=0, filter_width=1.5):
+    """Render ``scene`` with Cycles on the CPU as the reference for RowCol: ``diffuse_bounces``
+    diffuse bounces and no others (0 = direct light only), no denoising, adaptive sampling, light
+    threshold or clamping, Blackman–Harris filter, Standard view, 2 threads. Returns (h, w, 3)
+    float64 linear RGB (row 0 at the bottom)."""
+    scene.render.engine = 'CYCLES'
+    c = scene.cycles
+    c.device = 'CPU'
+    c.samples = samples
+    c.seed = seed
+    c.use_denoising = False
+    c.use_adaptive_sampling = False
+    c.light_sampling_threshold = 0.0
+    c.sample_clamp_direct = c.sample_clamp_indirect = 0.0
+    c.max_bounces = c.diffuse_bounces = diffuse_bounces
+    c.glossy_bounces = c.transmission_bounces = c.volume_bounces = c.transparent_max_bounces = 0
+    c.pixel_filter_type = 'BLACKMAN_HARRIS'
+    c.filter_width = filter_width
+    scene.view_settings.view_transform = 'Standard'
+    scene.render.threads_mode = 'FIXED'
+    scene.render.threads = 2
+    return rgba(render_still(scene, path))[..., :3].astype(np.float64)

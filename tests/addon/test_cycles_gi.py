@@ -35,40 +35,16 @@ pytestmark = pytest.mark.usefixtures("rowcol")
 RES = (32, 32)
 CYCLES_SAMPLES = 2048
 MODEL, MODEL_MEAN = 0.01, 0.005
-CORNELL = au.ROOT.parent / "shared" / "data" / "cornell-box" / "CornellBox-Original.obj"
 
 
 def cornell_scene():
-    import bpy
-    scene = au.reset_scene(*RES)
-    bpy.ops.wm.obj_import(filepath=str(CORNELL), forward_axis='NEGATIVE_Z', up_axis='Y', use_split_groups=True)
-    lamp = [ob for ob in bpy.data.objects if ob.type == 'MESH' and "light" in ob.name.lower()]
-    assert len(lamp) == 1, [ob.name for ob in bpy.data.objects]
-    lamp[0].visible_camera = False  # its light, not its silhouette
-    au.add_camera((0.0, -3.9, 1.0), (0.0, 0.0, 1.0), angle=math.radians(39.0))
-    au.set_world((0.0, 0.0, 0.0))
-    return scene
+    return au.import_cornell_box(*RES)
 
 
 def cycles_one_bounce(scene, tmp_path, seed):
-    scene.render.engine = 'CYCLES'
-    c = scene.cycles
-    c.device = 'CPU'
-    c.samples = CYCLES_SAMPLES
-    c.seed = seed
-    c.use_denoising = False
-    c.use_adaptive_sampling = False
-    c.light_sampling_threshold = 0.0
-    c.sample_clamp_direct = c.sample_clamp_indirect = 0.0
-    c.max_bounces = c.diffuse_bounces = 1
-    c.glossy_bounces = c.transmission_bounces = c.volume_bounces = c.transparent_max_bounces = 0
-    c.pixel_filter_type = 'BLACKMAN_HARRIS'
-    c.filter_width = 0.01  # the pixel centre, as RowCol's single gather point per pixel
-    scene.view_settings.view_transform = 'Standard'
-    scene.render.threads_mode = 'FIXED'
-    scene.render.threads = 2
-    ch = au.render_still(scene, tmp_path / f"cycles_gi_{seed}.exr")
-    return au.rgba(ch)[..., :3].astype(np.float64)
+    # filter 0.01 px: the pixel centre, as RowCol's single gather point per pixel
+    return au.cycles_render(scene, tmp_path / f"cycles_gi_{seed}.exr", CYCLES_SAMPLES, seed,
+                            diffuse_bounces=1, filter_width=0.01)
 
 
 def rowcol_image(ex, clamp, seed):

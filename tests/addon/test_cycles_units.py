@@ -35,24 +35,8 @@ def floor_scene():
 
 
 def cycles_image(scene, tmp_path, seed):
-    scene.render.engine = 'CYCLES'
-    c = scene.cycles
-    c.device = 'CPU'
-    c.samples = CYCLES_SAMPLES
-    c.seed = seed
-    c.use_denoising = False
-    c.use_adaptive_sampling = False
-    c.light_sampling_threshold = 0.0
-    c.max_bounces = 0
-    c.diffuse_bounces = c.glossy_bounces = c.transmission_bounces = c.volume_bounces = 0
-    c.transparent_max_bounces = 0
-    c.pixel_filter_type = 'BLACKMAN_HARRIS'
-    c.filter_width = 1.5
-    scene.view_settings.view_transform = 'Standard'
-    scene.render.threads_mode = 'FIXED'
-    scene.render.threads = 2
-    ch = au.render_still(scene, tmp_path / f"cycles_{seed}.exr")
-    return au.rgba(ch)[..., :3].astype(np.float64)
+    """Cycles' direct light (max_bounces = 0) of ``scene``: (h, w, 3) float64."""
+    return au.cycles_render(scene, tmp_path / f"cycles_{seed}.exr", CYCLES_SAMPLES, seed)
 
 
 def rowcol_image(scene, light_budget=256, pixel_samples=1):
@@ -163,15 +147,7 @@ def test_cornell_box_mesh_light(tmp_path):
     only show multiples of 12/N², so N = 8 keeps that aliasing below the tolerance. The quad itself
     is hidden from the camera for the same reason (radiance 17 at its silhouette); what the camera
     sees of an emitter is tested above."""
-    import bpy
-    scene = au.reset_scene(32, 32)
-    bpy.ops.wm.obj_import(filepath=str(au.ROOT.parent / "shared" / "data" / "cornell-box" / "CornellBox-Original.obj"),
-                          forward_axis='NEGATIVE_Z', up_axis='Y', use_split_groups=True)
-    lamp = [ob for ob in bpy.data.objects if ob.type == 'MESH' and "light" in ob.name.lower()]
-    assert len(lamp) == 1, [ob.name for ob in bpy.data.objects]
-    lamp[0].visible_camera = False
-    au.add_camera((0.0, -3.9, 1.0), (0.0, 0.0, 1.0), angle=math.radians(39.0))
-    au.set_world((0.0, 0.0, 0.0))
+    scene = au.import_cornell_box(32, 32)
     compare(scene, tmp_path, model=0.03, pixel_samples=8, light_budget=2048)
 
 

@@ -25,21 +25,6 @@ def fail(message: str, code: int = 1):
     sys.exit(code)
 
 
-def load_rowcol():
-    """Import the repository as the package ``rowcol`` and register its add-on."""
-    import bpy
-    if "rowcol" not in sys.modules:
-        spec = importlib.util.spec_from_file_location("rowcol", REPO / "__init__.py",
-                                                      submodule_search_locations=[str(REPO)])
-        module = importlib.util.module_from_spec(spec)
-        sys.modules["rowcol"] = module
-        spec.loader.exec_module(module)
-    pkg = sys.modules["rowcol"]
-    if not hasattr(bpy.types.Scene, "rowcol"):
-        pkg.register()
-    return pkg
-
-
 def load_cornell_box():
     path = REPO / "examples" / "scenes" / "cornell_box.py"
     spec = importlib.util.spec_from_file_location("rowcol_cornell_box", path)
@@ -108,16 +93,16 @@ def main(argv=None) -> int:
     except ImportError as e:
         fail(f"{e}; run the demo with the dev venv: .venv/bin/python examples/demo.py "
              f"(make venv creates it)")
+    cornell = load_cornell_box()
     try:
-        load_rowcol()
+        cornell.register_rowcol()
     except ImportError as e:
         fail(f"the RowCol add-on could not be imported ({e}); is the dev venv complete "
              f"(embreex, OpenEXR)? Try 'make venv'")
     from rowcol.addon import engine
 
-    cornell = load_cornell_box()
     bpy.ops.wm.read_factory_settings(use_empty=True)
-    load_rowcol()
+    cornell.register_rowcol()
     scene = bpy.context.scene
     try:
         cornell.build(scene, resolution=(args.resolution, args.resolution))

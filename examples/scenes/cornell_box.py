@@ -83,8 +83,9 @@ def build(scene=None, resolution=RESOLUTION, obj_path: Path | str | None = None)
     return {"meshes": meshes, "camera": cam, "world": world}
 
 
-def _register_rowcol():
-    """Import the repository as package 'rowcol' and register the add-on (script use only)."""
+def register_rowcol():
+    """Import the repository as package 'rowcol' and register its add-on (scripts and the demo);
+    returns the package."""
     import importlib.util
     if "rowcol" not in sys.modules:
         spec = importlib.util.spec_from_file_location("rowcol", REPO / "__init__.py",
@@ -94,13 +95,14 @@ def _register_rowcol():
         spec.loader.exec_module(module)
     if not hasattr(bpy.types.Scene, "rowcol"):
         sys.modules["rowcol"].register()
+    return sys.modules["rowcol"]
 
 
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     out = Path(argv[0]) if argv else REPO / "out" / "cornell_box.blend"
     bpy.ops.wm.read_factory_settings(use_empty=True)
-    _register_rowcol()
+    register_rowcol()
     try:
         build(bpy.context.scene)
     except FileNotFoundError as e:

@@ -82,22 +82,29 @@ def write_csv(path: str, rows: list[dict]) -> None:
         w.writerows(rows)
 
 
-def plot_error_vs_time(path: str, title: str, curves: dict, reference_seconds: float | None = None) -> None:
-    """Log–log plot of relative L2 error against wall time; curves: {label: [(seconds, error), ...]}."""
+def plot_error_vs_time(path: str, title: str, curves: dict, reference_seconds: float | None = None,
+                       ylabel: str = "relative L2 error vs brute force", floor: float | None = None) -> None:
+    """Log–log plot of relative L2 error against wall time; curves: {label: [(seconds, error), ...]}
+    (labels ending in "vs brute force" are dashed when other curves are not); floor: a horizontal
+    line at the reference's own noise."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6.4, 4.4), dpi=110)
+    mixed = any(not k.endswith("vs brute force") for k in curves)
     for label, pts in curves.items():
         pts = sorted(pts)
-        ax.plot([p[0] for p in pts], [max(p[1], 1e-5) for p in pts], "o-", label=label)
+        style = "o--" if mixed and label.endswith("vs brute force") else "o-"
+        ax.plot([p[0] for p in pts], [max(p[1], 1e-5) for p in pts], style, label=label)
+    if floor:
+        ax.axhline(floor, color="k", ls=":", lw=1, label=f"converged Cycles noise σ ({floor:.3f})")
     if reference_seconds:
         ax.axvline(reference_seconds, color="grey", ls="--", lw=1, label=f"brute force ({reference_seconds:.0f} s)")
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("wall time [s]")
-    ax.set_ylabel("relative L2 error vs brute force")
+    ax.set_ylabel(ylabel)
     ax.set_title(title)
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)

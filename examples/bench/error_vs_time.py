@@ -1,0 +1,426 @@
+"""Error against wall time, RowCol against brute force and Cycles, on the example scenes.
+
+    .venv/bin/python examples/bench/error_vs_time.py [--scenes cornell,hall,temple,trees] [--quick]
+        [--threads 2]
+
+Every scene is a ``.blend`` file built from nothing by a script (``examples/scenes/``; cached in
+.cache/bench/blend/, rebuilt when its script changes) and every image is an F12-style render of
+that file through ``bpy.ops.render.render`` — RowCol through the add-on's engine, Cycles as
+shipped in bpy — so each wall time includes the engine's scene export or sync. For each scene:
+
+1. the reference: RowCol brute force (every light, every pixel), cached in .cache/bench/ by a
+   digest of the exported scene and the settings;
+2. converged Cycles: two renders with different seeds at a high sample count (cached likewise);
+   their mean is the ground truth, half their difference its noise σ;
+3. a sweep of RowCol solvers (MRCS rows × columns, visibility clustering);
+4. Cycles CPU at a sweep of sample counts, with the bounces RowCol computes (direct light only,
+   or one diffuse bounce), no denoising, adaptive sampling, light threshold or clamping, the same
+   thread count, the same pixel filter (0.01 px: the pixel centre, in both renderers).
+
+Each point: wall time, relative L2 error ‖I − I_ref‖/‖I_ref‖ (linear RGB) against the brute-force
+reference and against converged Cycles. Writes out/bench/evt_<scene>.csv and .png (error
+against time, log–log, one curve per method) and out/bench/evt_summary.md: the brute-force time,
+the MRCS / visibility-clustering time to reach 2 % and 1 % error, and RowCol's error against
+Cycles' at equal wall time. ``--quick`` renders small versions of the scenes with short sweeps
+(a few minutes in all).
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import hashlib
+import os
+import sys
+import time
+
+import numpy as np
+
+from common import CACHE, OUT, ROOT, plot_error_vs_time, rel_l2, scene_digest, write_csv
+
+import bpy  # noqa: E402  (after common, which puts examples/scenes on sys.path)
+import blend  # noqa: E402
+
+
+# -- the scenes --------------------------------------------------------------------------------
+@dataclasses.dataclass
+class Spec:
+    """One benchmark scene: how to build its .blend, RowCol's settings, the sweeps.
+
+    write(path, quick): builds the .blend at path; sources: files whose change rebuilds it;
+    rowcol: scene.rowcol settings of every render (light set, bounces); bounces: diffuse
+    bounces for Cycles; sweep: [(label, solver, {setting: value})]; cycles_spp: the Cycles
+    sweep; converged_spp: the converged Cycles render (×2 seeds)."""
+    title: str
+    write: object
+    sources: tuple
+    rowcol: dict
+    bounces: int
+    sweep: list
+    cycles_spp: tuple
+    converged_spp: int
+
+
+def _load_by_path(name, path):
+    """A module of examples/scenes loaded by path (``temple`` is also this folder's benchmark)."""
+    import importlib.util
+    spec = importlib.util.spec_from_file_location(name, path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+SCENES_DIR = os.path.join(ROOT, "examples", "scenes")
+
+
+def _core_writer(module_name, **kw):
+    """write(path, quick) for a scene whose module builds a core Scene: build(**kw or quick kw)."""
+    def write(path, quick):
+        mod = _load_by_path(module_name + "_scene", os.path.join(SCENES_DIR, module_name + ".py"))
+        args = kw["quick" if quick else "full"]
+        blend.write(mod.build(**args), path)
+    return write
+
+
+def _write_cornell(path, quick):
+    import cornell_box
+    scene = blend.new_file()
+    cornell_box.build(scene, resolution=(64, 64) if quick else (256, 256))
+    scene.cycles.filter_width = blend.BENCH_FILTER_WIDTH
+    bpy.ops.wm.save_as_mainfile(filepath=os.path.abspath(path), compress=True)
+
+
+def _mrcs(r, c):
+    return (f"MRCS {r}×{c}", "MRCS", dict(rows=r, columns=c))
+
+
+def _vc(r, k):
+    return (f"VC {r} rows, {k} clusters", "VISIBILITY_CLUSTERING", dict(rows=r, visibility_clusters=k))
+
+
+def scenes(quick: bool) -> dict:
+    """The benchmark scenes (smaller versions and shorter sweeps with ``quick``)."""
+    q = quick
+    temple_settings = dict(environment_lights=4000 if q else 40000, indirect_bounces=1,
+                           vpl_count=12000 if q else 180000)
+    return {
+        "cornell": Spec(
+            "Cornell box, 256×256, mesh light + one bounce (VPLs)" if not q else "Cornell box 64×64 (quick)",
+            _write_cornell, ("cornell_box.py",), dict(indirect_bounces=1, vpl_count=3000 if q else 10000), 1,
+            [_mrcs(100, 300), _mrcs(300, 900)] if q else [_mrcs(100, 300), _mrcs(300, 900), _mrcs(600, 1800),
+                                                          _vc(300, 900)],
+            (4, 16) if q else (4, 16, 64, 256), 256 if q else 2048),
+        "hall": Spec(
+            "hall, 20 000 point lights, 320×240, direct light" if not q else "hall, 5000 lights, 80×60 (quick)",
+            _core_writer("hall", full=dict(n_lights=20000, width=320, height=240),
+                         quick=dict(n_lights=5000, width=80, height=60)), ("hall.py",), {}, 0,
+            [_mrcs(100, 300), _mrcs(300, 900)] if q else [_mrcs(100, 300), _mrcs(300, 900), _mrcs(600, 1800),
+                                                          _vc(300, 900), _vc(300, 1800)],
+            (1, 8) if q else (1, 4, 16, 64), 128 if q else 512),
+        "temple": Spec(
+            "temple, sun + sky + one bounce (≈100 k lights), 320×240" if not q else "temple 80×60 (quick)",
+            _core_writer("temple", full=dict(width=320, height=240), quick=dict(width=80, height=60)),
+            ("temple.py",), temple_settings, 1,
+            [_mrcs(100, 300), _mrcs(300, 900)] if q else [_mrcs(100, 300), _mrcs(300, 900), _mrcs(600, 1200),
+                                                          _vc(300, 900)],
+            (4, 16) if q else (4, 16, 64, 256), 256 if q else 2048),
+        "trees": Spec(
+            "trees, ≥ 200 k triangles under sun and sky, 320×240, direct light" if not q
+            else "trees 80×60 (quick)",
+            _core_writer("trees", full=dict(width=320, height=240), quick=dict(width=80, height=60)),
+            ("trees.py",), {}, 0,
+            [_mrcs(100, 300), _mrcs(300, 900)] if q else [_mrcs(100, 300), _mrcs(300, 900), _mrcs(600, 1800),
+                                                          _vc(300, 900)],
+            (4, 16) if q else (4, 16, 64, 256), 256 if q else 2048),
+    }
+
+
+# -- files and caches ------------------------------------------------------------------------------
+def _sources_digest(spec) -> str:
+    h = hashlib.sha1()
+    for name in spec.sources + ("blend.py",):
+        with open(os.path.join(SCENES_DIR, name), "rb") as f:
+            h.update(f.read())
+    return h.hexdigest()[:10]
+
+
+def blend_file(name, spec, quick) -> str:
+    """The scene's .blend, built when missing or when its scripts changed."""
+    path = os.path.join(CACHE, "blend", f"{name}{'_quick' if quick else ''}_{_sources_digest(spec)}.blend")
+    if not os.path.exists(path):
+        t = time.perf_counter()
+        os.makedirs(os.path.dirname(path), exist_ok=True)
+        spec.write(path + ".tmp.blend", quick)
+        os.replace(path + ".tmp.blend", path)
+        print(f"  built {os.path.relpath(path, ROOT)} in {time.perf_counter() - t:.0f} s", flush=True)
+    return path
+
+
+def _rowcol():
+    """The add-on, registered (the repository imported as package ``rowcol``)."""
+    import cornell_box
+    return cornell_box.register_rowcol()
+
+
+def open_scene(path):
+    bpy.ops.wm.open_mainfile(filepath=path)
+    _rowcol()
+    return bpy.context.scene
+
+
+def _loadavg() -> float:
+    try:
+        return os.getloadavg()[0]
+    except OSError:
+        return float("nan")
+
+
+def render_rowcol(scene, solver, settings: dict, threads: int):
+    """(image, seconds, stats line) of an F12 render with RowCol."""
+    from rowcol.addon import engine
+    scene.render.engine = 'ROWCOL'
+    props = scene.rowcol
+    for k, v in {"solver": solver, "threads": threads, "seed": 0, **settings}.items():
+        setattr(props, k, v)
+    img, sec = blend.render_still(scene)
+    return img, sec, engine.last_stats(scene.name)
+
+
+def render_cycles(scene, spp, seed, bounces, threads):
+    blend.configure_cycles(scene, spp, seed, bounces, threads)
+    return blend.render_still(scene)
+
+
+def cached(path, make):
+    """np.load(path) or make() → dict of arrays/scalars, saved to path."""
+    if os.path.exists(path):
+        z = np.load(path, allow_pickle=False)
+        return {k: z[k] for k in z.files}
+    d = make()
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    np.savez(path + ".tmp.npz", **d)
+    os.replace(path + ".tmp.npz", path)
+    return d
+
+
+def time_to(points, target):
+    """First time a curve [(seconds, error)] reaches ``target`` error, log–log interpolated
+    between the sweep's points (None when it never does)."""
+    pts = sorted(points)
+    for (t0, e0), (t1, e1) in zip([(None, None)] + pts[:-1], pts):
+        if e1 <= target:
+            if t0 is None or e0 <= target:
+                return t1
+            f = (np.log(e0) - np.log(target)) / (np.log(e0) - np.log(e1))
+            return float(np.exp(np.log(t0) + f * (np.log(t1) - np.log(t0))))
+    return None
+
+
+def at_time(points, t):
+    """Error of a curve [(seconds, error)] at time t, log–log interpolated (None outside it)."""
+    pts = sorted(points)
+    ts, es = np.log([p[0] for p in pts]), np.log([max(p[1], 1e-9) for p in pts])
+    if not (ts[0] <= np.log(t) <= ts[-1]):
+        return None
+    return float(np.exp(np.interp(np.log(t), ts, es)))
+
+
+# -- one scene --------------------------------------------------------------------------------------
+def run_scene(name, spec, quick, threads, log):
+    log(f"\n== {name}: {spec.title}")
+    path = blend_file(name, spec, quick)
+    scene = open_scene(path)
+    from rowcol.addon import export
+    exported = export.export_scene(bpy.context.evaluated_depsgraph_get())
+    digest = scene_digest(exported.scene)
+    n_tris = len(exported.scene.triangles)
+    setting_key = hashlib.sha1(repr(sorted(spec.rowcol.items())).encode()).hexdigest()[:8]
+    tag = f"{name}{'_quick' if quick else ''}_{digest}"
+    w, h = exported.scene.resolution
+    log(f"  {w}×{h}, {n_tris} triangles, {exported.counts.get('point_lights', 0)} point lights, "
+        f"{exported.counts.get('sun_lights', 0)} suns, {threads} threads; load average {_loadavg():.1f}")
+
+    # 1. brute-force reference
+    def make_ref():
+        log("  brute force (cached afterwards) ...")
+        img, sec, stats = render_rowcol(scene, "BRUTE_FORCE", spec.rowcol, threads)
+        return dict(image=img, seconds=sec, stats=np.array(stats), load=_loadavg())
+    ref = cached(os.path.join(CACHE, f"evt_{tag}_bf_{setting_key}_t{threads}.npz"), make_ref)
+    ref_img, ref_sec = ref["image"], float(ref["seconds"])
+    log(f"  brute force: {ref_sec:.1f} s ({ref['stats']}; load {float(ref['load']):.1f} when measured)")
+
+    # 2. converged Cycles, two seeds
+    conv = []
+    for seed in (101, 102):
+        def make_conv(seed=seed):
+            log(f"  Cycles {spec.converged_spp} spp seed {seed} (converged reference, cached afterwards) ...")
+            img, sec = render_cycles(scene, spec.converged_spp, seed, spec.bounces, threads)
+            return dict(image=img, seconds=sec)
+        conv.append(cached(os.path.join(CACHE, f"evt_{tag}_cycles_{spec.converged_spp}spp_s{seed}_b{spec.bounces}"
+                                               f"_{bpy.app.version_string}.npz"), make_conv))
+    cyc = 0.5 * (conv[0]["image"].astype(np.float64) + conv[1]["image"])
+    sigma = float(np.linalg.norm(conv[0]["image"] - conv[1]["image"]) / (2 * np.linalg.norm(cyc)))
+    bf_vs_cyc = rel_l2(ref_img, cyc)
+    log(f"  converged Cycles: {spec.converged_spp} spp × 2 in {float(conv[0]['seconds']):.0f} s + "
+        f"{float(conv[1]['seconds']):.0f} s, noise of their mean σ = {sigma:.4f}; brute force vs it "
+        f"{bf_vs_cyc:.4f} (mean ratio {ref_img.mean() / cyc.mean():.4f})")
+
+    rows = [dict(scene=name, method="brute force", setting="", seconds=round(ref_sec, 2), rel_l2_vs_brute=0.0,
+                 rel_l2_vs_cycles=round(bf_vs_cyc, 5), cycles_sigma=round(sigma, 5), stats=str(ref["stats"]))]
+    rows.append(dict(scene=name, method="Cycles converged", setting=f"{spec.converged_spp} spp × 2",
+                     seconds=round(float(conv[0]["seconds"]) + float(conv[1]["seconds"]), 2),
+                     rel_l2_vs_brute=round(rel_l2(cyc, ref_img), 5), rel_l2_vs_cycles=round(sigma, 5),
+                     cycles_sigma=round(sigma, 5), stats="error vs Cycles = its own noise σ"))
+    from core.png import write_png
+    os.makedirs(OUT, exist_ok=True)
+    prefix = os.path.join(OUT, f"evt_{name}{'_quick' if quick else ''}")
+    write_png(prefix + "_brute.png", ref_img)
+    write_png(prefix + "_cycles.png", cyc)
+
+    # 3. RowCol sweep
+    for label, solver, settings in spec.sweep:
+        img, sec, stats = render_rowcol(scene, solver, {**spec.rowcol, **settings}, threads)
+        e_bf, e_cy = rel_l2(img, ref_img), rel_l2(img, cyc)
+        bad = int(np.count_nonzero(~np.isfinite(img)))
+        rows.append(dict(scene=name, method="MRCS" if solver == "MRCS" else "visibility clustering",
+                         setting=label, seconds=round(sec, 2), rel_l2_vs_brute=round(e_bf, 5),
+                         rel_l2_vs_cycles=round(e_cy, 5), cycles_sigma=round(sigma, 5), stats=stats))
+        log(f"  {label:<28} {sec:7.1f} s  vs brute force {e_bf:.4f}  vs Cycles {e_cy:.4f}"
+            f"{f'  {bad} non-finite pixels!' if bad else ''}")
+        write_png(prefix + "_" + label.split()[0].lower() + "_" + "x".join(
+            str(v) for v in settings.values()) + ".png", img)
+
+    # 4. Cycles sweep: the listed sample counts, then doubling until Cycles has taken longer than
+    #    the slowest RowCol point (so every RowCol time has a Cycles error to compare with)
+    slowest = max(r["seconds"] for r in rows[2:])
+    spp, listed = None, list(spec.cycles_spp)
+    while True:
+        spp = listed.pop(0) if listed else 2 * spp
+        if spp > spec.converged_spp:
+            break
+        img, sec = render_cycles(scene, spp, 7, spec.bounces, threads)
+        e_bf, e_cy = rel_l2(img, ref_img), rel_l2(img, cyc)
+        rows.append(dict(scene=name, method="Cycles", setting=f"{spp} spp", seconds=round(sec, 2),
+                         rel_l2_vs_brute=round(e_bf, 5), rel_l2_vs_cycles=round(e_cy, 5),
+                         cycles_sigma=round(sigma, 5), stats=""))
+        log(f"  Cycles {spp:5d} spp{'':<16} {sec:7.1f} s  vs brute force {e_bf:.4f}  vs Cycles {e_cy:.4f}")
+        if not listed and sec > 1.2 * slowest:
+            break
+    write_png(prefix + f"_cycles_{spp}spp.png", img)
+
+    write_csv(prefix + ".csv", rows)
+    curves = {}
+    for r in rows[2:]:
+        curves.setdefault(f"{r['method']} vs converged Cycles", []).append((r["seconds"], r["rel_l2_vs_cycles"]))
+        if r["method"] != "Cycles":
+            curves.setdefault(f"{r['method']} vs brute force", []).append((r["seconds"], r["rel_l2_vs_brute"]))
+    plot_error_vs_time(prefix + ".png", f"{name}: {spec.title}", curves, ref_sec,
+                       ylabel="relative L2 error", floor=sigma)
+    return rows, summarise(name, spec, rows, ref_sec, sigma, bf_vs_cyc, log)
+
+
+def summarise(name, spec, rows, ref_sec, sigma, bf_vs_cyc, log) -> dict:
+    """Times to 2 % / 1 % and equal-time ratios against Cycles for one scene."""
+    curve = {}
+    for r in rows[2:]:
+        curve.setdefault(r["method"], []).append((r["seconds"], r["rel_l2_vs_brute"], r["rel_l2_vs_cycles"]))
+    out = dict(scene=name, brute_seconds=ref_sec, sigma=sigma, bf_vs_cycles=bf_vs_cyc)
+    for m in ("MRCS", "visibility clustering"):
+        pts = [(t, e) for t, e, _ in curve.get(m, [])]
+        for target in (0.02, 0.01):
+            out[f"{m} to {target:.0%}"] = time_to(pts, target) if pts else None
+    cycles = curve.get("Cycles", [])
+    cyc_pts = {"bf": [(t, e) for t, e, _ in cycles], "cy": [(t, e) for t, _, e in cycles]}
+    t_first = min((t for t, _ in cyc_pts["bf"]), default=None)
+    # the RowCol point with the largest equal-time advantage over Cycles, judged against brute force
+    # (Cycles' error there is its noise: brute force is exact for the same light set) and, for the
+    # same point, against converged Cycles (which also charges RowCol's light-set and clamp bias).
+    # A RowCol point faster than Cycles' first image is compared with that image (Cycles cannot
+    # show anything sooner), marked with "≥".
+    best = None
+    for m in ("MRCS", "visibility clustering"):
+        for t, e_bf, e_cy in curve.get(m, []):
+            if t_first is None:
+                continue
+            early = t < t_first
+            tt = max(t, t_first)
+            c_bf, c_cy = at_time(cyc_pts["bf"], tt), at_time(cyc_pts["cy"], tt)
+            if c_bf is None:
+                continue
+            cand = dict(method=m, seconds=t, err_bf=e_bf, cycles_bf=c_bf, ratio_bf=c_bf / e_bf, err_cy=e_cy,
+                        cycles_cy=c_cy, ratio_cy=c_cy / e_cy, early=early)
+            if best is None or cand["ratio_bf"] > best["ratio_bf"]:
+                best = cand
+    out["equal_time"] = best
+    log(f"  summary: brute force {ref_sec:.0f} s; " + "; ".join(
+        f"{k} {'not reached' if v is None else f'{v:.1f} s ({ref_sec / v:.0f}× faster)'}"
+        for k, v in out.items() if k.endswith("%")))
+    if best:
+        ge = "≥ " if best["early"] else ""
+        log(f"  equal time: {best['method']} at {best['seconds']:.1f} s: vs brute force {best['err_bf']:.4f} against "
+            f"Cycles' {best['cycles_bf']:.4f} → {ge}{best['ratio_bf']:.2f}× lower; vs converged Cycles "
+            f"{best['err_cy']:.4f} against {best['cycles_cy']:.4f} → {ge}{best['ratio_cy']:.2f}×"
+            f"{' (RowCol is done before Cycles shows its first image)' if best['early'] else ''}")
+    else:
+        log("  equal time: no Cycles point to compare with")
+    return out
+
+
+def write_summary(path, summaries, quick):
+    def fmt(v, ref):
+        return "not reached" if v is None else f"{v:.1f} s ({ref / v:.0f}×)"
+    lines = ["| scene | brute force | MRCS to 2 % | MRCS to 1 % | VC to 2 % | VC to 1 % | RowCol at equal time "
+             "| error vs brute force: RowCol / Cycles | vs converged Cycles: RowCol / Cycles | BF vs Cycles (σ) |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for s in summaries:
+        b = s["equal_time"]
+        if b:
+            ge = "≥ " if b["early"] else ""
+            eq = (f"{b['method']} {b['seconds']:.1f} s | {b['err_bf']:.3f} / {b['cycles_bf']:.3f} = **{ge}{b['ratio_bf']:.1f}×** | "
+                  f"{b['err_cy']:.3f} / {b['cycles_cy']:.3f} = {ge}{b['ratio_cy']:.1f}×")
+        else:
+            eq = "– | – | –"
+        ref = s["brute_seconds"]
+        lines.append(f"| {s['scene']} | {ref:.0f} s | {fmt(s['MRCS to 2%'], ref)} | {fmt(s['MRCS to 1%'], ref)} | "
+                     f"{fmt(s['visibility clustering to 2%'], ref)} | {fmt(s['visibility clustering to 1%'], ref)} | "
+                     f"{eq} | {s['bf_vs_cycles']:.3f} ({s['sigma']:.3f}) |")
+    with open(path, "w") as f:
+        f.write(("Quick mode (small scenes): not the published numbers.\n\n" if quick else "") + "\n".join(lines) + "\n")
+    return lines
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--scenes", default="cornell,hall,temple,trees")
+    ap.add_argument("--threads", type=int, default=2, help="threads for RowCol and Cycles alike")
+    ap.add_argument("--quick", action="store_true", help="small scenes, short sweeps (a few minutes)")
+    a = ap.parse_args(argv)
+    specs = scenes(a.quick)
+    names = [s.strip() for s in a.scenes.split(",") if s.strip()]
+    unknown = [n for n in names if n not in specs]
+    if unknown:
+        ap.error(f"unknown scene(s) {', '.join(unknown)}; choose from {', '.join(specs)}")
+    os.makedirs(OUT, exist_ok=True)
+    log_path = os.path.join(OUT, f"evt{'_quick' if a.quick else ''}.log")
+    logf = open(log_path, "a")
+
+    def log(msg):
+        print(msg, flush=True)
+        logf.write(msg + "\n")
+        logf.flush()
+
+    log(f"# {time.strftime('%Y-%m-%d %H:%M:%S')} error_vs_time {' '.join(sys.argv[1:])}; Blender "
+        f"{bpy.app.version_string}, {os.cpu_count()} CPUs")
+    t0 = time.perf_counter()
+    all_rows, summaries = [], []
+    for n in names:
+        rows, summary = run_scene(n, specs[n], a.quick, a.threads, log)
+        all_rows += rows
+        summaries.append(summary)
+    write_csv(os.path.join(OUT, f"evt{'_quick' if a.quick else ''}_all.csv"), all_rows)
+    lines = write_summary(os.path.join(OUT, f"evt{'_quick' if a.quick else ''}_summary.md"), summaries, a.quick)
+    log("\n" + "\n".join(lines))
+    log(f"\n{time.perf_counter() - t0:.0f} s in all; CSV, PNG and the summary in {os.path.relpath(OUT, ROOT)}/")
+
+
+if __name__ == "__main__":
+    main()

@@ -114,7 +114,7 @@ def set_world_color(scene, rgb, name="World"):
 
 def set_world_texture(scene, image, strength=(1.0, 1.0, 1.0), name="World"):
     """An Environment Texture of the (h, w, 3) linear equirectangular ``image`` (row 0 at the
-    bottom, packed into the file) times ``strength``; returns the world."""
+    bottom, packed into the file) times a grey ``strength``; returns the world."""
     h, w = image.shape[:2]
     im = bpy.data.images.new(name + " Sky", w, h, alpha=False, float_buffer=True)
     im.pixels.foreach_set(np.concatenate([image, np.ones((h, w, 1), np.float32)], 2).astype(np.float32).ravel())
@@ -130,18 +130,11 @@ def set_world_texture(scene, image, strength=(1.0, 1.0, 1.0), name="World"):
     env = tree.nodes.new('ShaderNodeTexEnvironment')
     env.image = im
     env.interpolation = 'Linear'
-    s = np.asarray(strength, np.float64)
-    if np.allclose(s, s[0]):
-        bg.inputs['Strength'].default_value = float(s[0])
-        tree.links.new(env.outputs['Color'], bg.inputs['Color'])
-    else:  # a coloured strength: multiply the map by it
-        mix = tree.nodes.new('ShaderNodeMix')
-        mix.data_type = 'RGBA'
-        mix.blend_type = 'MULTIPLY'
-        mix.inputs['Factor'].default_value = 1.0
-        mix.inputs[7].default_value = (*s.tolist(), 1.0)
-        tree.links.new(env.outputs['Color'], mix.inputs[6])
-        tree.links.new(mix.outputs[2], bg.inputs['Color'])
+    s = np.asarray(strength, np.float64).reshape(-1)
+    if not np.allclose(s, s[0]):
+        raise NotImplementedError("blend.write: a coloured environment strength is not written")
+    bg.inputs['Strength'].default_value = float(s[0])
+    tree.links.new(env.outputs['Color'], bg.inputs['Color'])
     tree.links.new(bg.outputs[0], out.inputs['Surface'])
     scene.world = world
     return world

@@ -64,13 +64,16 @@ def representatives(lights: LightSet, labels: np.ndarray, norms: np.ndarray, rng
     starts = np.flatnonzero(np.r_[True, lab[1:] != lab[:-1]])
     ends = np.r_[starts[1:], len(idx)]
     nrm = norms[idx]
-    csum = np.cumsum(nrm)
-    base = np.r_[0.0, csum][starts]
-    W = csum[ends - 1] - base
+    # W per cluster by its own sum, and the inverse CDF over norms normalised per cluster (a prefix
+    # sum that grows by 1 per cluster). One prefix sum of the raw norms cancelled: a cluster of
+    # 1e-6 W lights after 1e6 W ones got W = csum[end] − csum[start] = 0 (dropped) or a weight off
+    # by percents (tests/core/test_stress.py).
+    W = np.add.reduceat(nrm, starts)
+    W_of = np.repeat(W, ends - starts)
+    cdf = np.cumsum(np.divide(nrm, W_of, out=np.zeros_like(nrm), where=W_of > 0))
     u = rng.random(len(starts))
-    # inverse CDF inside each cluster's segment of the cumulative norms
-    target = base + u * W
-    pick = np.searchsorted(csum, target, side="right")
+    target = np.r_[0.0, cdf][starts] + u * (W > 0)
+    pick = np.searchsorted(cdf, target, side="right")
     pick = np.clip(pick, starts, ends - 1)
     # zero-norm lights kept as their own clusters carry weight 1
     chosen = idx[pick]

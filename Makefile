@@ -35,13 +35,17 @@ export PIP_DISABLE_PIP_VERSION_CHECK := 1
 EXT_SOURCES := __init__.py blender_manifest.toml \
 	$(shell find addon core -type f -not -path '*/__pycache__/*' -not -name '*.pyc' 2>/dev/null)
 
-.PHONY: help venv venv-ext venv-compat compat-site demo test test-compat bench wheels extension validate clean distclean
+.PHONY: help venv venv-ext venv-compat compat-site demo test test-compat bench bench-quick bench-solvers bench-scale wheels extension validate clean distclean
 
 help:
 	@echo "make demo         render the demo scene (examples/demo.py) with the dev venv"
 	@echo "make test         all tests: tests/ in .venv, the extension smoke test in .venv-ext"
 	@echo "make test-compat  the smoke test, then the rest of tests/, on Python 3.11 + bpy 5.0.1 (.venv-compat)"
-	@echo "make bench        benchmarks: MRCS vs brute force, then all solvers (examples/bench/)"
+	@echo "make bench        error against time, RowCol vs brute force and Cycles on every example scene, and"
+	@echo "                  the ray-throughput probe (examples/bench/; about an hour, references cached)"
+	@echo "make bench-quick  the same on small scenes with short sweeps (under 5 minutes)"
+	@echo "make bench-solvers  MRCS, visibility clustering and LightSlice on the hall (core only)"
+	@echo "make bench-scale  1M lights at 1920x1080 through MRCS: time and peak memory"
 	@echo "make extension    build dist/rowcol-$(VERSION)-{$(PLATFORMS)}.zip"
 	@echo "make wheels       download the bundled embreex/OpenEXR wheels into wheels/"
 	@echo "make validate     check blender_manifest.toml with Blender's extension CLI"
@@ -107,8 +111,19 @@ demo: venv
 	$(PY) examples/demo.py
 
 bench: venv
+	$(PY) examples/bench/error_vs_time.py
+	$(PY) examples/bench/rays.py
+
+bench-quick: venv
+	$(PY) examples/bench/error_vs_time.py --quick
+	$(PY) examples/bench/rays.py --quick
+
+bench-solvers: venv
 	$(PY) examples/bench/run.py
 	$(PY) examples/bench/solvers.py
+
+bench-scale: venv
+	$(PY) examples/bench/scale.py
 
 # The smoke test (tests/addon/test_extension_install.py) runs its Blender work in a
 # child process on ROWCOL_EXT_PYTHON, a venv without embreex/OpenEXR, so they can only

@@ -39,54 +39,23 @@ from common import CACHE, OUT, ROOT, plot_error_vs_time, rel_l2, scene_digest, w
 
 import bpy  # noqa: E402  (after common, which puts examples/scenes on sys.path)
 import blend  # noqa: E402
+import build_blends  # noqa: E402
 
 
 # -- the scenes --------------------------------------------------------------------------------
 @dataclasses.dataclass
 class Spec:
-    """One benchmark scene: how to build its .blend, RowCol's settings, the sweeps.
+    """One benchmark scene (its .blend is ``examples/scenes/build_blends.py``'s of the same name).
 
-    write(path, quick): builds the .blend at path; sources: files whose change rebuilds it;
-    rowcol: scene.rowcol settings of every render (light set, bounces); bounces: diffuse
-    bounces for Cycles; sweep: [(label, solver, {setting: value})]; cycles_spp: the Cycles
-    sweep; converged_spp: the converged Cycles render (×2 seeds)."""
+    rowcol: scene.rowcol settings of every render (light set, bounces); bounces: diffuse bounces
+    for Cycles; sweep: [(label, solver, {setting: value})]; cycles_spp: the first Cycles sample
+    counts (then doubling, see run_scene); converged_spp: the converged Cycles render (×2 seeds)."""
     title: str
-    write: object
-    sources: tuple
     rowcol: dict
     bounces: int
     sweep: list
     cycles_spp: tuple
     converged_spp: int
-
-
-def _load_by_path(name, path):
-    """A module of examples/scenes loaded by path (``temple`` is also this folder's benchmark)."""
-    import importlib.util
-    spec = importlib.util.spec_from_file_location(name, path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-SCENES_DIR = os.path.join(ROOT, "examples", "scenes")
-
-
-def _core_writer(module_name, **kw):
-    """write(path, quick) for a scene whose module builds a core Scene: build(**kw or quick kw)."""
-    def write(path, quick):
-        mod = _load_by_path(module_name + "_scene", os.path.join(SCENES_DIR, module_name + ".py"))
-        args = kw["quick" if quick else "full"]
-        blend.write(mod.build(**args), path)
-    return write
-
-
-def _write_cornell(path, quick):
-    import cornell_box
-    scene = blend.new_file()
-    cornell_box.build(scene, resolution=(64, 64) if quick else (256, 256))
-    scene.cycles.filter_width = blend.BENCH_FILTER_WIDTH
-    bpy.ops.wm.save_as_mainfile(filepath=os.path.abspath(path), compress=True)
 
 
 def _mrcs(r, c):
@@ -105,29 +74,26 @@ def scenes(quick: bool) -> dict:
     return {
         "cornell": Spec(
             "Cornell box, 256×256, mesh light + one bounce (VPLs)" if not q else "Cornell box 64×64 (quick)",
-            _write_cornell, ("cornell_box.py",), dict(indirect_bounces=1, vpl_count=3000 if q else 10000), 1,
+            dict(indirect_bounces=1, vpl_count=3000 if q else 10000), 1,
             [_mrcs(100, 300), _mrcs(300, 900)] if q else [_mrcs(100, 300), _mrcs(300, 900), _mrcs(600, 1800),
                                                           _vc(300, 900)],
             (4, 16) if q else (4, 16, 64, 256), 256 if q else 2048),
         "hall": Spec(
             "hall, 20 000 point lights, 320×240, direct light" if not q else "hall, 5000 lights, 80×60 (quick)",
-            _core_writer("hall", full=dict(n_lights=20000, width=320, height=240),
-                         quick=dict(n_lights=5000, width=80, height=60)), ("hall.py",), {}, 0,
+            {}, 0,
             [_mrcs(100, 300), _mrcs(300, 900)] if q else [_mrcs(100, 300), _mrcs(300, 900), _mrcs(600, 1800),
                                                           _vc(300, 900), _vc(300, 1800)],
             (1, 8) if q else (1, 4, 16, 64), 128 if q else 512),
         "temple": Spec(
             "temple, sun + sky + one bounce (≈100 k lights), 320×240" if not q else "temple 80×60 (quick)",
-            _core_writer("temple", full=dict(width=320, height=240), quick=dict(width=80, height=60)),
-            ("temple.py",), temple_settings, 1,
+            temple_settings, 1,
             [_mrcs(100, 300), _mrcs(300, 900)] if q else [_mrcs(100, 300), _mrcs(300, 900), _mrcs(600, 1200),
                                                           _vc(300, 900)],
             (4, 16) if q else (4, 16, 64, 256), 256 if q else 2048),
         "trees": Spec(
             "trees, ≥ 200 k triangles under sun and sky, 320×240, direct light" if not q
             else "trees 80×60 (quick)",
-            _core_writer("trees", full=dict(width=320, height=240), quick=dict(width=80, height=60)),
-            ("trees.py",), {}, 0,
+            {}, 0,
             [_mrcs(100, 300), _mrcs(300, 900)] if q else [_mrcs(100, 300), _mrcs(300, 900), _mrcs(600, 1800),
                                                           _vc(300, 900)],
             (4, 16) if q else (4, 16, 64, 256), 256 if q else 2048),
@@ -135,21 +101,20 @@ def scenes(quick: bool) -> dict:
 
 
 # -- files and caches ------------------------------------------------------------------------------
-def _sources_digest(spec) -> str:
+def _sources_digest(name) -> str:
     h = hashlib.sha1()
-    for name in spec.sources + ("blend.py",):
-        with open(os.path.join(SCENES_DIR, name), "rb") as f:
+    for path in build_blends.sources(name):
+        with open(path, "rb") as f:
             h.update(f.read())
     return h.hexdigest()[:10]
 
 
-def blend_file(name, spec, quick) -> str:
-    """The scene's .blend, built when missing or when its scripts changed."""
-    path = os.path.join(CACHE, "blend", f"{name}{'_quick' if quick else ''}_{_sources_digest(spec)}.blend")
+def blend_file(name, quick) -> str:
+    """The scene's .blend (build_blends.write), built when missing or when its scripts changed."""
+    path = os.path.join(CACHE, "blend", f"{name}{'_quick' if quick else ''}_{_sources_digest(name)}.blend")
     if not os.path.exists(path):
         t = time.perf_counter()
-        os.makedirs(os.path.dirname(path), exist_ok=True)
-        spec.write(path + ".tmp.blend", quick)
+        build_blends.write(name, path + ".tmp.blend", quick)
         os.replace(path + ".tmp.blend", path)
         print(f"  built {os.path.relpath(path, ROOT)} in {time.perf_counter() - t:.0f} s", flush=True)
     return path
@@ -227,7 +192,7 @@ def at_time(points, t):
 # -- one scene --------------------------------------------------------------------------------------
 def run_scene(name, spec, quick, threads, log):
     log(f"\n== {name}: {spec.title}")
-    path = blend_file(name, spec, quick)
+    path = blend_file(name, quick)
     scene = open_scene(path)
     from rowcol.addon import export
     exported = export.export_scene(bpy.context.evaluated_depsgraph_get())

@@ -209,6 +209,10 @@ def add_core_scene(scene, s) -> None:
     scene.render.resolution_percentage = 100
     scene.render.film_transparent = bool(s.film_transparent)
     scene.cycles.filter_width = float(s.filter_width)
+    try:
+        scene.render.engine = 'ROWCOL'
+    except TypeError:  # the add-on is not registered: keep Blender's default engine
+        pass
 
 
 def write(s, path, filter_width: float | None = BENCH_FILTER_WIDTH) -> str:

@@ -85,18 +85,21 @@ def write_csv(path: str, rows: list[dict]) -> None:
 def plot_error_vs_time(path: str, title: str, curves: dict, reference_seconds: float | None = None,
                        ylabel: str = "relative L2 error vs brute force", floor: float | None = None) -> None:
     """Log–log plot of relative L2 error against wall time; curves: {label: [(seconds, error), ...]}
-    (labels ending in "vs brute force" are dashed when other curves are not); floor: a horizontal
-    line at the reference's own noise."""
+    in sweep order
+    (labels "<method> vs <reference>": one colour per method; those ending in "vs brute force" are
+    dashed when other curves are not); floor: a horizontal line at the reference's own noise."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6.4, 4.4), dpi=110)
     mixed = any(not k.endswith("vs brute force") for k in curves)
-    for label, pts in curves.items():
-        pts = sorted(pts)
+    colours = {}
+    for label, pts in curves.items():  # in sweep order: timing noise must not zigzag a curve
         style = "o--" if mixed and label.endswith("vs brute force") else "o-"
-        ax.plot([p[0] for p in pts], [max(p[1], 1e-5) for p in pts], style, label=label)
+        method = label.split(" vs ")[0]
+        colours.setdefault(method, f"C{len(colours)}")
+        ax.plot([p[0] for p in pts], [max(p[1], 1e-5) for p in pts], style, color=colours[method], label=label)
     if floor:
         ax.axhline(floor, color="k", ls=":", lw=1, label=f"converged Cycles noise σ ({floor:.3f})")
     if reference_seconds:

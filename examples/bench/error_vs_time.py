@@ -77,7 +77,7 @@ def scenes(quick: bool) -> dict:
             dict(indirect_bounces=1, vpl_count=3000 if q else 10000), 1,
             [_mrcs(100, 300), _mrcs(300, 900)] if q else [_mrcs(100, 300), _mrcs(300, 900), _mrcs(600, 1800),
                                                           _vc(300, 900)],
-            (4, 16) if q else (4, 16, 64, 256), 256 if q else 2048),
+            (4, 16) if q else (4, 16, 64, 256), 256 if q else 1024),
         "hall": Spec(
             "hall, 20 000 point lights, 320×240, direct light" if not q else "hall, 5000 lights, 80×60 (quick)",
             {}, 0,
@@ -89,7 +89,7 @@ def scenes(quick: bool) -> dict:
             temple_settings, 1,
             [_mrcs(100, 300), _mrcs(300, 900)] if q else [_mrcs(100, 300), _mrcs(300, 900), _mrcs(600, 1200),
                                                           _vc(300, 900)],
-            (4, 16) if q else (4, 16, 64, 256), 256 if q else 2048),
+            (4, 16) if q else (4, 16, 64, 256), 256 if q else 1024),
         "trees": Spec(
             "trees, ≥ 200 k triangles under sun and sky, 320×240, direct light" if not q
             else "trees 80×60 (quick)",
@@ -276,8 +276,7 @@ def run_scene(name, spec, quick, threads, log):
     curves = {}
     for r in rows[2:]:
         curves.setdefault(f"{r['method']} vs converged Cycles", []).append((r["seconds"], r["rel_l2_vs_cycles"]))
-        if r["method"] != "Cycles":
-            curves.setdefault(f"{r['method']} vs brute force", []).append((r["seconds"], r["rel_l2_vs_brute"]))
+        curves.setdefault(f"{r['method']} vs brute force", []).append((r["seconds"], r["rel_l2_vs_brute"]))
     plot_error_vs_time(prefix + ".png", f"{name}: {spec.title}", curves, ref_sec,
                        ylabel="relative L2 error", floor=sigma)
     return rows, summarise(name, spec, rows, ref_sec, sigma, bf_vs_cyc, log)

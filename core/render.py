@@ -36,9 +36,10 @@ class RenderOutput:
     warnings: list = field(default_factory=list)
 
 
-def ray_offset(scene: Scene) -> float:
-    """Ray origin offset and segment shortening [m], tied to the scene's bounding box."""
-    return RAY_OFFSET_FRACTION * scene.diagonal()
+def ray_offset(scene: Scene, diagonal: float | None = None) -> float:
+    """Ray origin offset and segment shortening [m], tied to the scene's bounding box (diagonal:
+    its diagonal [m] when already known, e.g. of the kept triangles)."""
+    return RAY_OFFSET_FRACTION * (scene.diagonal() if diagonal is None else diagonal)
 
 
 def clean_geometry(scene: Scene, warnings: list) -> np.ndarray:
@@ -56,7 +57,7 @@ def clean_geometry(scene: Scene, warnings: list) -> np.ndarray:
     p = scene.vertices[tt].astype(np.float64)
     with np.errstate(invalid="ignore", over="ignore"):
         area2 = np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
-    tiny = (1e-7 * scene.diagonal()) ** 2
+    tiny = (1e-7 * scene.diagonal(np.flatnonzero(finite))) ** 2  # loose vertices do not count
     nonzero = finite & (area2 > tiny)
     if np.any(~valid_idx):
         warnings.append(f"{int(np.sum(~valid_idx))} triangles with out-of-range vertex indices were skipped")
@@ -99,7 +100,7 @@ def _cheaper_solver(solver: str, settings: RenderSettings, n_lights: int, stats:
 
 
 def _with_vpls(scene: Scene, settings: RenderSettings, lights: LightSet, tracer, tracer_triangles, delta: float,
-               stats: RenderStats, warnings: list, say) -> LightSet:
+               diagonal: float, stats: RenderStats, warnings: list, say) -> LightSet:
     """The direct light set with the VPLs of indirect light appended (DESIGN.md §4), so every solver
     clusters and shades them together; no light path at all without indirect bounces (§6)."""
     if settings.indirect_bounces <= 0:
@@ -111,7 +112,7 @@ def _with_vpls(scene: Scene, settings: RenderSettings, lights: LightSet, tracer,
     say(0.0, "Light paths")
     with stats.phase("vpl"):
         v = vpl.trace(scene, tracer, tracer_triangles, settings.vpl_count, settings.indirect_bounces,
-                      settings.clamp, delta, vpl.vpl_rng(settings.seed), stats)
+                      settings.clamp, delta, vpl.vpl_rng(settings.seed), stats, diagonal)
     stats.vpls = len(v.lights)
     if v.dropped:
         warnings.append(f"{v.dropped} virtual point lights with non-finite values were left out")
@@ -164,12 +165,14 @@ def render(scene: Scene, settings: RenderSettings | None = None, progress=None, 
             lit = len(emissive_triangles(scene)) > 0
             warnings.append("The scene has no light sources (no lights with power, no emissive "
                             "materials, black world)" + ("" if lit else ": the image is black"))
-        delta = ray_offset(scene)
+        # the box of the kept triangles: skipped ones and loose vertices must not move the epsilons
+        diagonal = scene.diagonal(keep)
+        delta = ray_offset(scene, diagonal)
         shadow = RayTracer(scene.vertices, shadow_tris, settings.threads, settings.chunk_rays, cancelled, stats)
         cam_tracer = RayTracer(scene.vertices, scene.triangles[cam_sel], settings.threads, settings.chunk_rays,
                                cancelled, stats, pool=shadow.pool, clock=shadow.clock)
     try:
-        lights = _with_vpls(scene, settings, lights, shadow, keep[scene.casts_shadow[keep]], delta, stats,
+        lights = _with_vpls(scene, settings, lights, shadow, keep[scene.casts_shadow[keep]], delta, diagonal, stats,
                             warnings, say)
         stats.lights = len(lights)
         say(0.0, "Camera rays")
@@ -194,11 +197,11 @@ def render(scene: Scene, settings: RenderSettings | None = None, progress=None, 
             elif solver == "VISIBILITY_CLUSTERING":
                 radiance = visibility_clustering.solve(gp, film.window, lights, settings.rows,
                                                        settings.visibility_clusters, shadow, delta,
-                                                       scene.diagonal(), rng, stats, sub, show).radiance
+                                                       diagonal, rng, stats, sub, show).radiance
             elif solver == "LIGHTSLICE":
                 radiance = lightslice.solve(gp, lights, settings.slices, settings.slice_neighbors,
                                             settings.global_clusters, settings.slice_columns, shadow, delta,
-                                            scene.diagonal(), rng, stats, sub, show).radiance
+                                            diagonal, rng, stats, sub, show).radiance
             else:
                 with stats.phase("brute"):
                     radiance = matrix.shade_sum(gp, lights, shadow, delta, stats,

@@ -288,9 +288,17 @@ class Scene:
         self.resolution = (int(self.resolution[0]), int(self.resolution[1]))
 
     # -- derived -------------------------------------------------------------------------------
-    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """(lo, hi) (3,) float64 of geometry and positional lights; a unit box when empty."""
-        pts = [self.vertices.astype(np.float64)]
+    def bounds(self, triangles=None) -> tuple[np.ndarray, np.ndarray]:
+        """(lo, hi) (3,) float64 of geometry and positional lights; a unit box when empty.
+        triangles: (k,) indices of the triangles whose vertices count (in-range indices), None =
+        every vertex. The renderer passes the triangles it keeps, so skipped triangles and loose
+        vertices far away do not stretch the box and the epsilons tied to it."""
+        if triangles is None:
+            pts = [self.vertices.astype(np.float64)]
+        else:
+            used = np.zeros(len(self.vertices), bool)
+            used[self.triangles[np.asarray(triangles, np.int64)].reshape(-1)] = True
+            pts = [self.vertices[used].astype(np.float64)]
         if len(self.point_lights):
             pts.append(self.point_lights.position.astype(np.float64))
         if len(self.area_lights):
@@ -301,9 +309,9 @@ class Scene:
             return np.zeros(3), np.ones(3)
         return allp.min(0), allp.max(0)
 
-    def diagonal(self) -> float:
-        """Length of the bounding box diagonal [m], at least 1e-6."""
-        lo, hi = self.bounds()
+    def diagonal(self, triangles=None) -> float:
+        """Length of the bounding box diagonal [m], at least 1e-6 (triangles: see ``bounds``)."""
+        lo, hi = self.bounds(triangles)
         return max(float(np.linalg.norm(hi - lo)), 1e-6)
 
     # -- persistence ---------------------------------------------------------------------------

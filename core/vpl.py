@@ -386,12 +386,13 @@ def _diffuse_albedo(scene: Scene, tri, b1, b2, cos_in):
 
 
 def trace(scene: Scene, tracer, triangle_index, n_paths: int, bounces: int, clamp: float, delta: float,
-          rng: np.random.Generator, stats=None) -> VPLs:
+          rng: np.random.Generator, stats=None, diagonal: float | None = None) -> VPLs:
     """Trace n_paths light paths for ``bounces`` diffuse bounces and return their VPLs.
 
     tracer: a ``core.visibility.RayTracer`` over the triangles light can hit (the shadow casters);
     triangle_index: (t_tracer,) int indices mapping its primitive ids to ``scene.triangles``.
-    clamp: d_clamp as a fraction of the scene diagonal; delta: ray offset [m].
+    clamp: d_clamp as a fraction of the scene diagonal (``diagonal`` [m], by default
+    ``scene.diagonal()``); delta: ray offset [m].
     stats: a RenderStats; gets ``vpl_paths``, ``path_rays`` and ``vpl_dropped`` (the tracer's
     closest-hit rays are moved from ``camera_rays`` to ``path_rays``).
     bounces = 0 or no emitters: no ray at all."""
@@ -403,7 +404,8 @@ def trace(scene: Scene, tracer, triangle_index, n_paths: int, bounces: int, clam
     em = emitters(scene, radius)
     if not len(em.kind):
         return VPLs.empty()
-    d2_clamp = np.float32((float(clamp) * scene.diagonal()) ** 2)
+    diagonal = scene.diagonal() if diagonal is None else float(diagonal)
+    d2_clamp = np.float32((float(clamp) * diagonal) ** 2)
     origin, direction, flux = emit(scene, em, int(n_paths), centre, radius, delta, rng)
     ok = np.all(np.isfinite(origin), 1) & np.all(np.isfinite(direction), 1) & np.all(np.isfinite(flux), 1)
     dropped = int(np.sum(~ok))

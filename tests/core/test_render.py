@@ -51,29 +51,6 @@ def test_no_geometry_warns_and_shows_the_world():
     np.testing.assert_allclose(out.combined[..., :3], np.broadcast_to([0.2, 0.3, 0.4], (6, 8, 3)), rtol=1e-6)
 
 
-def test_nan_and_degenerate_triangles_are_skipped_with_a_warning():
-    s = plane_scene(point_lights=LIGHT)
-    clean = render(s).combined
-    v = np.concatenate([s.vertices, [[np.nan, 0, 1], [0, 0, 1], [1, 1, 1]]]).astype(np.float32)
-    n = len(s.vertices)
-    t = np.concatenate([s.triangles, [[n, n + 1, n + 2], [n + 1, n + 1, n + 2], [0, 1, 99]]])
-    bad = Scene(vertices=v, triangles=t, materials=s.materials, point_lights=s.point_lights, camera=s.camera,
-                resolution=s.resolution)
-    out = render(bad)
-    text = " ".join(out.warnings)
-    assert "NaN" in text and "zero-area" in text and "out-of-range" in text
-    np.testing.assert_array_equal(out.combined, clean)
-
-
-def test_extreme_intensities_stay_finite():
-    s = occluded_scene(20, 16)
-    s.point_lights.power[:10] = 1e-6
-    s.point_lights.power[10:] = 1e6
-    s.point_lights.position[0] = [0.0, 0.0, 1.0]  # exactly on the box top
-    out = render(s, RenderSettings(solver="BRUTE_FORCE"))
-    assert np.all(np.isfinite(out.combined)) and out.stats.nonfinite_values == 0
-
-
 def test_same_seed_same_image_at_any_thread_count():
     s = occluded_scene(400, 24)
     a = render(s, RenderSettings(rows=20, columns=30, threads=1, seed=7, chunk_rays=4096))

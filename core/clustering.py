@@ -71,6 +71,15 @@ def sampling_phase(rho: np.ndarray, norms: np.ndarray, n_draws: int, rng: np.ran
     draws = rng.choice(n, size=n_draws, replace=True, p=p)
     centres, counts = np.unique(draws, return_counts=True)
     weight = counts / (p[centres] * n_draws)
+    # Coincident duplicate lights have identical columns. Drawn as several centres they held a
+    # cluster each (the last line below) and spent the budget on one light; they are one centre,
+    # with the weights of its copies summed (tests/core/test_stress.py).
+    _, first, same = np.unique(rho[centres], axis=0, return_index=True, return_inverse=True)
+    if len(first) < len(centres):
+        keep = np.sort(first)
+        weight = np.bincount(np.searchsorted(keep, first)[same.reshape(-1)], weights=weight,
+                             minlength=len(keep))
+        centres = centres[keep]
     crho = rho[centres].astype(np.float64)
     cnorm = norms[centres]
     labels = np.empty(n, np.int64)

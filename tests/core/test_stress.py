@@ -175,6 +175,53 @@ def test_light_exactly_on_a_surface(tri, a, b, log_power, radius):
         assert np.all(np.isfinite(alone.reference))
 
 
+def duplicated(s: Scene, copies, seed) -> Scene:
+    """s with its i-th point light replaced by copies[i] lights at the same point that share its
+    power, in shuffled order."""
+    pl = s.point_lights
+    copies = np.asarray(copies)
+    pos = np.repeat(pl.position, copies, 0)
+    power = np.repeat(pl.power.astype(np.float64) / copies[:, None], copies, 0)
+    order = np.random.default_rng(seed).permutation(len(pos))
+    return scene_like(s, point_lights=PointLights(position=pos[order], power=power[order]))
+
+
+@STRESS
+@given(copies=st.lists(st.integers(1, 30), min_size=1, max_size=5), extra=st.integers(0, 3),
+       seed=st.integers(0, 2 ** 16))
+@example(copies=[25, 25, 25], extra=0, seed=0)
+def test_coincident_duplicates_are_one_light_to_mrcs(copies, extra, seed):
+    # k copies of a light at one point, each with 1/k of its power, light the scene as it does
+    s = occluded_scene(len(copies), 16, seed=seed)
+    d = duplicated(s, copies, seed)
+    np.testing.assert_allclose(image(render(d, BRUTE)), image(render(s, BRUTE)), rtol=2e-5, atol=1e-7)
+    # and their reduced columns are identical, so MRCS needs one cluster per distinct point to be
+    # exact (regression: copies drawn as separate sampling-phase centres held a cluster each, so the
+    # budget ran out with different lights still sharing a cluster: 20-50 % error)
+    p = Prepared(d)
+    res = p.mrcs(16, len(copies) + extra, seed)
+    np.testing.assert_allclose(res.radiance, p.reference, rtol=1e-5, atol=1e-9 * p.reference.max())
+
+
+@STRESS
+@given(sizes=st.lists(st.integers(1, 40), min_size=1, max_size=8), dim=st.integers(3, 24),
+       spare=st.integers(0, 4), seed=st.integers(0, 2 ** 16))
+def test_identical_columns_never_share_a_cluster_with_others(sizes, dim, spare, seed):
+    # groups of identical columns (many lights at one point): with a cluster per group to spare
+    # the clustering separates every group, and costs stay ≥ 0 without NaN
+    rng = np.random.default_rng(seed)
+    groups = np.abs(rng.standard_normal((len(sizes), dim))).astype(np.float32) * rng.uniform(1e-3, 1e3, (len(sizes), 1))
+    group = rng.permutation(np.repeat(np.arange(len(sizes)), sizes))
+    rho = groups[group]
+    labels = clustering.cluster_columns(rho, len(sizes) + spare, np.random.default_rng(seed))
+    for k in np.unique(labels):
+        assert len(np.unique(group[labels == k])) == 1
+    costs = clustering.cluster_costs(rho, clustering.column_norms(rho), labels)
+    assert np.all(np.isfinite(costs)) and np.all(costs >= 0)
+    norms = clustering.column_norms(rho)
+    assert costs.sum() <= 1e-9 * norms.sum() ** 2
+
+
 # -- degenerate sizes: more columns than lights, more rows than gather points, 1×1, one light -----
 
 @STRESS

@@ -26,12 +26,14 @@ from .stats import phase, sub_progress
 class MRCSResult:
     """radiance: (m, 3) float64 per gather point; representatives: the scaled LightSet used;
     labels: (n,) int64 cluster of every light, −1 for lights dropped (zero reduced column);
-    cost: Σ cluster costs on the sampled rows (an estimate of the squared error there)."""
+    cost: Σ cluster costs on the sampled rows (an estimate of the squared error there);
+    seen: lights with a non-zero reduced column (0: the rows saw no light, see ``render``)."""
     radiance: np.ndarray
     rows: np.ndarray
     representatives: LightSet
     labels: np.ndarray
     cost: float
+    seen: int = 0
 
 
 def pick_rows(gp: GatherPoints, window: Window, n_rows: int, rng: np.random.Generator) -> np.ndarray:
@@ -131,4 +133,4 @@ def solve(gp: GatherPoints, window: Window, lights: LightSet, n_rows: int, n_col
     with phase(stats, "columns"):
         radiance = matrix.shade_sum(gp, reps, tracer, delta, stats, sub_progress(progress, 0.2, 1.0, "Columns"),
                                     preview)
-    return MRCSResult(radiance, rows, reps, labels, cost)
+    return MRCSResult(radiance, rows, reps, labels, cost, len(nonzero))

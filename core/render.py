@@ -192,8 +192,13 @@ def render(scene: Scene, settings: RenderSettings | None = None, progress=None, 
             solver = _cheaper_solver(solver, settings, len(lights), stats)
             sub = (lambda f, m: say(0.05 + 0.95 * f, m))
             if solver == "MRCS":
-                radiance = mrcs.solve(gp, film.window, lights, settings.rows, settings.columns, shadow, delta,
-                                      rng, stats, sub, show).radiance
+                res = mrcs.solve(gp, film.window, lights, settings.rows, settings.columns, shadow, delta,
+                                 rng, stats, sub, show)
+                radiance = res.radiance
+                if res.seen == 0:  # an all-zero reduced matrix: nothing to cluster by
+                    warnings.append(f"MRCS: the {len(res.rows)} sampled rows see none of the {len(lights)} "
+                                    f"lights, so only the {len(res.representatives)} brightest were rendered "
+                                    "and the image may miss light: raise Rows (or Columns), or use Brute Force")
             elif solver == "VISIBILITY_CLUSTERING":
                 radiance = visibility_clustering.solve(gp, film.window, lights, settings.rows,
                                                        settings.visibility_clusters, shadow, delta,

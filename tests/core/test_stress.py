@@ -17,7 +17,7 @@ from core import clustering, shapes
 from core.render import render
 from core.scene import AreaLights, Camera, Materials, PointLights, Scene, SunLights
 from core.settings import RenderSettings
-from scenes import Prepared, occluded_scene
+from scenes import Prepared, occluded_scene, plane_scene
 
 STRESS = settings(max_examples=25, deadline=None, derandomize=True, database=None,
                   suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
@@ -220,6 +220,38 @@ def test_identical_columns_never_share_a_cluster_with_others(sizes, dim, spare, 
     assert np.all(np.isfinite(costs)) and np.all(costs >= 0)
     norms = clustering.column_norms(rho)
     assert costs.sum() <= 1e-9 * norms.sum() ** 2
+
+
+# -- an all-zero reduced matrix -----------------------------------------------------------------
+
+def lights_below_the_floor(n=40, seed=0):
+    rng = np.random.default_rng(seed)
+    return PointLights(position=np.c_[rng.uniform(-2, 2, (n, 2)), -rng.uniform(0.1, 1, n)], power=np.full((n, 3), 50.0))
+
+
+def spots_on_a_corner(n=40, seed=0):
+    """Narrow spots that light a few pixels near one corner of plane_scene, so a handful of rows
+    most likely misses them."""
+    rng = np.random.default_rng(seed)
+    pos = np.tile([1.9, 1.9, 1.0], (n, 1)) + rng.uniform(-0.01, 0.01, (n, 3))
+    return PointLights(position=pos, power=rng.uniform(10, 100, (n, 3)), direction=np.tile([0, 0, -1.0], (n, 1)),
+                       spot_size=np.full(n, 0.05))
+
+
+@pytest.mark.parametrize("lights", [lights_below_the_floor(), spots_on_a_corner()], ids=["facing-away", "missed"])
+def test_rows_that_see_no_light_warn(lights):
+    s = plane_scene(16, point_lights=lights)
+    ref = image(render(s, BRUTE))
+    out = render(s, RenderSettings(rows=4, columns=8))
+    img = image(out)
+    assert out.stats.solver == "MRCS"
+    assert any("see none of the 40 lights" in w for w in out.warnings), out.warnings
+    # the brightest lights with weight 1 each: a partial sum, never more than the truth
+    assert np.all(img <= ref * (1 + 1e-6) + 1e-12)
+    # with a column for every light nothing is lost, and nothing needs saying
+    full = render(s, RenderSettings(rows=4, columns=40))
+    np.testing.assert_allclose(image(full), ref, rtol=1e-6)
+    assert full.warnings == []
 
 
 # -- degenerate sizes: more columns than lights, more rows than gather points, 1×1, one light -----

@@ -11,6 +11,11 @@ and costs are clamped at 0 (they are differences of nearly equal squares).
 ``cluster_columns`` runs the paper's two phases: a sampling phase (⌊2c/3⌋ centres drawn ∝ α) and a
 splitting phase (the costliest cluster is split along a random line at the split point minimising
 the children's cost, found in O(1) per point from prefix sums).
+
+Memory: ρ is read CHUNK columns at a time (converted to float64 chunk by chunk), so clustering
+adds O(CHUNK·D + n) to the float32 ρ it is given, never a float64 or fancy-indexed copy of it —
+at a million lights and 300 rows ρ alone is 3.6 GB. CHUNK also fixes the order of every sum
+(a numerics constant, not a tuning knob), so labels and costs do not depend on how ρ was built.
 """
 from __future__ import annotations
 
@@ -21,12 +26,28 @@ import numpy as np
 CHUNK = 4096
 
 
+def _rows64(rho: np.ndarray, index, a: int, b: int) -> np.ndarray:
+    """Rows a:b of rho (or of rho[index]) as a float64 copy (b − a, D)."""
+    return (rho[a:b] if index is None else rho[index[a:b]]).astype(np.float64)
+
+
+def compact(rho: np.ndarray, keep: np.ndarray) -> np.ndarray:
+    """Move the rows keep (sorted ascending) of rho to its front, in place, CHUNK rows at a time;
+    returns the view rho[:len(keep)]. No copy of the kept rows is made (each chunk is read before
+    it is written over: keep[i] ≥ i)."""
+    for a in range(0, len(keep), CHUNK):
+        src = keep[a:a + CHUNK]
+        if src[0] != a or src[-1] != a + len(src) - 1:
+            rho[a:a + len(src)] = rho[src]
+    return rho[:len(keep)]
+
+
 def column_norms(rho: np.ndarray) -> np.ndarray:
     """‖ρ_j‖ for reduced columns rho (n, D) → (n,) float64."""
     out = np.empty(len(rho))
     for a in range(0, len(rho), CHUNK):
-        blk = rho[a:a + CHUNK].astype(np.float64)
-        out[a:a + CHUNK] = np.sqrt(np.einsum("ij,ij->i", blk, blk))
+        blk = rho[a:a + CHUNK]
+        out[a:a + CHUNK] = np.sqrt(np.einsum("ij,ij->i", blk, blk, dtype=np.float64))
     return out
 
 
@@ -35,7 +56,9 @@ def cluster_cost(rho: np.ndarray, norms: np.ndarray | None = None) -> float:
     if norms is None:
         norms = column_norms(rho)
     w = float(np.sum(norms))
-    s = rho.astype(np.float64).sum(0)
+    s = np.zeros(rho.shape[1])
+    for a in range(0, len(rho), CHUNK):
+        s += rho[a:a + CHUNK].sum(0, dtype=np.float64)
     return max(0.0, 2.0 * (w * w - float(s @ s)))
 
 
@@ -59,11 +82,11 @@ def sampling_phase(rho: np.ndarray, norms: np.ndarray, n_draws: int, rng: np.ran
     n = len(rho)
     total = np.zeros(rho.shape[1])
     for a in range(0, n, CHUNK):
-        total += rho[a:a + CHUNK].astype(np.float64).sum(0)
+        total += rho[a:a + CHUNK].sum(0, dtype=np.float64)
     W = float(norms.sum())
     alpha = np.empty(n)
     for a in range(0, n, CHUNK):
-        alpha[a:a + CHUNK] = norms[a:a + CHUNK] * W - rho[a:a + CHUNK].astype(np.float64) @ total
+        alpha[a:a + CHUNK] = norms[a:a + CHUNK] * W - _rows64(rho, None, a, a + CHUNK) @ total
     np.maximum(alpha, 0, out=alpha)
     if not alpha.sum() > 0 or n_draws < 1:
         return np.zeros(n, np.int64)
@@ -84,54 +107,83 @@ def sampling_phase(rho: np.ndarray, norms: np.ndarray, n_draws: int, rng: np.ran
     cnorm = norms[centres]
     labels = np.empty(n, np.int64)
     for a in range(0, n, CHUNK):
-        blk = rho[a:a + CHUNK].astype(np.float64)
-        dist = weight[None, :] * (norms[a:a + CHUNK, None] * cnorm[None, :] - blk @ crho.T)
+        dist = weight[None, :] * (norms[a:a + CHUNK, None] * cnorm[None, :] - _rows64(rho, None, a, a + CHUNK) @ crho.T)
         labels[a:a + CHUNK] = np.argmin(dist, axis=1)
     # a centre always belongs to its own cluster (distance 0, unless tied with an identical centre)
     labels[centres] = np.arange(len(centres))
     return labels
 
 
-def best_split(rho: np.ndarray, norms: np.ndarray, rng: np.random.Generator):
-    """Split one cluster's columns rho (n, D), n ≥ 2, in two.
+def best_split(rho: np.ndarray, norms: np.ndarray, rng: np.random.Generator, members: np.ndarray | None = None):
+    """Split one cluster in two: the columns rho[members] (all of rho when members is None),
+    n ≥ 2 of them, with norms (len(rho),) ‖ρ‖ of every column of rho.
 
     Projects the normalised columns on the line through two norm-sampled columns (a random
     direction if those coincide), sorts, and picks the split point minimising cost(left) +
     cost(right) from prefix sums of W and Σρ. Falls back to a median split when all projections
-    are equal. Returns (left mask (n,) bool, cost_left, cost_right)."""
-    n = len(rho)
-    r64 = rho.astype(np.float64)
-    x = r64 / np.maximum(norms, 1e-300)[:, None]
+    are equal. Works CHUNK columns at a time (memory O(CHUNK·D + n), no copy of the cluster).
+    Returns (left mask (n,) bool over the members, cost_left, cost_right)."""
+    nrm = norms if members is None else norms[members]
+    n = len(nrm)
+    D = rho.shape[1]
     if n == 2:  # the only split
-        c = [max(0.0, 2.0 * (norms[i] ** 2 - float(r64[i] @ r64[i]))) for i in (0, 1)]
+        r2 = _rows64(rho, members, 0, 2)
+        c = [max(0.0, 2.0 * (nrm[i] ** 2 - float(r2[i] @ r2[i]))) for i in (0, 1)]
         return np.array([True, False]), c[0], c[1]
+    inv = 1.0 / np.maximum(nrm, 1e-300)
+    cdf = np.cumsum(nrm)
+    S = None
     proj = None
-    cdf = np.cumsum(norms)
     for attempt in range(4):
         if attempt == 0:  # the line through two columns drawn ∝ norm
             a, b = np.minimum(np.searchsorted(cdf, rng.random(2) * cdf[-1], side="right"), n - 1)
-            line = x[a] - x[b]
+            ends = _rows64(rho, members, a, a + 1)[0] * inv[a], _rows64(rho, members, b, b + 1)[0] * inv[b]
+            line = ends[0] - ends[1]
         else:
-            line = rng.standard_normal(x.shape[1])
+            line = rng.standard_normal(D)
         if not float(line @ line) > 1e-24:
             continue
-        proj = x @ line
+        proj = np.empty(n)
+        first = S is None
+        if first:
+            S = np.zeros(D)
+        for c0 in range(0, n, CHUNK):
+            blk = _rows64(rho, members, c0, c0 + CHUNK)
+            if first:
+                S += blk.sum(0)
+            proj[c0:c0 + CHUNK] = (blk @ line) * inv[c0:c0 + CHUNK]
         lo, hi = proj.min(), proj.max()
         if hi - lo > 1e-12 * max(1.0, abs(lo), abs(hi)):
             break
         proj = None
+    if S is None:
+        S = np.zeros(D)
+        for c0 in range(0, n, CHUNK):
+            S += _rows64(rho, members, c0, c0 + CHUNK).sum(0)
     if proj is None:
         order = np.arange(n)
         cut = n // 2 - 1
     else:
         order = np.argsort(proj, kind="stable")
-    r = r64[order]
-    wl = np.cumsum(norms[order])[:-1]
-    sl = np.cumsum(r, axis=0)[:-1]
-    W, S = cdf[-1], r.sum(0)
-    sr = S[None, :] - sl
-    cost_l = np.maximum(0.0, 2.0 * (wl * wl - np.einsum("ij,ij->i", sl, sl)))
-    cost_r = np.maximum(0.0, 2.0 * ((W - wl) ** 2 - np.einsum("ij,ij->i", sr, sr)))
+    sorted_members = order if members is None else members[order]
+    wl = np.cumsum(nrm[order])[:-1]
+    W = cdf[-1]
+    # ‖Σ left‖² and ‖Σ right‖² at every split point, from a running prefix sum over the sorted
+    # columns (a carry between chunks keeps it one sequential float64 sum)
+    sq_l = np.empty(n - 1)
+    sq_r = np.empty(n - 1)
+    carry = np.zeros(D)
+    for c0 in range(0, n - 1, CHUNK):
+        c1 = min(c0 + CHUNK, n - 1)
+        sl = _rows64(rho, sorted_members, c0, c1)
+        sl[0] += carry
+        np.cumsum(sl, axis=0, out=sl)
+        carry = sl[-1].copy()
+        sq_l[c0:c1] = np.einsum("ij,ij->i", sl, sl)
+        np.subtract(S[None, :], sl, out=sl)
+        sq_r[c0:c1] = np.einsum("ij,ij->i", sl, sl)
+    cost_l = np.maximum(0.0, 2.0 * (wl * wl - sq_l))
+    cost_r = np.maximum(0.0, 2.0 * ((W - wl) ** 2 - sq_r))
     if proj is not None:
         cut = int(np.argmin(cost_l + cost_r))
     left = np.zeros(n, bool)
@@ -144,7 +196,13 @@ def cluster_costs(rho: np.ndarray, norms: np.ndarray, labels: np.ndarray, k: int
     k = int(labels.max()) + 1 if k is None else k
     W = np.bincount(labels, weights=norms, minlength=k)
     S = np.zeros((k, rho.shape[1]))
-    np.add.at(S, labels, rho.astype(np.float64))
+    # Σρ per cluster over its members in index order, CHUNK at a time (np.add.at over all of
+    # rho, the same sums, is ~7× slower and needed a float64 copy of it)
+    order = np.argsort(labels, kind="stable")
+    bounds = np.r_[0, np.cumsum(np.bincount(labels, minlength=k))]
+    for c in np.flatnonzero(bounds[1:] > bounds[:-1]):
+        for a in range(bounds[c], bounds[c + 1], CHUNK):
+            S[c] += rho[order[a:min(a + CHUNK, bounds[c + 1])]].sum(0, dtype=np.float64)
     return np.maximum(0.0, 2.0 * (W * W - np.einsum("ij,ij->i", S, S)))
 
 
@@ -154,7 +212,8 @@ def splitting_phase(rho: np.ndarray, norms: np.ndarray, labels: np.ndarray, n_cl
     labels: (n,) int64 initial clusters 0..k−1. check() is called every 64 splits (cancellation).
     Returns new labels (n,) int64."""
     labels = labels.copy()
-    members = [np.flatnonzero(labels == k) for k in range(int(labels.max()) + 1 if len(labels) else 0)]
+    k0 = int(labels.max()) + 1 if len(labels) else 0
+    members = np.split(np.argsort(labels, kind="stable"), np.cumsum(np.bincount(labels, minlength=k0))[:-1]) if k0 else []
     members = [m for m in members if len(m)]
     compact = np.empty(len(labels), np.int64)
     for k, m in enumerate(members):
@@ -169,7 +228,7 @@ def splitting_phase(rho: np.ndarray, norms: np.ndarray, labels: np.ndarray, n_cl
         m = members[k]
         if -neg_cost <= 0 or len(m) < 2:
             break
-        left, cl, cr = best_split(rho[m], norms[m], rng)
+        left, cl, cr = best_split(rho, norms, rng, m)
         members[k] = m[left]
         members.append(m[~left])
         heapq.heappush(heap, (-cl, k))

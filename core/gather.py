@@ -20,6 +20,8 @@ from .environment import background
 from .scene import Scene
 from .textures import base_color, emission_color
 
+PIXEL_CHUNK = 1 << 18  # camera rays traced and shaded at a time (bounds the float64 temporaries)
+
 
 @dataclass
 class Window:
@@ -161,12 +163,14 @@ def gather(scene: Scene, tracer, pixel_samples: int, rng: np.random.Generator, c
 
     tracer: a RayTracer over the camera-visible triangles; camera_triangles: (t_cam,) int indices
     mapping its primitive ids to ``scene.triangles`` (None = identity).
+    Rays are traced and shaded PIXEL_CHUNK pixels at a time (the random numbers are drawn for
+    the whole window first, so the result does not depend on the chunk size); what stays is the
+    film, 56 bytes per pixel, and the gather points, 156 bytes each.
     Returns (GatherPoints, Film)."""
     win = render_window(scene)
     n_side = max(1, int(pixel_samples))
     spp = n_side * n_side
     P = win.pixels
-    iy, ix = np.divmod(np.arange(P, dtype=np.int64), win.width) if win.width else (np.zeros(0, np.int64),) * 2
     inv = blackman_harris_inverse_cdf(scene.filter_width)
     radiance = np.zeros((P, 3))
     alpha = np.zeros(P, np.float32)
@@ -176,68 +180,77 @@ def gather(scene: Scene, tracer, pixel_samples: int, rng: np.random.Generator, c
     verts = scene.vertices
     tris = scene.triangles
     cam = scene.camera
+    mats = scene.materials
+    chunk = max(1, int(PIXEL_CHUNK))
     parts = []
     for s in range(spp):
         sx, sy = divmod(s, n_side)
-        if n_side == 1:
-            ox = oy = np.zeros(P)
-        else:
-            ox = inv((sx + rng.random(P)) / n_side)
-            oy = inv((sy + rng.random(P)) / n_side)
-        o, d, dscale = camera_rays(scene, win.x0 + ix + 0.5 + ox, win.y0 + iy + 0.5 + oy)
-        o = o + d * float(cam.clip_start)
-        prim, t, u, v = tracer.intersect(o.astype(np.float32), d.astype(np.float32))
-        hit = (prim >= 0) & (t + cam.clip_start <= cam.clip_end)
-        miss = ~hit
-        radiance[miss] += background(scene, d[miss]) / spp
-        alpha += np.where(miss, 0.0 if scene.film_transparent else 1.0, 1.0).astype(np.float32) / spp
-        hp = np.flatnonzero(hit)
-        if not len(hp):
-            continue
-        tri = prim[hp].astype(np.int64)
-        if camera_triangles is not None:
-            tri = camera_triangles[tri]
-        b1 = u[hp].astype(np.float64)[:, None]
-        b2 = v[hp].astype(np.float64)[:, None]
-        b0 = 1.0 - b1 - b2
-        corners = tris[tri]
-        p0, p1, p2 = (verts[corners[:, c]].astype(np.float64) for c in range(3))
-        pos = b0 * p0 + b1 * p1 + b2 * p2
-        ng = np.cross(p1 - p0, p2 - p0)
-        ng /= np.maximum(np.linalg.norm(ng, axis=1, keepdims=True), 1e-30)
-        if scene.corner_normals is not None:
-            cn = scene.corner_normals[tri].astype(np.float64)
-            ns = b0 * cn[:, 0] + b1 * cn[:, 1] + b2 * cn[:, 2]
-            ln = np.linalg.norm(ns, axis=1, keepdims=True)
-            ns = np.where(ln > 1e-12, ns / np.maximum(ln, 1e-30), ng)
-        else:
-            ns = ng.copy()  # flat: the geometric normal (its own array: both are flipped below)
-        side = np.where(np.sum(ng * d[hp], 1) > 0, -1.0, 1.0)[:, None]
-        ng *= side
-        ns *= side
-        mat = scene.material_index[tri]
-        glow = np.flatnonzero(emits[mat])
-        if len(glow):  # emission seen by the camera, with its texture where it has one
-            radiance[hp[glow]] += emission_color(scene, tri[glow], u[hp[glow]], v[hp[glow]]) / spp
-        z = (t[hp] + cam.clip_start) * dscale[hp]
-        depth[hp] = np.minimum(depth[hp], z.astype(np.float32))
-        normal_sum[hp] += ns.astype(np.float32)
-        view = -d[hp]
-        mats = scene.materials
-        base = base_color(scene, tri, u[hp], v[hp])
-        diffuse, f0, rough_alpha = receiver_parameters(base, mats.metallic[mat], mats.roughness[mat],
-                                                 mats.specular_f0[mat], np.sum(ns * view, 1))
-        refl = np.flatnonzero(np.any(diffuse > 0, 1) | np.any(f0 > 0, 1))
-        parts.append((pos[refl], ns[refl], ng[refl], diffuse[refl], hp[refl], view[refl], f0[refl], rough_alpha[refl]))
+        if n_side > 1:
+            jx, jy = rng.random(P), rng.random(P)
+        for a in range(0, P, chunk):
+            b = min(a + chunk, P)
+            iy, ix = np.divmod(np.arange(a, b, dtype=np.int64), win.width)
+            if n_side == 1:
+                ox = oy = np.zeros(b - a)
+            else:
+                ox = inv((sx + jx[a:b]) / n_side)
+                oy = inv((sy + jy[a:b]) / n_side)
+            o, d, dscale = camera_rays(scene, win.x0 + ix + 0.5 + ox, win.y0 + iy + 0.5 + oy)
+            o = o + d * float(cam.clip_start)
+            prim, t, u, v = tracer.intersect(o.astype(np.float32), d.astype(np.float32))
+            hit = (prim >= 0) & (t + cam.clip_start <= cam.clip_end)
+            miss = ~hit
+            radiance[a:b][miss] += background(scene, d[miss]) / spp
+            alpha[a:b] += np.where(miss, 0.0 if scene.film_transparent else 1.0, 1.0).astype(np.float32) / spp
+            hl = np.flatnonzero(hit)
+            if not len(hl):
+                continue
+            hp = a + hl
+            tri = prim[hl].astype(np.int64)
+            if camera_triangles is not None:
+                tri = camera_triangles[tri]
+            b1 = u[hl].astype(np.float64)[:, None]
+            b2 = v[hl].astype(np.float64)[:, None]
+            b0 = 1.0 - b1 - b2
+            corners = tris[tri]
+            p0, p1, p2 = (verts[corners[:, c]].astype(np.float64) for c in range(3))
+            pos = b0 * p0 + b1 * p1 + b2 * p2
+            ng = np.cross(p1 - p0, p2 - p0)
+            ng /= np.maximum(np.linalg.norm(ng, axis=1, keepdims=True), 1e-30)
+            if scene.corner_normals is not None:
+                cn = scene.corner_normals[tri].astype(np.float64)
+                ns = b0 * cn[:, 0] + b1 * cn[:, 1] + b2 * cn[:, 2]
+                ln = np.linalg.norm(ns, axis=1, keepdims=True)
+                ns = np.where(ln > 1e-12, ns / np.maximum(ln, 1e-30), ng)
+            else:
+                ns = ng.copy()  # flat: the geometric normal (its own array: both are flipped below)
+            side = np.where(np.sum(ng * d[hl], 1) > 0, -1.0, 1.0)[:, None]
+            ng *= side
+            ns *= side
+            mat = scene.material_index[tri]
+            glow = np.flatnonzero(emits[mat])
+            if len(glow):  # emission seen by the camera, with its texture where it has one
+                radiance[hp[glow]] += emission_color(scene, tri[glow], u[hl[glow]], v[hl[glow]]) / spp
+            z = (t[hl] + cam.clip_start) * dscale[hl]
+            depth[hp] = np.minimum(depth[hp], z.astype(np.float32))
+            normal_sum[hp] += ns.astype(np.float32)
+            view = -d[hl]
+            base = base_color(scene, tri, u[hl], v[hl])
+            diffuse, f0, rough_alpha = receiver_parameters(base, mats.metallic[mat], mats.roughness[mat],
+                                                           mats.specular_f0[mat], np.sum(ns * view, 1))
+            refl = np.flatnonzero(np.any(diffuse > 0, 1) | np.any(f0 > 0, 1))
+            parts.append((pos[refl].astype(np.float32), ns[refl].astype(np.float32), ng[refl].astype(np.float32),
+                          diffuse[refl].astype(np.float32), hp[refl], view[refl].astype(np.float32),
+                          f0[refl].astype(np.float32), rough_alpha[refl].astype(np.float32)))
     if parts:
         pos, ns, ng, alb, pix, view, f0, rough_alpha = (np.concatenate(c) for c in zip(*parts))
     else:
         pos = ns = ng = alb = view = f0 = np.zeros((0, 3))
         pix = np.zeros(0, np.int64)
         rough_alpha = np.zeros(0)
-    gp = GatherPoints(pos.astype(np.float32), ns.astype(np.float32), ng.astype(np.float32),
-                      np.asarray(alb, np.float32), pix.astype(np.int64), 1.0 / spp,
-                      view.astype(np.float32), f0.astype(np.float32), rough_alpha.astype(np.float32))
+    f32 = (lambda x: np.asarray(x, np.float32))  # noqa: E731  (the parts are float32 already)
+    gp = GatherPoints(f32(pos), f32(ns), f32(ng), f32(alb), np.asarray(pix, np.int64), 1.0 / spp,
+                      f32(view), f32(f0), f32(rough_alpha))
     nl = np.linalg.norm(normal_sum, axis=1, keepdims=True)
     film = Film(win, radiance, alpha, depth, np.where(nl > 0, normal_sum / np.maximum(nl, 1e-30), 0).astype(np.float32))
     return gp, film

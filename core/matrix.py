@@ -19,7 +19,8 @@ from .brdf import lobe_terms
 from .gather import GatherPoints
 from .lights import DIRECTIONAL, NO_SPOT, ORIENTED, LightSet
 
-BLOCK_ELEMENTS = 1 << 19
+BLOCK_ELEMENTS = 1 << 19  # matrix elements per block: bounds every (gather points × lights) temporary
+LIGHT_CHUNK = None  # lights per task of ``reduced_matrix`` (None: as many as fill one block with all rows)
 FAR = np.float32(1e30)
 PREVIEW_SECONDS = 1.0  # at most one intermediate image per second
 PIPELINE_DEPTH = 2  # blocks whose rays are in flight while numpy prepares the next one
@@ -142,7 +143,7 @@ def submit_shadow_rays(tracer, position, offset_normal, seg: Segments, idx, delt
 
 
 def evaluate(gp: GatherPoints, tasks, tracer, delta: float, consume, stats=None, progress=None,
-             block_elements: int = BLOCK_ELEMENTS, raw: bool = False):
+             block_elements: int | None = None, raw: bool = False):
     """Compute G·V for every (gather point, light) pair of each task and pass it on block by block.
 
     tasks: list of (gather (k,) int64 indices into gp, or None for all; LightSet).
@@ -151,7 +152,10 @@ def evaluate(gp: GatherPoints, tasks, tracer, delta: float, consume, stats=None,
     Ray queries of up to PIPELINE_DEPTH blocks run while numpy prepares the next, across tasks too.
     raw: cast a ray for every element, even where G = 0, and call
     consume(task, gather_block, light_slice, gv, seg, g, visible) with the unoccluded G (b, l) and
-    the visibility (b, l) bool as well (visibility clustering needs V where S is 0)."""
+    the visibility (b, l) bool as well (visibility clustering needs V where S is 0).
+    block_elements: elements per block (None: BLOCK_ELEMENTS); memory stays O(block_elements ×
+    PIPELINE_DEPTH) whatever the sizes of gp and the tasks."""
+    block_elements = block_elements or BLOCK_ELEMENTS
     plan = []
     for t, (gather, lights) in enumerate(tasks):
         gather = np.arange(len(gp)) if gather is None else np.asarray(gather, np.int64)
@@ -216,15 +220,48 @@ def shade_sum(gp: GatherPoints, lights: LightSet, tracer, delta: float, stats=No
     return shade_sum_tasks(gp, [(None, lights)], tracer, delta, stats, progress, preview)
 
 
+def _row_block(gp: GatherPoints, gi, gv, seg: Segments, intensity) -> np.ndarray:
+    """A block's matrix elements A_ij in RGB: (b, l, 3) float32 (intensity (l, 3) of its lights)."""
+    block = np.zeros((len(gi), gv.shape[1], 3))
+    for weight, colour in lobes(gp, gi, gv, seg):
+        block += weight[:, :, None] * colour[:, None, :]
+    block *= intensity[None]
+    return block.astype(np.float32)
+
+
 def rows(gp: GatherPoints, lights: LightSet, tracer, delta: float, stats=None, progress=None):
     """The full matrix rows of gather points gp: (r, n, 3) float32, A_ij in RGB."""
     out = np.zeros((len(gp), len(lights), 3), np.float32)
 
     def consume(t, gi, ls, gv, seg):
-        block = np.zeros((len(gi), gv.shape[1], 3))
-        for weight, colour in lobes(gp, gi, gv, seg):
-            block += weight[:, :, None] * colour[:, None, :]
-        out[gi, ls] = (block * lights.intensity[ls][None]).astype(np.float32)
+        out[gi, ls] = _row_block(gp, gi, gv, seg, lights.intensity[ls])
 
     evaluate(gp, [(None, lights)], tracer, delta, consume, stats, progress)
     return out
+
+
+def reduced_matrix(gp: GatherPoints, lights: LightSet, tracer, delta: float, stats=None, progress=None,
+                   light_chunk: int | None = None) -> np.ndarray:
+    """The sampled rows gp (r gather points) as reduced columns: ρ (n, 3r) float32 with
+    ρ[j, 3i:3i+3] = A_ij in RGB (the transpose of ``rows``, RGB stacked per row).
+
+    Built chunk by chunk of lights (light_chunk, None: LIGHT_CHUNK or enough lights to fill one
+    block with all r rows), each chunk's blocks written straight into ρ: no (r, n, 3) copy and
+    no transpose. ρ itself is the one O(n·r) array, 12·r bytes per light; every element is
+    computed alone, so ρ is bit-identical for any chunk size."""
+    r, n = len(gp), len(lights)
+    rho = np.zeros((n, 3 * r), np.float32)
+    if not r or not n:
+        return rho
+    chunk = max(1, int(light_chunk or LIGHT_CHUNK or max(1, BLOCK_ELEMENTS // r)))
+    starts = range(0, n, chunk)
+    tasks = [(None, lights.subset(slice(a, min(a + chunk, n)))) for a in starts]
+    by_light = rho.reshape(n, r, 3)
+
+    def consume(t, gi, ls, gv, seg):
+        a = starts[t]
+        block = _row_block(gp, gi, gv, seg, tasks[t][1].intensity[ls])
+        by_light[a + ls.start:a + ls.stop, gi] = block.transpose(1, 0, 2)
+
+    evaluate(gp, tasks, tracer, delta, consume, stats, progress)
+    return rho

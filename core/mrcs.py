@@ -88,11 +88,13 @@ def reduced_columns(R: np.ndarray) -> np.ndarray:
     return R.transpose(1, 0, 2).reshape(R.shape[1], -1)
 
 
-def global_clustering(rho, norms, n_columns: int, lights: LightSet, rng, check=None):
+def global_clustering(rho, norms, n_columns: int, lights: LightSet, rng, check=None, in_place: bool = False):
     """Labels (n,) int64 (−1 = dropped) and the summed cost of clustering reduced columns rho.
 
     Columns with ‖ρ‖ = 0 are dropped; when the columns cover every seen light, each is its own
-    cluster and the spare columns go to unseen lights, brightest first (so c ≥ n is exact)."""
+    cluster and the spare columns go to unseen lights, brightest first (so c ≥ n is exact).
+    in_place: the non-zero columns may be moved to the front of rho (``clustering.compact``)
+    instead of copied out — rho is garbage afterwards, but no second O(n·r) array exists."""
     labels = np.full(len(rho), -1, np.int64)
     nonzero = np.flatnonzero(norms > 0)
     if n_columns >= len(nonzero):
@@ -103,26 +105,33 @@ def global_clustering(rho, norms, n_columns: int, lights: LightSet, rng, check=N
             brightest = unseen[np.argsort(-lights.power_luminance()[unseen], kind="stable")[:spare]]
             labels[brightest] = len(nonzero) + np.arange(len(brightest))
         return labels, 0.0
-    lab = clustering.cluster_columns(rho[nonzero], n_columns, rng, norms[nonzero], check)
+    if len(nonzero) < len(rho):
+        rho = clustering.compact(rho, nonzero) if in_place else rho[nonzero]
+    nz_norms = norms[nonzero]
+    lab = clustering.cluster_columns(rho, n_columns, rng, nz_norms, check)
     labels[nonzero] = lab
-    return labels, clustering.total_cost(rho[nonzero], lab, norms[nonzero])
+    return labels, clustering.total_cost(rho, lab, nz_norms)
 
 
 def solve(gp: GatherPoints, window: Window, lights: LightSet, n_rows: int, n_columns: int, tracer,
           delta: float, rng: np.random.Generator, stats=None, progress=None, preview=None) -> MRCSResult:
     """MRCS radiance for every gather point. progress(fraction, message); preview(partial (m, 3))
-    about once a second while the columns are summed."""
+    about once a second while the columns are summed.
+
+    Memory: the reduced matrix ρ (n, 3r) float32, 12·r bytes per light, is the only O(n·r) array
+    (built in light chunks, clustered without copies, freed before the columns); the columns
+    are evaluated in blocks of matrix.BLOCK_ELEMENTS (gather points × representatives) summed
+    into the (m, 3) radiance."""
     rows = pick_rows(gp, window, n_rows, rng)
     if stats is not None:
         stats.rows = len(rows)
     with phase(stats, "rows"):
-        R = matrix.rows(gp.subset(rows), lights, tracer, delta, stats,
-                        sub_progress(progress, 0.0, 0.2, "Rows"))
-    rho = reduced_columns(R)
-    del R
+        rho = matrix.reduced_matrix(gp.subset(rows), lights, tracer, delta, stats,
+                                    sub_progress(progress, 0.0, 0.2, "Rows"))
     with phase(stats, "cluster"):
         norms = clustering.column_norms(rho)
-        labels, cost = global_clustering(rho, norms, n_columns, lights, rng, tracer.check_cancel)
+        labels, cost = global_clustering(rho, norms, n_columns, lights, rng, tracer.check_cancel, in_place=True)
+        del rho
         nonzero = np.flatnonzero(norms > 0)
         chosen, weight = representatives(lights, labels, norms, rng)
         reps = lights.scaled(chosen, weight)

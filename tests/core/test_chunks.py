@@ -1,0 +1,76 @@
+"""MRCS at scale: the light, pixel and block chunks bound memory and change nothing in the image."""
+import tracemalloc
+
+import numpy as np
+import pytest
+
+from core import clustering, gather, matrix, mrcs
+from core.render import render
+from core.settings import RenderSettings
+from scenes import Prepared, mixed_scene, occluded_scene
+
+
+@pytest.fixture
+def tiny_chunks(monkeypatch):
+    """Chunks far smaller than the scene: a few lights per ρ task, a few elements per block
+    (so the representatives of one gather point are split over blocks), 37 camera rays at a time."""
+    def set_chunks():
+        monkeypatch.setattr(matrix, "LIGHT_CHUNK", 3)
+        monkeypatch.setattr(matrix, "BLOCK_ELEMENTS", 97)
+        monkeypatch.setattr(gather, "PIXEL_CHUNK", 37)
+    return set_chunks
+
+
+@pytest.mark.parametrize("make", [lambda: occluded_scene(120, 20), lambda: mixed_scene(20)])
+def test_mrcs_image_does_not_depend_on_chunks_or_threads(make, tiny_chunks):
+    scene = make()
+    settings = RenderSettings(solver="MRCS", rows=24, columns=30, seed=7, light_budget=4)
+    ref = render(scene, settings)
+    assert ref.stats.solver == "MRCS"
+    tiny_chunks()
+    for threads in (1, 2):
+        out = render(scene, RenderSettings(**{**settings.__dict__, "threads": threads}))
+        assert out.stats.rays_cast == ref.stats.rays_cast
+        # the same rows, clusters and representatives; only the order of the float64 sums over
+        # the representatives of a pixel changes with the block size
+        np.testing.assert_allclose(out.combined, ref.combined, rtol=1e-6, atol=1e-12)
+        np.testing.assert_array_equal(out.depth, ref.depth)
+
+
+def test_reduced_matrix_and_clusters_are_bit_identical_for_any_chunk(monkeypatch):
+    s = Prepared(mixed_scene(20), budget=4)
+    rows = mrcs.pick_rows(s.gp, s.film.window, 16, np.random.default_rng(0))
+    R = matrix.rows(s.gp.subset(rows), s.lights, s.tracer, s.delta)
+    rho = matrix.reduced_matrix(s.gp.subset(rows), s.lights, s.tracer, s.delta)
+    np.testing.assert_array_equal(rho, mrcs.reduced_columns(R))
+    for chunk in (1, 5, len(s.lights) + 3):
+        np.testing.assert_array_equal(
+            matrix.reduced_matrix(s.gp.subset(rows), s.lights, s.tracer, s.delta, light_chunk=chunk), rho)
+    ref = s.mrcs(16, 20, seed=3)
+    monkeypatch.setattr(matrix, "LIGHT_CHUNK", 2)
+    monkeypatch.setattr(matrix, "BLOCK_ELEMENTS", 50)
+    res = s.mrcs(16, 20, seed=3)
+    np.testing.assert_array_equal(res.labels, ref.labels)
+    np.testing.assert_array_equal(res.representatives.intensity, ref.representatives.intensity)
+    np.testing.assert_allclose(res.radiance, ref.radiance, rtol=1e-12, atol=1e-300)
+
+
+def test_mrcs_holds_one_reduced_matrix_and_no_copy_of_it(monkeypatch):
+    """The float32 ρ (n, 3r) is the only O(n·r) allocation: no (r, n, 3) rows beside it, no
+    float64 or fancy-indexed copy while clustering (at 1M lights and 300 rows ρ alone is 3.6 GB)."""
+    n = 60000
+    s = Prepared(occluded_scene(n, 24), budget=4)
+    monkeypatch.setattr(matrix, "BLOCK_ELEMENTS", 1 << 14)  # blocks of ~0.2 MB each
+    monkeypatch.setattr(clustering, "CHUNK", 256)  # and float64 chunks of 0.4 MB while clustering
+    tracemalloc.start()
+    try:
+        tracemalloc.reset_peak()
+        base = tracemalloc.get_traced_memory()[0]
+        res = mrcs.solve(s.gp, s.film.window, s.lights, 60, 200, s.tracer, s.delta, np.random.default_rng(1))
+        peak = tracemalloc.get_traced_memory()[1] - base
+    finally:
+        tracemalloc.stop()
+    assert res.labels.max() + 1 == 200
+    rho_bytes = n * 3 * len(res.rows) * 4
+    # the rest: blocks in flight and a few (n,) index and norm arrays
+    assert rho_bytes < peak < 1.35 * rho_bytes, (peak, rho_bytes)

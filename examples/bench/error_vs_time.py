@@ -58,6 +58,9 @@ class Spec:
     converged_spp: int
 
 
+HEADLINE = "MRCS 300×900"  # the default setting, the summary's equal-time comparison
+
+
 def _mrcs(r, c):
     return (f"MRCS {r}×{c}", "MRCS", dict(rows=r, columns=c))
 
@@ -73,7 +76,7 @@ def scenes(quick: bool) -> dict:
                            vpl_count=12000 if q else 180000)
     return {
         "cornell": Spec(
-            "Cornell box, 256×256, mesh light + one bounce (VPLs)" if not q else "Cornell box 64×64 (quick)",
+            "Cornell box, 250×250, mesh light + one bounce (VPLs)" if not q else "Cornell box 60×60 (quick)",
             dict(indirect_bounces=1, vpl_count=3000 if q else 10000), 1,
             [_mrcs(100, 300), _mrcs(300, 900)] if q else [_mrcs(100, 300), _mrcs(300, 900), _mrcs(600, 1800),
                                                           _vc(300, 900)],
@@ -96,7 +99,7 @@ def scenes(quick: bool) -> dict:
             {}, 0,
             [_mrcs(100, 300), _mrcs(300, 900)] if q else [_mrcs(100, 300), _mrcs(300, 900), _mrcs(600, 1800),
                                                           _vc(300, 900)],
-            (4, 16) if q else (4, 16, 64, 256), 256 if q else 2048),
+            (4, 16) if q else (4, 16, 64, 256), 256 if q else 1024),
     }
 
 
@@ -272,6 +275,7 @@ def run_scene(name, spec, quick, threads, log):
             break
     write_png(prefix + f"_cycles_{spp}spp.png", img)
 
+    summary = summarise(name, spec, rows, ref_sec, sigma, bf_vs_cyc, log)
     write_csv(prefix + ".csv", rows)
     curves = {}
     for r in rows[2:]:
@@ -279,7 +283,7 @@ def run_scene(name, spec, quick, threads, log):
         curves.setdefault(f"{r['method']} vs brute force", []).append((r["seconds"], r["rel_l2_vs_brute"]))
     plot_error_vs_time(prefix + ".png", f"{name}: {spec.title}", curves, ref_sec,
                        ylabel="relative L2 error", floor=sigma)
-    return rows, summarise(name, spec, rows, ref_sec, sigma, bf_vs_cyc, log)
+    return rows, summary
 
 
 def summarise(name, spec, rows, ref_sec, sigma, bf_vs_cyc, log) -> dict:
@@ -295,36 +299,40 @@ def summarise(name, spec, rows, ref_sec, sigma, bf_vs_cyc, log) -> dict:
     cycles = curve.get("Cycles", [])
     cyc_pts = {"bf": [(t, e) for t, e, _ in cycles], "cy": [(t, e) for t, _, e in cycles]}
     t_first = min((t for t, _ in cyc_pts["bf"]), default=None)
-    # the RowCol point with the largest equal-time advantage over Cycles, judged against brute force
-    # (Cycles' error there is its noise: brute force is exact for the same light set) and, for the
-    # same point, against converged Cycles (which also charges RowCol's light-set and clamp bias).
-    # A RowCol point faster than Cycles' first image is compared with that image (Cycles cannot
-    # show anything sooner), marked with "≥".
-    best = None
-    for m in ("MRCS", "visibility clustering"):
-        for t, e_bf, e_cy in curve.get(m, []):
-            if t_first is None:
-                continue
-            early = t < t_first
-            tt = max(t, t_first)
-            c_bf, c_cy = at_time(cyc_pts["bf"], tt), at_time(cyc_pts["cy"], tt)
-            if c_bf is None:
-                continue
-            cand = dict(method=m, seconds=t, err_bf=e_bf, cycles_bf=c_bf, ratio_bf=c_bf / e_bf, err_cy=e_cy,
-                        cycles_cy=c_cy, ratio_cy=c_cy / e_cy, early=early)
-            if best is None or cand["ratio_bf"] > best["ratio_bf"]:
-                best = cand
-    out["equal_time"] = best
+    # Every RowCol point against Cycles at the same wall time, judged against brute force (Cycles'
+    # error there is its noise: brute force is exact for the same light set) and against converged
+    # Cycles (which also charges RowCol's light-set and clamp bias). A RowCol point faster than
+    # Cycles' first image is compared with that image (Cycles shows nothing sooner): "≥".
+    points = []
+    for r in rows[2:]:
+        if r["method"] == "Cycles" or t_first is None:
+            continue
+        early = r["seconds"] < t_first
+        tt = max(r["seconds"], t_first)
+        c_bf, c_cy = at_time(cyc_pts["bf"], tt), at_time(cyc_pts["cy"], tt)
+        r["cycles_at_equal_time_vs_brute"] = "" if c_bf is None else round(c_bf, 5)
+        r["cycles_at_equal_time_vs_cycles"] = "" if c_cy is None else round(c_cy, 5)
+        if c_bf is None:
+            continue
+        points.append(dict(label=r["setting"], seconds=r["seconds"], err_bf=r["rel_l2_vs_brute"], cycles_bf=c_bf,
+                           ratio_bf=c_bf / max(r["rel_l2_vs_brute"], 1e-9), err_cy=r["rel_l2_vs_cycles"],
+                           cycles_cy=c_cy, ratio_cy=c_cy / max(r["rel_l2_vs_cycles"], 1e-9), early=early))
+    for r in rows:
+        r.setdefault("cycles_at_equal_time_vs_brute", "")
+        r.setdefault("cycles_at_equal_time_vs_cycles", "")
+    # the headline: the default setting (MRCS 300 × 900); and the point with the largest advantage
+    out["equal_time"] = next((p for p in points if p["label"] == HEADLINE), None)
+    out["best"] = max(points, key=lambda p: p["ratio_cy"], default=None)
     log(f"  summary: brute force {ref_sec:.0f} s; " + "; ".join(
         f"{k} {'not reached' if v is None else f'{v:.1f} s ({ref_sec / v:.0f}× faster)'}"
         for k, v in out.items() if k.endswith("%")))
-    if best:
-        ge = "≥ " if best["early"] else ""
-        log(f"  equal time: {best['method']} at {best['seconds']:.1f} s: vs brute force {best['err_bf']:.4f} against "
-            f"Cycles' {best['cycles_bf']:.4f} → {ge}{best['ratio_bf']:.2f}× lower; vs converged Cycles "
-            f"{best['err_cy']:.4f} against {best['cycles_cy']:.4f} → {ge}{best['ratio_cy']:.2f}×"
-            f"{' (RowCol is done before Cycles shows its first image)' if best['early'] else ''}")
-    else:
+    for p in points:
+        ge = "≥ " if p["early"] else ""
+        log(f"  equal time, {p['label']} at {p['seconds']:.1f} s: vs brute force {p['err_bf']:.4f} against "
+            f"Cycles' {p['cycles_bf']:.4f} ({ge}{p['ratio_bf']:.2f}× lower); vs converged Cycles "
+            f"{p['err_cy']:.4f} against {p['cycles_cy']:.4f} ({ge}{p['ratio_cy']:.2f}×)"
+            f"{' — RowCol is done before Cycles shows its first image' if p['early'] else ''}")
+    if not points:
         log("  equal time: no Cycles point to compare with")
     return out
 
@@ -332,21 +340,23 @@ def summarise(name, spec, rows, ref_sec, sigma, bf_vs_cyc, log) -> dict:
 def write_summary(path, summaries, quick):
     def fmt(v, ref):
         return "not reached" if v is None else f"{v:.1f} s ({ref / v:.0f}×)"
-    lines = ["| scene | brute force | MRCS to 2 % | MRCS to 1 % | VC to 2 % | VC to 1 % | RowCol at equal time "
-             "| error vs brute force: RowCol / Cycles | vs converged Cycles: RowCol / Cycles | BF vs Cycles (σ) |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| scene | brute force | MRCS to 2 % | MRCS to 1 % | VC to 2 % | VC to 1 % "
+             f"| {HEADLINE} against Cycles at equal time: error vs brute force, RowCol / Cycles; vs converged Cycles "
+             "| RowCol's best point against Cycles (largest ratio vs converged Cycles) "
+             "| brute force vs converged Cycles (its noise σ) |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for s in summaries:
-        b = s["equal_time"]
-        if b:
-            ge = "≥ " if b["early"] else ""
-            eq = (f"{b['method']} {b['seconds']:.1f} s | {b['err_bf']:.3f} / {b['cycles_bf']:.3f} = **{ge}{b['ratio_bf']:.1f}×** | "
-                  f"{b['err_cy']:.3f} / {b['cycles_cy']:.3f} = {ge}{b['ratio_cy']:.1f}×")
-        else:
-            eq = "– | – | –"
+        cells = []
+        for key in ("equal_time", "best"):
+            b = s[key]
+            ge = "≥ " if b and b["early"] else ""
+            cells.append(f"{b['seconds']:.1f} s: {b['err_bf']:.3f} / {b['cycles_bf']:.3f} = **{ge}{b['ratio_bf']:.1f}×**; "
+                         f"{b['err_cy']:.3f} / {b['cycles_cy']:.3f} = **{ge}{b['ratio_cy']:.1f}×**"
+                         + ("" if key == "equal_time" else f" ({b['label']})") if b else "–")
         ref = s["brute_seconds"]
         lines.append(f"| {s['scene']} | {ref:.0f} s | {fmt(s['MRCS to 2%'], ref)} | {fmt(s['MRCS to 1%'], ref)} | "
                      f"{fmt(s['visibility clustering to 2%'], ref)} | {fmt(s['visibility clustering to 1%'], ref)} | "
-                     f"{eq} | {s['bf_vs_cycles']:.3f} ({s['sigma']:.3f}) |")
+                     f"{cells[0]} | {cells[1]} | {s['bf_vs_cycles']:.3f} ({s['sigma']:.3f}) |")
     with open(path, "w") as f:
         f.write(("Quick mode (small scenes): not the published numbers.\n\n" if quick else "") + "\n".join(lines) + "\n")
     return lines

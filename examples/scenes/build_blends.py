@@ -4,12 +4,12 @@
 
 | scene | what | resolution | light |
 | --- | --- | --- | --- |
-| cornell | the Cornell box OBJ from ../shared/data (``cornell_box.py``) | 256×256 | its ceiling mesh light; RowCol and Cycles with one diffuse bounce |
+| cornell | the Cornell box OBJ from ../shared/data (``cornell_box.py``) | 250×250 | its ceiling mesh light; RowCol and Cycles with one diffuse bounce |
 | hall | ``hall.py``: stone blocks with 20 000 small point lights in the gaps | 320×240 | direct |
 | temple | ``temple.py``: a peristyle temple under sun and a gradient sky | 320×240 | one diffuse bounce |
 | trees | ``trees.py``: a grove of procedural trees, ≥ 200 k triangles, sun and sky | 320×240 | direct |
 
-``--quick`` writes the small versions the quick benchmark renders (64×64 or 80×60; the hall with
+``--quick`` writes the small versions the quick benchmark renders (60×60 or 80×60; the hall with
 5000 lights). Every file has its camera, resolution and a 0.01 px pixel filter (see
 ``blend.BENCH_FILTER_WIDTH``) and renders with RowCol when the add-on is registered while it is
 built (otherwise choose RowCol in the Render Properties after opening it). Needs the ``bpy`` module.
@@ -34,6 +34,7 @@ CORE_SCENES = {
     "trees": ("trees.py", dict(width=320, height=240), dict(width=80, height=60)),
 }
 SCENES = ("cornell",) + tuple(CORE_SCENES)
+CORNELL, CORNELL_QUICK = (250, 250), (60, 60)
 
 
 def sources(name: str) -> tuple[str, ...]:
@@ -56,7 +57,9 @@ def write(name: str, path: str, quick: bool = False) -> str:
         import bpy
         import cornell_box
         scene = blend.new_file()
-        cornell_box.build(scene, resolution=(64, 64) if quick else cornell_box.RESOLUTION)
+        # not the box's customary 256×256: there the front edge of the light falls exactly on a
+        # row of pixel centres, and a pixel-centre render is 16 % "wrong" in that row alone
+        cornell_box.build(scene, resolution=CORNELL_QUICK if quick else CORNELL)
         scene.cycles.filter_width = blend.BENCH_FILTER_WIDTH
         path = os.path.abspath(path)
         os.makedirs(os.path.dirname(path), exist_ok=True)

@@ -72,8 +72,9 @@ def _vc(r, k):
 def scenes(quick: bool) -> dict:
     """The benchmark scenes (smaller versions and shorter sweeps with ``quick``)."""
     q = quick
-    temple_settings = dict(environment_lights=4000 if q else 40000, indirect_bounces=1,
-                           vpl_count=12000 if q else 180000)
+    temple = build_blends.scene_module("temple.py").SETTINGS  # sky lights, one bounce, light paths
+    temple_settings = dict(temple, **(dict(environment_lights=4000, vpl_count=12000) if q else {}))
+    trees_settings = build_blends.scene_module("trees.py").SETTINGS  # 4096 sky lights, sun samples
     return {
         "cornell": Spec(
             "Cornell box, 250×250, mesh light + one bounce (VPLs)" if not q else "Cornell box 60×60 (quick)",
@@ -96,7 +97,7 @@ def scenes(quick: bool) -> dict:
         "trees": Spec(
             "trees, ≥ 200 k triangles under sun and sky, 320×240, direct light" if not q
             else "trees 80×60 (quick)",
-            {}, 0,
+            trees_settings, 0,
             [_mrcs(100, 300), _mrcs(300, 900)] if q else [_mrcs(100, 300), _mrcs(300, 900), _mrcs(600, 1800),
                                                           _vc(300, 900)],
             (4, 16) if q else (4, 16, 64, 256), 256 if q else 1024),

@@ -43,8 +43,8 @@ def sources(name: str) -> tuple[str, ...]:
     return tuple(os.path.join(HERE, f) for f in (script, "blend.py", "build_blends.py"))
 
 
-def _module(script):
-    """A scene script loaded by path (``temple`` is also the name of a benchmark script)."""
+def scene_module(script):
+    """A scene script (e.g. "trees.py") loaded by path (``temple`` is also a benchmark's name)."""
     spec = importlib.util.spec_from_file_location("rowcol_scene_" + script[:-3], os.path.join(HERE, script))
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
@@ -66,7 +66,7 @@ def write(name: str, path: str, quick: bool = False) -> str:
         bpy.ops.wm.save_as_mainfile(filepath=path, compress=True)
         return path
     script, full, small = CORE_SCENES[name]
-    return blend.write(_module(script).build(**(small if quick else full)), path)
+    return blend.write(scene_module(script).build(**(small if quick else full)), path)
 
 
 def main(argv=None) -> int:

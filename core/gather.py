@@ -165,7 +165,7 @@ def gather(scene: Scene, tracer, pixel_samples: int, rng: np.random.Generator, c
     mapping its primitive ids to ``scene.triangles`` (None = identity).
     Rays are traced and shaded PIXEL_CHUNK pixels at a time (the random numbers are drawn for
     the whole window first, so the result does not depend on the chunk size); what stays is the
-    film, 56 bytes per pixel, and the gather points, 156 bytes each.
+    film, 56 bytes per pixel, and the gather points, 84 bytes each.
     Returns (GatherPoints, Film)."""
     win = render_window(scene)
     n_side = max(1, int(pixel_samples))

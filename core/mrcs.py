@@ -128,6 +128,8 @@ def solve(gp: GatherPoints, window: Window, lights: LightSet, n_rows: int, n_col
     with phase(stats, "rows"):
         rho = matrix.reduced_matrix(gp.subset(rows), lights, tracer, delta, stats,
                                     sub_progress(progress, 0.0, 0.2, "Rows"))
+    if progress is not None:
+        progress(0.2, "Clustering")
     with phase(stats, "cluster"):
         norms = clustering.column_norms(rho)
         labels, cost = global_clustering(rho, norms, n_columns, lights, rng, tracer.check_cancel, in_place=True)

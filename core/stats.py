@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import time
+import tracemalloc
 from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass, field
 
@@ -17,6 +18,10 @@ class RenderStats:
     ray_seconds: wall time during which at least one occlusion query was running
     vpls: virtual point lights (indirect light) among ``lights``; vpl_paths: light paths started;
     path_rays: their closest-hit rays; vpl_dropped: VPLs left out for a non-finite value
+    phase_peak_bytes: peak traced memory per phase, filled only while ``tracemalloc`` is tracing
+        (a benchmark's choice: numpy's arrays are traced, at some cost in speed); phases restart
+        tracemalloc's peak, so the render's overall peak is ``peak_traced_bytes``
+    peak_traced_bytes: the largest traced memory seen from the first phase on (0 untraced)
     """
     solver: str = ""
     lights: int = 0
@@ -34,17 +39,37 @@ class RenderStats:
     path_rays: int = 0
     vpl_dropped: int = 0
     phase_seconds: dict = field(default_factory=dict)
+    phase_peak_bytes: dict = field(default_factory=dict)
+    peak_traced_bytes: int = 0
     skips: list = field(default_factory=list)
     _t0: float = field(default_factory=time.perf_counter, repr=False)
+    _open: list = field(default_factory=list, repr=False)
+
+    def _fold_peak(self):
+        """Fold tracemalloc's peak so far into every open phase, then restart the peak."""
+        peak = tracemalloc.get_traced_memory()[1]
+        self.peak_traced_bytes = max(self.peak_traced_bytes, peak)
+        for name in self._open:
+            self.phase_peak_bytes[name] = max(self.phase_peak_bytes.get(name, 0), peak)
+        tracemalloc.reset_peak()
 
     @contextmanager
     def phase(self, name: str):
-        """Time a phase: ``with stats.phase('rows'): ...``."""
+        """Time a phase: ``with stats.phase('rows'): ...``; its peak memory too while tracemalloc
+        traces (phases may nest: an inner phase's peak counts for the outer one as well)."""
         t = time.perf_counter()
+        tracing = tracemalloc.is_tracing()
+        if tracing:
+            self._fold_peak()
+            self._open.append(name)
         try:
             yield
         finally:
             self.phase_seconds[name] = self.phase_seconds.get(name, 0.0) + time.perf_counter() - t
+            if tracing and tracemalloc.is_tracing():
+                self._fold_peak()
+            if tracing:
+                self._open.remove(name)
 
     def skip(self, message: str) -> None:
         """Record a work-saving rule that fired (DESIGN.md §6)."""
@@ -76,7 +101,9 @@ class RenderStats:
     def report(self) -> str:
         """Several lines: the summary, each phase, ray share and the skips."""
         lines = [self.summary()]
-        lines += [f"  {k:<10} {v:8.3f} s" for k, v in self.phase_seconds.items()]
+        lines += [f"  {k:<10} {v:8.3f} s" + (f"  peak {self.phase_peak_bytes[k] / 1e6:9.1f} MB traced"
+                                             if k in self.phase_peak_bytes else "")
+                  for k, v in self.phase_seconds.items()]
         lines.append(f"  in ray queries {self.ray_seconds:.3f} s ({100 * self.ray_share:.0f} % of wall time)")
         if self.vpl_paths:
             lines.append(f"  {self.vpl_paths} light paths, {self.path_rays} path rays, {self.vpls} VPLs")

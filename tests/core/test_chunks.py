@@ -74,3 +74,18 @@ def test_mrcs_holds_one_reduced_matrix_and_no_copy_of_it(monkeypatch):
     rho_bytes = n * 3 * len(res.rows) * 4
     # the rest: blocks in flight and a few (n,) index and norm arrays
     assert rho_bytes < peak < 1.35 * rho_bytes, (peak, rho_bytes)
+
+
+def test_stats_record_peak_memory_per_phase_only_while_tracing():
+    scene = occluded_scene(400, 16)
+    settings = RenderSettings(solver="MRCS", rows=40, columns=60)
+    assert render(scene, settings).stats.phase_peak_bytes == {}
+    tracemalloc.start()
+    try:
+        st = render(scene, settings).stats
+    finally:
+        tracemalloc.stop()
+    assert list(st.phase_peak_bytes) == list(st.phase_seconds)
+    assert st.phase_peak_bytes["rows"] >= 400 * 3 * st.rows * 4  # ρ lives through the rows phase
+    assert st.peak_traced_bytes >= max(st.phase_peak_bytes.values())
+    assert "MB traced" in st.report()

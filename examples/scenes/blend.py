@@ -64,6 +64,8 @@ def _mesh(name, vertices, triangles):
     me.loops.foreach_set("vertex_index", np.ascontiguousarray(triangles, np.int32).ravel())
     me.polygons.add(nt)
     me.polygons.foreach_set("loop_start", np.arange(0, 3 * nt, 3, dtype=np.int32))
+    # flat, as core's triangles without corner normals (a mesh built this way is smooth by default)
+    me.polygons.foreach_set("use_smooth", np.zeros(nt, bool))
     me.update(calc_edges=True)
     me.validate(verbose=False)
     return me

@@ -79,3 +79,16 @@ def test_unsupported_features_are_refused_not_written_wrong(blend, tmp_path):
     coloured = dataclasses.replace(s, world_strength=[1.0, 0.5, 0.5])
     with pytest.raises(NotImplementedError, match="coloured"):
         blend.write(coloured, tmp_path / "coloured.blend")
+
+
+def test_meshes_are_flat_shaded(blend, tmp_path):
+    """Core triangles without corner normals are flat; a smooth-shaded mesh would export (and
+    render, in both engines) with interpolated normals."""
+    s = _scene()
+    bpy.ops.wm.open_mainfile(filepath=blend.write(s, tmp_path / "flat.blend"))
+    e = U.export_current().scene
+    v = e.vertices[e.triangles]
+    face_n = np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])
+    face_n /= np.linalg.norm(face_n, axis=1, keepdims=True)
+    if e.corner_normals is not None and len(e.corner_normals):
+        assert np.allclose(e.corner_normals, face_n[:, None, :], atol=1e-5)

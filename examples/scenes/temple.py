@@ -1,8 +1,8 @@
 """The temple: a peristyle of octagonal columns on a stepped platform around a walled cella, under
 an entablature and a gabled roof, lit by a sun, a gradient sky (an environment map) and one
 diffuse bounce (VPLs) — the seed's "mostly indirect and sky illumination" case (issue #3's
-benchmark). Pure core, no Blender; ``examples/scenes/temple_blend.py`` builds the same scene in
-Blender for Cycles.
+benchmark). Pure core, no Blender; ``examples/scenes/build_blends.py temple`` writes the same
+scene as a .blend (for Cycles and the benchmark, ``examples/bench/error_vs_time.py``).
 
     python examples/scenes/temple.py out/temple.npz [--width 320 --height 240]
 

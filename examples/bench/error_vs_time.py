@@ -21,12 +21,14 @@ Each point: wall time, relative L2 error ‖I − I_ref‖/‖I_ref‖ (linear R
 reference and against converged Cycles. Writes out/bench/evt_<scene>.csv and .png (error
 against time, log–log, one curve per method) and out/bench/evt_summary.md: the brute-force time,
 the MRCS / visibility-clustering time to reach 2 % and 1 % error, and RowCol's error against
-Cycles' at equal wall time. ``--quick`` renders small versions of the scenes with short sweeps
+Cycles' at equal wall time (of every scene's last run: ``--scenes hall`` re-renders the hall and
+keeps the others' results). ``--quick`` renders small versions of the scenes with short sweeps
 (a few minutes in all).
 """
 from __future__ import annotations
 
 import argparse
+import csv
 import dataclasses
 import hashlib
 import os
@@ -276,18 +278,18 @@ def run_scene(name, spec, quick, threads, log):
             break
     write_png(prefix + f"_cycles_{spp}spp.png", img)
 
-    summary = summarise(name, spec, rows, ref_sec, sigma, bf_vs_cyc, log)
+    summary = summarise(name, rows, ref_sec, sigma, bf_vs_cyc, log)
     write_csv(prefix + ".csv", rows)
     curves = {}
     for r in rows[2:]:
         curves.setdefault(f"{r['method']} vs converged Cycles", []).append((r["seconds"], r["rel_l2_vs_cycles"]))
         curves.setdefault(f"{r['method']} vs brute force", []).append((r["seconds"], r["rel_l2_vs_brute"]))
-    plot_error_vs_time(prefix + ".png", f"{name}: {spec.title}", curves, ref_sec,
+    plot_error_vs_time(prefix + ".png", spec.title, curves, ref_sec,
                        ylabel="relative L2 error", floor=sigma)
     return rows, summary
 
 
-def summarise(name, spec, rows, ref_sec, sigma, bf_vs_cyc, log) -> dict:
+def summarise(name, rows, ref_sec, sigma, bf_vs_cyc, log) -> dict:
     """Times to 2 % / 1 % and equal-time ratios against Cycles for one scene."""
     curve = {}
     for r in rows[2:]:
@@ -338,6 +340,17 @@ def summarise(name, spec, rows, ref_sec, sigma, bf_vs_cyc, log) -> dict:
     return out
 
 
+def summary_from_csv(path, name):
+    """summarise() of a scene's last run, from its CSV (rows 0 and 1: brute force, converged Cycles)."""
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    for r in rows:
+        for k in ("seconds", "rel_l2_vs_brute", "rel_l2_vs_cycles", "cycles_sigma"):
+            r[k] = float(r[k])
+    return summarise(name, rows, rows[0]["seconds"], rows[0]["cycles_sigma"], rows[0]["rel_l2_vs_cycles"],
+                     lambda msg: None)
+
+
 def write_summary(path, summaries, quick):
     def fmt(v, ref):
         return "not reached" if v is None else f"{v:.1f} s ({ref / v:.0f}×)"
@@ -351,8 +364,8 @@ def write_summary(path, summaries, quick):
         for key in ("equal_time", "best"):
             b = s[key]
             ge = "≥ " if b and b["early"] else ""
-            cells.append(f"{b['seconds']:.1f} s: {b['err_bf']:.3f} / {b['cycles_bf']:.3f} = **{ge}{b['ratio_bf']:.1f}×**; "
-                         f"{b['err_cy']:.3f} / {b['cycles_cy']:.3f} = **{ge}{b['ratio_cy']:.1f}×**"
+            cells.append(f"{b['seconds']:.1f} s: {b['err_bf']:.3f} / {b['cycles_bf']:.3f} = **{ge}{b['ratio_bf']:.2g}×**; "
+                         f"{b['err_cy']:.3f} / {b['cycles_cy']:.3f} = **{ge}{b['ratio_cy']:.2g}×**"
                          + ("" if key == "equal_time" else f" ({b['label']})") if b else "–")
         ref = s["brute_seconds"]
         lines.append(f"| {s['scene']} | {ref:.0f} s | {fmt(s['MRCS to 2%'], ref)} | {fmt(s['MRCS to 1%'], ref)} | "
@@ -368,6 +381,8 @@ def main(argv=None):
     ap.add_argument("--scenes", default="cornell,hall,temple,trees")
     ap.add_argument("--threads", type=int, default=2, help="threads for RowCol and Cycles alike")
     ap.add_argument("--quick", action="store_true", help="small scenes, short sweeps (a few minutes)")
+    ap.add_argument("--summary-only", action="store_true",
+                    help="render nothing: rebuild the summary from the scenes' CSVs in out/bench/")
     a = ap.parse_args(argv)
     specs = scenes(a.quick)
     names = [s.strip() for s in a.scenes.split(",") if s.strip()]
@@ -386,11 +401,19 @@ def main(argv=None):
     log(f"# {time.strftime('%Y-%m-%d %H:%M:%S')} error_vs_time {' '.join(sys.argv[1:])}; Blender "
         f"{bpy.app.version_string}, {os.cpu_count()} CPUs")
     t0 = time.perf_counter()
-    all_rows, summaries = [], []
-    for n in names:
-        rows, summary = run_scene(n, specs[n], a.quick, a.threads, log)
-        all_rows += rows
-        summaries.append(summary)
+    for n in names if not a.summary_only else ():
+        run_scene(n, specs[n], a.quick, a.threads, log)
+    # the summary and the combined CSV hold every scene's last run (this one's and earlier ones')
+    summaries, all_rows = [], []
+    for n in specs:
+        path = os.path.join(OUT, f"evt_{n}{'_quick' if a.quick else ''}.csv")
+        if os.path.exists(path):
+            summaries.append(summary_from_csv(path, n))
+            with open(path, newline="") as f:
+                all_rows += list(csv.DictReader(f))
+    if not summaries:
+        log("no results yet")
+        return
     write_csv(os.path.join(OUT, f"evt{'_quick' if a.quick else ''}_all.csv"), all_rows)
     lines = write_summary(os.path.join(OUT, f"evt{'_quick' if a.quick else ''}_summary.md"), summaries, a.quick)
     log("\n" + "\n".join(lines))

@@ -42,7 +42,7 @@ help:
 	@echo "make test         all tests: tests/ in .venv, the extension smoke test in .venv-ext"
 	@echo "make test-compat  the smoke test, then the rest of tests/, on Python 3.11 + bpy 5.0.1 (.venv-compat)"
 	@echo "make bench        error against time, RowCol vs brute force and Cycles on every example scene, and"
-	@echo "                  the ray-throughput probe (examples/bench/; about an hour, references cached)"
+	@echo "                  the ray-throughput probe (examples/bench/; ~35 min the first time, references cached)"
 	@echo "make bench-quick  the same on small scenes with short sweeps (under 5 minutes)"
 	@echo "make bench-solvers  MRCS, visibility clustering and LightSlice on the hall (core only)"
 	@echo "make bench-scale  1M lights at 1920x1080 through MRCS: time and peak memory"

@@ -97,8 +97,8 @@ def _colour_energy(rgb):
     return ((rgb / e).tolist() if e > 0 else [1.0, 1.0, 1.0]), e
 
 
-def set_world_color(scene, rgb, name="World"):
-    """A Background of uniform radiance ``rgb`` [W/(m²·sr)]; returns the world."""
+def set_world_color(scene, rgb, strength=1.0, name="World"):
+    """A Background of uniform radiance ``rgb`` × ``strength`` [W/(m²·sr)]; returns the world."""
     world = bpy.data.worlds.new(name)
     if world.node_tree is None:
         world.use_nodes = True
@@ -107,7 +107,7 @@ def set_world_color(scene, rgb, name="World"):
     out = tree.nodes.new('ShaderNodeOutputWorld')
     bg = tree.nodes.new('ShaderNodeBackground')
     bg.inputs['Color'].default_value = (*[float(c) for c in rgb], 1.0)
-    bg.inputs['Strength'].default_value = 1.0
+    bg.inputs['Strength'].default_value = float(strength)
     tree.links.new(bg.outputs['Background'], out.inputs['Surface'])
     world.color = tuple(float(c) for c in rgb)
     scene.world = world

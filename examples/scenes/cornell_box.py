@@ -17,6 +17,10 @@ from pathlib import Path
 
 import bpy
 
+if str(Path(__file__).resolve().parent) not in sys.path:  # loaded by path (demo, benchmarks, tests)
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+import blend  # noqa: E402
+
 REPO = Path(__file__).resolve().parents[2]
 DATA = REPO.parent / "shared" / "data" / "cornell-box" / "CornellBox-Original.obj"
 
@@ -61,18 +65,7 @@ def build(scene=None, resolution=RESOLUTION, obj_path: Path | str | None = None)
     cam.rotation_euler = (math.pi / 2, 0.0, 0.0)  # −Z (the view) onto +Y, +Y (up) onto +Z
     scene.camera = cam
 
-    world = bpy.data.worlds.new("Black")
-    if world.node_tree is None:
-        world.use_nodes = True
-    tree = world.node_tree
-    tree.nodes.clear()
-    out = tree.nodes.new('ShaderNodeOutputWorld')
-    bg = tree.nodes.new('ShaderNodeBackground')
-    bg.inputs['Color'].default_value = (0.0, 0.0, 0.0, 1.0)
-    bg.inputs['Strength'].default_value = 1.0
-    tree.links.new(bg.outputs['Background'], out.inputs['Surface'])
-    world.color = (0.0, 0.0, 0.0)
-    scene.world = world
+    world = blend.set_world_color(scene, (0.0, 0.0, 0.0), name="Black")
 
     scene.render.resolution_x, scene.render.resolution_y = resolution
     scene.render.resolution_percentage = 100

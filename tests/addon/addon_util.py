@@ -11,6 +11,15 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[2]
 PACKAGE = "rowcol"
+SCENES = ROOT / "examples" / "scenes"
+
+
+def blend_module():
+    """examples/scenes/blend.py: the world and Cycles set-up the benchmarks use too."""
+    if str(SCENES) not in sys.path:
+        sys.path.insert(0, str(SCENES))
+    import blend
+    return blend
 
 
 def load_package():
@@ -155,17 +164,7 @@ def emission_material(name, color=(1.0, 1.0, 1.0), strength=1.0):
 def set_world(color=(0.0, 0.0, 0.0), strength=1.0, scene=None):
     """A world whose node tree is one Background node of colour × strength."""
     import bpy
-    scene = scene or bpy.context.scene
-    world = bpy.data.worlds.new("World")
-    tree = _node_tree(world)
-    tree.nodes.clear()
-    out = tree.nodes.new('ShaderNodeOutputWorld')
-    bg = tree.nodes.new('ShaderNodeBackground')
-    bg.inputs['Color'].default_value = (*color, 1.0)
-    bg.inputs['Strength'].default_value = strength
-    tree.links.new(bg.outputs['Background'], out.inputs['Surface'])
-    scene.world = world
-    return world
+    return blend_module().set_world_color(scene or bpy.context.scene, color, strength)
 
 
 def lit_plane_scene(width=32, height=24, energy=200.0):
@@ -263,20 +262,5 @@ def cycles_render(scene, path, samples, seed, diffuse_bounces=0, filter_width=1.
     diffuse bounces and no others (0 = direct light only), no denoising, adaptive sampling, light
     threshold or clamping, Blackman–Harris filter, Standard view, 2 threads. Returns (h, w, 3)
     float64 linear RGB (row 0 at the bottom)."""
-    scene.render.engine = 'CYCLES'
-    c = scene.cycles
-    c.device = 'CPU'
-    c.samples = samples
-    c.seed = seed
-    c.use_denoising = False
-    c.use_adaptive_sampling = False
-    c.light_sampling_threshold = 0.0
-    c.sample_clamp_direct = c.sample_clamp_indirect = 0.0
-    c.max_bounces = c.diffuse_bounces = diffuse_bounces
-    c.glossy_bounces = c.transmission_bounces = c.volume_bounces = c.transparent_max_bounces = 0
-    c.pixel_filter_type = 'BLACKMAN_HARRIS'
-    c.filter_width = filter_width
-    scene.view_settings.view_transform = 'Standard'
-    scene.render.threads_mode = 'FIXED'
-    scene.render.threads = 2
+    blend_module().configure_cycles(scene, samples, seed, diffuse_bounces, threads=2, filter_width=filter_width)
     return rgba(render_still(scene, path))[..., :3].astype(np.float64)

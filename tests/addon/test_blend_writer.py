@@ -2,7 +2,6 @@
 from the written file is the scene that was written (so RowCol and Cycles render the same thing),
 and what it cannot write it refuses."""
 import dataclasses
-import sys
 
 import numpy as np
 import pytest
@@ -10,13 +9,11 @@ import pytest
 import addon_util as U
 
 bpy = pytest.importorskip("bpy")
-sys.path.insert(0, str(U.ROOT / "examples" / "scenes"))
 
 
 @pytest.fixture
 def blend(rowcol):
-    import blend as module
-    return module
+    return U.blend_module()
 
 
 def _scene():

@@ -25,6 +25,15 @@ def rel_l2(img, ref) -> float:
     return float(np.linalg.norm(img[..., :3] - ref[..., :3]) / np.linalg.norm(ref[..., :3]))
 
 
+def error_at_time(points, t):
+    """Error of a curve [(seconds, error)] at time t, log–log interpolated (None outside it)."""
+    pts = sorted(points)
+    ts, es = np.log([p[0] for p in pts]), np.log([max(p[1], 1e-9) for p in pts])
+    if not (ts[0] <= np.log(t) <= ts[-1]):
+        return None
+    return float(np.exp(np.interp(np.log(t), ts, es)))
+
+
 def timed_render(scene, settings):
     """(RenderOutput, wall seconds)."""
     t = time.perf_counter()

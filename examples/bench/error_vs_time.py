@@ -37,7 +37,7 @@ import time
 
 import numpy as np
 
-from common import CACHE, OUT, ROOT, plot_error_vs_time, rel_l2, scene_digest, write_csv
+from common import CACHE, OUT, ROOT, error_at_time, plot_error_vs_time, rel_l2, scene_digest, write_csv
 
 import bpy  # noqa: E402  (after common, which puts examples/scenes on sys.path)
 import blend  # noqa: E402
@@ -186,15 +186,6 @@ def time_to(points, target):
     return None
 
 
-def at_time(points, t):
-    """Error of a curve [(seconds, error)] at time t, log–log interpolated (None outside it)."""
-    pts = sorted(points)
-    ts, es = np.log([p[0] for p in pts]), np.log([max(p[1], 1e-9) for p in pts])
-    if not (ts[0] <= np.log(t) <= ts[-1]):
-        return None
-    return float(np.exp(np.interp(np.log(t), ts, es)))
-
-
 # -- one scene --------------------------------------------------------------------------------------
 def run_scene(name, spec, quick, threads, log):
     log(f"\n== {name}: {spec.title}")
@@ -312,7 +303,7 @@ def summarise(name, rows, ref_sec, sigma, bf_vs_cyc, log) -> dict:
             continue
         early = r["seconds"] < t_first
         tt = max(r["seconds"], t_first)
-        c_bf, c_cy = at_time(cyc_pts["bf"], tt), at_time(cyc_pts["cy"], tt)
+        c_bf, c_cy = error_at_time(cyc_pts["bf"], tt), error_at_time(cyc_pts["cy"], tt)
         r["cycles_at_equal_time_vs_brute"] = "" if c_bf is None else round(c_bf, 5)
         r["cycles_at_equal_time_vs_cycles"] = "" if c_cy is None else round(c_cy, 5)
         if c_bf is None:

@@ -12,9 +12,7 @@ from __future__ import annotations
 import argparse
 import os
 
-import numpy as np
-
-from common import OUT, RenderSettings, plot_error_vs_time, reference, rel_l2, timed_render, write_csv
+from common import OUT, RenderSettings, error_at_time, plot_error_vs_time, reference, rel_l2, timed_render, write_csv
 
 import hall  # noqa: E402
 
@@ -29,15 +27,6 @@ SWEEPS = {
                    dict(slices=600, global_clusters=900, slice_columns=2700)],
 }
 QUICK = {k: v[:2] for k, v in SWEEPS.items()}
-
-
-def at_equal_time(points, t):
-    """Error of a curve [(seconds, error)] at time t, log–log interpolated (None outside it)."""
-    pts = sorted(points)
-    ts, es = np.log([p[0] for p in pts]), np.log([max(p[1], 1e-9) for p in pts])
-    if not (ts[0] <= np.log(t) <= ts[-1]):
-        return None
-    return float(np.exp(np.interp(np.log(t), ts, es)))
 
 
 def main(argv=None):
@@ -80,7 +69,7 @@ def main(argv=None):
         # who wins at equal time, at the times each MRCS setting took
         print("  at equal time (MRCS's times):")
         for t, e in sorted(curves["MRCS"]):
-            others = {s: at_equal_time(c, t) for s, c in curves.items() if s != "MRCS"}
+            others = {s: error_at_time(c, t) for s, c in curves.items() if s != "MRCS"}
             text = ", ".join(f"{s} {v:.4f} ({e / v:.2f}× lower)" if v else f"{s} n/a" for s, v in others.items())
             print(f"    {t:6.1f} s: MRCS {e:.4f}; {text}")
         print(f"  wrote {os.path.join(OUT, f'solvers_{key}.csv')} and .png")

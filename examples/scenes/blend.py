@@ -71,12 +71,18 @@ def _mesh(name, vertices, triangles):
     return me
 
 
+def _empty_node_tree(idblock):
+    """The material's or world's node tree, created if needed (Blender 5 always has one), emptied."""
+    if idblock.node_tree is None:
+        idblock.use_nodes = True
+    tree = idblock.node_tree
+    tree.nodes.clear()
+    return tree
+
+
 def _diffuse_material(name, colour):
     mat = bpy.data.materials.new(name)
-    if mat.node_tree is None:
-        mat.use_nodes = True
-    tree = mat.node_tree
-    tree.nodes.clear()
+    tree = _empty_node_tree(mat)
     out = tree.nodes.new('ShaderNodeOutputMaterial')
     bsdf = tree.nodes.new('ShaderNodeBsdfDiffuse')
     bsdf.inputs['Color'].default_value = (*[float(c) for c in colour], 1.0)
@@ -100,10 +106,7 @@ def _colour_energy(rgb):
 def set_world_color(scene, rgb, strength=1.0, name="World"):
     """A Background of uniform radiance ``rgb`` × ``strength`` [W/(m²·sr)]; returns the world."""
     world = bpy.data.worlds.new(name)
-    if world.node_tree is None:
-        world.use_nodes = True
-    tree = world.node_tree
-    tree.nodes.clear()
+    tree = _empty_node_tree(world)
     out = tree.nodes.new('ShaderNodeOutputWorld')
     bg = tree.nodes.new('ShaderNodeBackground')
     bg.inputs['Color'].default_value = (*[float(c) for c in rgb], 1.0)
@@ -123,10 +126,7 @@ def set_world_texture(scene, image, strength=(1.0, 1.0, 1.0), name="World"):
     im.update()
     im.pack()
     world = bpy.data.worlds.new(name)
-    if world.node_tree is None:
-        world.use_nodes = True
-    tree = world.node_tree
-    tree.nodes.clear()
+    tree = _empty_node_tree(world)
     out = tree.nodes.new('ShaderNodeOutputWorld')
     bg = tree.nodes.new('ShaderNodeBackground')
     env = tree.nodes.new('ShaderNodeTexEnvironment')

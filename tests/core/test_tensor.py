@@ -6,7 +6,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from core import clustering, tensor
+from core import clustering, tensor, tensor_clustering
 from core.errors import RenderCancelled
 from core.render import render
 from core.scene import Camera
@@ -97,8 +97,8 @@ def test_a_static_tensor_is_never_split_in_time():
     rng = np.random.default_rng(1)
     block = rng.random((200, 12)) * rng.random((200, 1)) ** 3
     R, offsets = _tensor([block] * 5)
-    Q = tensor.frame_norms2(R, offsets)
-    tc = tensor.tensor_clustering(R.copy(), offsets, Q, 40, np.zeros(200), np.random.default_rng(2))
+    Q = tensor_clustering.frame_norms2(R, offsets)
+    tc = tensor_clustering.tensor_clustering(R.copy(), offsets, Q, 40, np.zeros(200), np.random.default_rng(2))
     assert tc.time_splits == 0 and tc.light_splits > 0
     assert np.all(tc.first == 0) and np.all(tc.last == 4)
     assert list(tc.columns_per_frame(5)) == [40] * 5
@@ -113,8 +113,8 @@ def test_a_time_split_costs_no_column():
     a, b = rng.random((60, 9)), rng.random((60, 9))
     z = np.zeros((60, 9))
     R, offsets = _tensor([np.vstack([a, z])] * 3 + [np.vstack([z, b])] * 3)
-    Q = tensor.frame_norms2(R, offsets)
-    tc = tensor.tensor_clustering(R.copy(), offsets, Q, 2, np.zeros(120), np.random.default_rng(4))
+    Q = tensor_clustering.frame_norms2(R, offsets)
+    tc = tensor_clustering.tensor_clustering(R.copy(), offsets, Q, 2, np.zeros(120), np.random.default_rng(4))
     assert tc.time_splits == 1 and tc.light_splits == 2
     assert list(tc.columns_per_frame(6)) == [2] * 6
     for m, lo, hi in zip(tc.members, tc.first, tc.last):
@@ -129,8 +129,8 @@ def test_rectangle_costs_equal_the_pairwise_definition_on_stacked_columns():
     rng = np.random.default_rng(5)
     blocks = [rng.random((80, 6)) * (1 + t * rng.random((80, 1))) for t in range(4)]
     R, offsets = _tensor(blocks)
-    Q = tensor.frame_norms2(R, offsets)
-    tc = tensor.tensor_clustering(R.copy(), offsets, Q, 12, np.zeros(80), np.random.default_rng(6))
+    Q = tensor_clustering.frame_norms2(R, offsets)
+    tc = tensor_clustering.tensor_clustering(R.copy(), offsets, Q, 12, np.zeros(80), np.random.default_rng(6))
     for m, lo, hi, cost in zip(tc.members, tc.first, tc.last, tc.cost):
         stacked = R[m, offsets[lo]:offsets[hi + 1]]
         assert cost == pytest.approx(clustering.pairwise_cost(stacked), rel=1e-6, abs=1e-9)
@@ -140,13 +140,13 @@ def test_representatives_are_unbiased_at_every_frame():
     rng = np.random.default_rng(7)
     blocks = [rng.random((50, 6)) ** 2 * (1 + t) for t in range(3)]
     R, offsets = _tensor(blocks)
-    Q = tensor.frame_norms2(R, offsets)
-    tc = tensor.tensor_clustering(R.copy(), offsets, Q, 8, np.zeros(50), np.random.default_rng(8))
+    Q = tensor_clustering.frame_norms2(R, offsets)
+    tc = tensor_clustering.tensor_clustering(R.copy(), offsets, Q, 8, np.zeros(50), np.random.default_rng(8))
     draws = np.random.default_rng(9)
     mean = np.zeros_like(R, dtype=np.float64)
     n = 4000
     for _ in range(n):
-        slot, weight = tensor.tensor_representatives(tc, Q, draws)
+        slot, weight = tensor_clustering.tensor_representatives(tc, Q, draws)
         for s, w, lo, hi in zip(slot, weight, tc.first, tc.last):
             cols = slice(offsets[lo], offsets[hi + 1])
             mean[0, cols] += w * R[s, cols] / n

@@ -28,6 +28,7 @@ from .camera import (
     border_pixels,
     camera_viewplane,
     export_camera,
+    filter_warning,
     filter_width,
     render_border,
     render_size,
@@ -130,6 +131,7 @@ def export_scene(depsgraph, camera_override=None, bake=None) -> ExportResult:
         at = {'START': "start", 'END': "end"}.get(getattr(render, "motion_blur_position", 'CENTER'), "centre")
         ctx.warnings.add(f"Motion blur (Render Properties ▸ Motion Blur) is not supported: RowCol renders the scene "
                          f"as it is at the current frame (the shutter's {at}), without blur")
+    filter_warning(scene, ctx.warnings)
     points, suns, areas = lights.build()
     world = export_world(scene.world, ctx.warnings, ctx.textures, bake=bake,
                          frame=scene.frame_current + scene.frame_subframe,

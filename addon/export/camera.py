@@ -146,6 +146,34 @@ def stored_cycles_settings(scene) -> dict:
         return {}
 
 
+# Cycles' Film ▸ Pixel Filter ▸ Type items, in its enum's order (a file without the Cycles add-on
+# holds the index); RowCol's gather points are spread by Blackman–Harris only.
+CYCLES_FILTER_TYPES = ('BOX', 'GAUSSIAN', 'BLACKMAN_HARRIS')
+
+
+def cycles_filter_type(scene) -> str:
+    """Cycles' pixel filter type of ``scene`` ('BOX', 'GAUSSIAN' or 'BLACKMAN_HARRIS', Cycles'
+    default), read as :func:`filter_width` reads the width."""
+    cycles = getattr(scene, "cycles", None)
+    if cycles is not None and hasattr(cycles, "pixel_filter_type"):
+        return str(cycles.pixel_filter_type)
+    value = stored_cycles_settings(scene).get("pixel_filter_type", 2)
+    if isinstance(value, str):
+        return value
+    try:
+        return CYCLES_FILTER_TYPES[int(value)]
+    except (TypeError, ValueError, IndexError):
+        return 'BLACKMAN_HARRIS'
+
+
+def filter_warning(scene, warnings) -> None:
+    """Name Cycles' filter type in a warning when it is not the Blackman–Harris RowCol renders."""
+    kind = cycles_filter_type(scene)
+    if kind != 'BLACKMAN_HARRIS':
+        warnings.add(f"Pixel filter type {kind.replace('_', ' ').title()} (Film ▸ Pixel Filter, Cycles' "
+                     f"setting) is not supported: RowCol spreads samples by Blackman-Harris of the same width")
+
+
 def filter_width(scene) -> float:
     """The pixel filter width [px] of ``scene``: Cycles' Film ▸ Pixel Filter ▸ Width
     (``scene.cycles.filter_width``, which RowCol's Film ▸ Pixel Filter panel draws too, so both

@@ -100,10 +100,19 @@ def test_another_cycles_filter_type_is_named_in_the_panel():
     assert len(labels) == 1 and "Gaussian" in labels[0] and "Blackman-Harris" in labels[0]
 
 
+@pytest.mark.parametrize("kind", ['BOX', 'GAUSSIAN'])
+def test_another_cycles_filter_type_is_named_in_a_warning(kind):
+    au.lit_plane_scene().cycles.pixel_filter_type = kind
+    named = [w for w in au.export_current().warnings if "Pixel filter type" in w]
+    assert len(named) == 1 and kind.title() in named[0] and "Blackman-Harris" in named[0]
+    bpy.context.scene.cycles.pixel_filter_type = 'BLACKMAN_HARRIS'
+    assert not [w for w in au.export_current().warnings if "Pixel filter type" in w]
+
+
 def test_a_file_keeps_its_filter_with_the_cycles_addon_disabled(tmp_path):
     import addon_utils
 
-    from rowcol.addon.export.camera import filter_width
+    from rowcol.addon.export.camera import cycles_filter_type, filter_width
     scene = au.lit_plane_scene()
     scene.cycles.filter_width = 2.5
     path = str(tmp_path / "filter.blend")
@@ -118,6 +127,8 @@ def test_a_file_keeps_its_filter_with_the_cycles_addon_disabled(tmp_path):
         labels = [name for kind, _, name, _ in draw_filter_panel(scene) if kind == "label"]
         assert any("2.50 px" in text for text in labels) and any("Cycles" in text for text in labels)
         assert filter_width(bpy.data.scenes.new("Never set")) == pytest.approx(1.5)  # Cycles' default
+        assert cycles_filter_type(scene) == 'BLACKMAN_HARRIS'
+        assert cycles_filter_type(bpy.data.scenes.new("Never set either")) == 'BLACKMAN_HARRIS'
     finally:
         addon_utils.enable("cycles")
     assert hasattr(bpy.context.scene, "cycles")

@@ -11,9 +11,10 @@ as the same scene (``addon/export/`` is the inverse):
   Blender reads it as linear) or a Background of the uniform colour;
 - the camera (vertical sensor fit, the same vertical field of view) and the resolution.
 
-Only what the benchmark scenes use is supported; anything else (glossy, coated or emissive
-materials, textures, area lights, orthographic cameras) raises ``NotImplementedError`` rather than
-writing a file that renders differently. Specular Tint and Coat Tint are not written: they tint
+Only what the benchmark scenes use is supported; anything else (glossy, coated, emissive, holdout
+or textured materials, area lights, orthographic or thin-lens cameras, shadow catchers, per-object
+visibility flags, a render border) raises ``NotImplementedError`` rather than writing a file that
+renders differently. Specular Tint and Coat Tint are not written: they tint
 only a glossy lobe or a coat, which are refused, so a Diffuse BSDF renders the same without them.
 
 ``configure_cycles`` sets Cycles up as the reference renderer: CPU, a fixed thread count, no
@@ -53,6 +54,19 @@ def _check_supported(s) -> None:
         raise NotImplementedError("blend.write: area lights are not written")
     if s.camera.ortho:
         raise NotImplementedError("blend.write: orthographic cameras are not written")
+    if s.camera.has_dof:
+        raise NotImplementedError("blend.write: depth of field (a thin-lens camera) is not written")
+    if np.any(m.holdout > 0):
+        raise NotImplementedError("blend.write: holdout materials are not written")
+    if np.any(m.albedo_texture >= 0) or np.any(m.emission_texture >= 0):
+        raise NotImplementedError("blend.write: textured materials are not written")
+    flags = (("shadow_catcher", True, "shadow catchers"), ("camera_visible", False, "objects hidden from the camera"),
+             ("casts_shadow", False, "objects that cast no shadow"))
+    for name, bad, what in flags:
+        if np.any(np.asarray(getattr(s, name)) == bad):
+            raise NotImplementedError(f"blend.write: {what} are not written (one mesh per material)")
+    if s.border is not None:
+        raise NotImplementedError("blend.write: a render border is not written")
 
 
 def _mesh(name, vertices, triangles):

@@ -78,6 +78,20 @@ def test_unsupported_features_are_refused_not_written_wrong(blend, tmp_path):
     coloured = dataclasses.replace(s, world_strength=[1.0, 0.5, 0.5])
     with pytest.raises(NotImplementedError, match="coloured"):
         blend.write(coloured, tmp_path / "coloured.blend")
+    holdout = dataclasses.replace(s, materials=Materials([[0.6, 0.5, 0.4], [0.2, 0.7, 0.3]], np.zeros((2, 3)),
+                                                         ["floor", "box"], holdout=[0, 1]))
+    with pytest.raises(NotImplementedError, match="holdout"):
+        blend.write(holdout, tmp_path / "holdout.blend")
+    t = len(s.triangles)
+    for field, value, match in (("shadow_catcher", np.ones(t, bool), "shadow catchers"),
+                                ("camera_visible", np.zeros(t, bool), "hidden from the camera"),
+                                ("casts_shadow", np.zeros(t, bool), "cast no shadow"),
+                                ("border", (0.25, 0.25, 0.75, 0.75), "border")):
+        with pytest.raises(NotImplementedError, match=match):
+            blend.write(dataclasses.replace(s, **{field: value}), tmp_path / f"{field}.blend")
+    lens = dataclasses.replace(s, camera=dataclasses.replace(s.camera, aperture_size=0.05, focal_distance=3.0))
+    with pytest.raises(NotImplementedError, match="depth of field"):
+        blend.write(lens, tmp_path / "lens.blend")
 
 
 def test_meshes_are_flat_shaded(blend, tmp_path):

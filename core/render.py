@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import geometry, vpl
+from .error_estimate import ErrorEstimate
 from .errors import RenderCancelled, SceneError
 from .gather import PixelPattern, gather, render_window
 from .lights import LightSet, build_light_set, emissive_triangles
@@ -229,11 +230,11 @@ def sample_passes(pixel_samples: int) -> SamplePasses:
 
 def _solve_pass(gp, film, lights, tracer, delta, diagonal, settings, streams, stats, progress, preview, solve=None):
     """One pass's solve: (radiance (m, 3) float64 per gather point, the solver that ran or None when
-    there was nothing to solve, its warnings). solve(ctx): replaces the chosen solver (not brute force
-    where that is no dearer)."""
+    there was nothing to solve, its warnings, its result or None). solve(ctx): replaces the chosen
+    solver (not brute force where that is no dearer)."""
     if not len(lights) or not len(gp):
         stats.skip("no lights or no lit surfaces: nothing to solve")
-        return np.zeros((len(gp), 3)), None, []
+        return np.zeros((len(gp), 3)), None, [], None
     solver = _cheaper_solver(settings.solver, settings, len(lights), stats)
     ctx = SolveContext(gp=gp, window=film.window, lights=lights, tracer=tracer, delta=delta, scale=diagonal,
                        settings=settings, streams=streams, stats=stats, progress=progress, preview=preview)
@@ -243,7 +244,7 @@ def _solve_pass(gp, film, lights, tracer, delta, diagonal, settings, streams, st
         res = SOLVERS[solver].solve(ctx)
         stats.clusterings += solver != REFERENCE_SOLVER  # every other solver clusters once per solve
     stats.structure = SOLVERS[solver].structure
-    return res.radiance, solver, list(res.warnings)
+    return res.radiance, solver, list(res.warnings), res
 
 
 def render(scene: Scene, settings: RenderSettings | None = None, progress=None, cancelled=None,
@@ -310,6 +311,7 @@ def render(scene: Scene, settings: RenderSettings | None = None, progress=None, 
         with stats.phase("gather"):
             pattern = PixelPattern(n, win.pixels, scene.filter_width, streams.pixels)
         total = depth = normal = None  # the passes' images summed (h, w, 4) float64; nearest Z; normal sum
+        estimate = ErrorEstimate(win.width, streams.estimate)  # held-out pixels (core/error_estimate.py)
         pass_warnings: list[str] = []
         solver, done, shown = "NONE", 0, time.perf_counter()
         for k, samples in enumerate(passes):
@@ -338,24 +340,34 @@ def render(scene: Scene, settings: RenderSettings | None = None, progress=None, 
                     show(np.zeros((len(gp), 3)))  # the background as soon as the camera rays are traced
             progress_k = lambda f, m, lo=lo, hi=hi, label=label: say(lo + (hi - lo) * (0.05 + 0.95 * f),  # noqa: E731
                                                                      label + m)
-            radiance, solved, new_warnings = _solve_pass(gp, film, lights, shadow, delta, diagonal, settings,
-                                                         streams, stats, progress_k, show,
-                                                         None if solve is None else lambda ctx, k=k: solve(ctx, k))
+            radiance, solved, new_warnings, res = _solve_pass(gp, film, lights, shadow, delta, diagonal, settings,
+                                                              streams, stats, progress_k, show,
+                                                              None if solve is None else lambda ctx, k=k: solve(ctx, k))
             solver = solved or solver
             pass_warnings += [w for w in new_warnings if k == 0 or w not in pass_warnings]
-            unshadowed = _unshadowed(gp, film, direct_lights, catcher_tracer, delta, diagonal, settings, stats)
+            stopped = getattr(res, "stopped", "")  # AUTO ended early (Esc): its last complete refinement
+            if solved is not None:
+                estimate.add_pass(gp, radiance, lights, shadow, delta, stats, exact=solved == REFERENCE_SOLVER,
+                                  own=getattr(res, "held_out", None))
+            unshadowed = None if stopped else _unshadowed(gp, film, direct_lights, catcher_tracer, delta, diagonal,
+                                                          settings, stats)
             with stats.phase("film"):
                 combined, bad = compose(film, gp, radiance, unshadowed)
                 stats.nonfinite_values += bad
                 total = combined.astype(np.float64) if total is None else total + combined
             done += len(samples)
-            del gp, film, radiance, show  # one pass's gather points at a time
+            del gp, film, radiance, show, res  # one pass's gather points at a time
+            if stopped:
+                stats.stopped = stopped
+                break
             if image is not None and done < n and time.perf_counter() - shown >= PREVIEW_SECONDS:
                 image(finish_film(total * (n / done), scene.film_transparent))  # the image so far, after a pass
                 shown = time.perf_counter()
         stats.solver = solver
         warnings += pass_warnings
-        combined = finish_film(total, scene.film_transparent)
+        brighten = n / done if passes_only is None and done else 1.0  # passes left out by a stop
+        combined = finish_film(total * brighten, scene.film_transparent)
+        stats.error_estimate = estimate.value(combined, brighten)
         if len(passes) > 1:
             nl = np.linalg.norm(normal, axis=1, keepdims=True)
             normal = np.where(nl > 0, normal / np.maximum(nl, 1e-30), 0).astype(np.float32)

@@ -29,6 +29,11 @@ class RenderStats:
     clusterings: light clusterings this render computed (one per solve of a clustering solver; a
         tensor chunk's, shared by its frames, counts in the first of them rendered: ``core.tensor``)
     temporal: how frames shared work, for the stats line ('' for a frame rendered on its own)
+    error_estimate: the render's estimated relative L2 error against brute force of its light set
+        (core/error_estimate.py; 0 for brute force, None when nothing was solved);
+        estimate_rays: the shadow rays of its held-out pixels (not in ``rays_cast``)
+    auto: what AUTO chose, for the stats line ('' for other solvers); stopped: why a render ended
+        before its target ('' when it did not: Esc, the time limit)
     """
     solver: str = ""
     structure: str = ""
@@ -54,6 +59,10 @@ class RenderStats:
     peak_traced_bytes: int = 0
     clusterings: int = 0
     temporal: str = ""
+    error_estimate: float | None = None
+    estimate_rays: int = 0
+    auto: str = ""
+    stopped: str = ""
     skips: list = field(default_factory=list)
     _t0: float = field(default_factory=time.perf_counter, repr=False)
     _open: list = field(default_factory=list, repr=False)
@@ -114,6 +123,11 @@ class RenderStats:
             parts.append(f"{self.bound_evaluations / 1e6:.1f} M bounds")
         if self.temporal:
             parts.append(self.temporal)
+        if self.auto:
+            parts.append(self.auto)
+        if self.error_estimate is not None:
+            parts.append((f"stopped ({self.stopped}) at " if self.stopped else "")
+                         + f"est. error {100 * self.error_estimate:.1f} %")
         return " | ".join(parts)
 
     def report(self) -> str:
@@ -125,6 +139,8 @@ class RenderStats:
         lines.append(f"  in ray queries {self.ray_seconds:.3f} s ({100 * self.ray_share:.0f} % of wall time)")
         if self.passes > 1:
             lines.append(f"  {self.pixel_samples} samples per pixel in {self.passes} passes, a solve each")
+        if self.estimate_rays:
+            lines.append(f"  error estimate: {self.estimate_rays / 1e6:.2f} M rays (held-out pixels)")
         if self.vpl_paths:
             lines.append(f"  {self.vpl_paths} light paths, {self.path_rays} path rays, {self.vpls} VPLs")
         if self.vpl_dropped:

@@ -28,6 +28,7 @@ PHASE_KEYS = {
     "rows": 1,             # the sampled rows: MRCS's and visibility clustering's tiles, LightSlice's slices
     "clustering": 2,       # the clusterings' draws: sampling-phase centres, split lines and directions
     "representatives": 3,  # each cluster's representative light
+    "estimate": 4,         # the error estimate's held-out pixels (core/error_estimate.py, AUTO's too)
 }
 VPL_STREAM = 0x56504C  # "VPL": the light paths' entropy word next to the render seed (not a spawn key)
 
@@ -58,6 +59,7 @@ class Streams:
     rows: np.random.Generator
     clustering: np.random.Generator
     representatives: np.random.Generator
+    estimate: np.random.Generator
     vpl: np.random.Generator
 
     @staticmethod

@@ -1,0 +1,99 @@
+"""The error estimate every render reports (core/error_estimate.py): its relative L2 error against
+brute force of its own light set, from held-out pixels shaded exactly."""
+import numpy as np
+import pytest
+from kinds import KINDS, rel_l2
+
+from core import error_estimate
+from core.render import render
+from core.settings import RenderSettings
+
+from scenes import occluded_scene
+
+SWEEP = [("MRCS", dict(rows=20, columns=40)), ("MRCS", dict(rows=60, columns=120)),
+         ("LIGHTCUTS", dict(cut_size=40, cut_error=0.04)),
+         ("VISIBILITY_CLUSTERING", dict(rows=40, visibility_clusters=40))]
+
+
+@pytest.fixture(scope="module", params=list(KINDS))
+def kind(request):
+    scene, light_set = KINDS[request.param]()
+    ref = render(scene, RenderSettings(solver="BRUTE_FORCE", **light_set))
+    return request.param, scene, light_set, ref.combined
+
+
+@pytest.mark.parametrize("solver,budget", SWEEP)
+def test_the_estimate_is_within_2x_of_the_true_error_over_seeds(kind, solver, budget):
+    name, scene, light_set, ref = kind
+    for seed in range(3):
+        out = render(scene, RenderSettings(solver=solver, seed=seed, **budget, **light_set))
+        true = rel_l2(out.combined, ref)
+        est = out.stats.error_estimate
+        assert true > 1e-3, (name, solver, seed)  # a sweep point with an error to estimate
+        assert 0.5 * true <= est <= 2.0 * true, (name, solver, budget, seed, est, true)
+
+
+def test_with_every_lit_pixel_held_out_the_estimate_is_the_true_error():
+    scene = occluded_scene(300, 12)  # 144 pixels ≤ HELD_OUT: every gather point is shaded exactly
+    ref = render(scene, RenderSettings(solver="BRUTE_FORCE")).combined
+    out = render(scene, RenderSettings(solver="MRCS", rows=10, columns=30))
+    assert out.stats.gather_points <= error_estimate.HELD_OUT
+    assert out.stats.error_estimate == pytest.approx(rel_l2(out.combined, ref), rel=1e-5)
+
+
+def test_brute_force_is_exact_and_pays_nothing_for_its_estimate():
+    out = render(occluded_scene(50, 16), RenderSettings(solver="BRUTE_FORCE"))
+    assert out.stats.error_estimate == 0.0 and out.stats.estimate_rays == 0
+    assert "est. error 0.0 %" in out.stats.summary()
+
+
+def test_passes_share_the_held_out_pixels_so_a_bias_is_not_averaged_away():
+    """Visibility clustering's shared visibility is biased, so its error over 4 passes is not the
+    single pass's / √4: the held-out pixels are the same in every pass and the estimate sums the
+    passes' differences there, as the image does."""
+    scene, light_set = KINDS["area light + bounce"]()
+    ref = render(scene, RenderSettings(solver="BRUTE_FORCE", pixel_samples=4, **light_set)).combined
+    out = render(scene, RenderSettings(solver="VISIBILITY_CLUSTERING", rows=40, visibility_clusters=40,
+                                       pixel_samples=4, **light_set))
+    true = rel_l2(out.combined, ref)
+    assert 0.5 * true <= out.stats.error_estimate <= 2.0 * true, (out.stats.error_estimate, true)
+
+
+def test_the_estimate_is_on_the_stats_line_and_its_rays_apart_from_the_solver_s():
+    scene = occluded_scene(400, 32)
+    settings = RenderSettings(solver="MRCS", rows=20, columns=40)
+    out = render(scene, settings)
+    st = out.stats
+    assert f"est. error {100 * st.error_estimate:.1f} %" in st.summary()
+    m, n = st.gather_points, st.lights
+    # the solver's rays as MRCS's formula says (rows × lights + columns × pixels at most), the
+    # held-out pixels' at most HELD_OUT × lights on their own
+    assert st.rays_cast + st.rays_skipped <= 20 * n + 40 * m
+    assert 0 < st.estimate_rays <= error_estimate.HELD_OUT * n
+    assert "error estimate" in st.report()
+
+
+def test_the_estimate_does_not_depend_on_the_thread_count():
+    scene = occluded_scene(400, 32)
+    a = render(scene, RenderSettings(solver="MRCS", rows=20, columns=40, threads=1))
+    b = render(scene, RenderSettings(solver="MRCS", rows=20, columns=40, threads=2))
+    assert a.stats.error_estimate == b.stats.error_estimate
+    np.testing.assert_array_equal(a.combined, b.combined)
+
+
+def test_held_out_draws_are_unbiased_horvitz_thompson_weights():
+    """Σ weight · y over the draws is an unbiased estimate of Σ y (here y = 1 per point: m), for
+    importance from any radiance, and every draw lands on a gather point."""
+    from core.gather import GatherPoints
+    m, w = 5000, 100
+    rng = np.random.default_rng(1)
+    pix = np.sort(rng.choice(w * 80, m, replace=False))
+    z = np.zeros((m, 3), np.float32)
+    gp = GatherPoints(z, z, z, z, pix, 1.0)
+    radiance = rng.lognormal(0, 2, (m, 3))
+    totals = []
+    for seed in range(200):
+        index, count, q, draws = error_estimate.draw(gp, radiance, w, np.random.default_rng(seed))
+        assert count.sum() == draws == error_estimate.HELD_OUT and np.all(np.diff(index) > 0)
+        totals.append(np.sum(count / (draws * q)))
+    assert np.mean(totals) == pytest.approx(m, rel=0.03)

@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import geometry, vpl
+from . import geometry, vpl, vpl_compensation
 from .error_estimate import ErrorEstimate
 from .errors import RenderCancelled, SceneError
 from .gather import PixelPattern, gather, render_window
@@ -21,7 +21,7 @@ from .settings import RenderSettings
 from .solve_context import SolveContext
 from .solvers import REFERENCE_SOLVER, SOLVERS
 from .stats import RenderStats
-from .streams import Streams
+from .streams import Streams, compensation_rng
 from .visibility import RayTracer
 
 __all__ = ["render", "RenderOutput", "RenderCancelled", "SceneError", "ray_offset", "clean_geometry"]
@@ -88,15 +88,15 @@ def _cheaper_solver(solver: str, settings: RenderSettings, n_lights: int, stats:
 
 
 def _with_vpls(scene: Scene, settings: RenderSettings, lights: LightSet, tracer, tracer_triangles, delta: float,
-               diagonal: float, streams: Streams, stats: RenderStats, warnings: list, say) -> LightSet:
+               diagonal: float, streams: Streams, stats: RenderStats, warnings: list, say) -> tuple[LightSet, vpl.VPLs]:
     """The direct light set with the VPLs of indirect light appended (docs/architecture.md §4), so every solver
-    clusters and shades them together; no light path at all without indirect bounces (§6)."""
+    clusters and shades them together, and the VPLs; no light path at all without indirect bounces (§6)."""
     if settings.indirect_bounces <= 0:
         stats.skip("indirect bounces = 0: no light paths traced")
-        return lights
+        return lights, vpl.VPLs.empty()
     if not len(lights):
         stats.skip("no emitters: no light paths traced")
-        return lights
+        return lights, vpl.VPLs.empty()
     say(0.0, "Light paths")
     with stats.phase("vpl"):
         v = vpl.trace(scene, tracer, tracer_triangles, settings.vpl_count, settings.indirect_bounces,
@@ -104,7 +104,7 @@ def _with_vpls(scene: Scene, settings: RenderSettings, lights: LightSet, tracer,
     stats.vpls = len(v.lights)
     if v.dropped:
         warnings.append(f"{v.dropped} virtual point lights with non-finite values were left out")
-    return LightSet.concatenate([lights, v.lights])
+    return LightSet.concatenate([lights, v.lights]), v
 
 
 CATCHER_LAYERS = 14  # compose's layers with shadow catchers: matte RGB, alpha, catcher share, full, free, behind
@@ -300,8 +300,12 @@ def render(scene: Scene, settings: RenderSettings | None = None, progress=None, 
             catcher_tracer = RayTracer(scene.vertices, casters, settings.threads, settings.chunk_rays, cancelled,
                                        stats if len(casters) else None, pool=shadow.pool, clock=shadow.clock)
     try:
-        lights = _with_vpls(scene, settings, lights, shadow, keep[scene.casts_shadow[keep]], delta, diagonal,
-                            streams, stats, warnings, say)
+        lights, vpls = _with_vpls(scene, settings, lights, shadow, keep[scene.casts_shadow[keep]], delta, diagonal,
+                                  streams, stats, warnings, say)
+        # the light the VPL clamp removes, put back after every solve (core/vpl_compensation.py)
+        compensation = vpl_compensation.ClampCompensation.build(
+            scene, direct_lights, vpls, settings.indirect_bounces, settings.clamp_compensation, settings.clamp,
+            diagonal, shadow, keep[scene.casts_shadow[keep]], delta, compensation_rng(settings.seed, 0), stats)
         stats.lights = len(lights)
         n = settings.pixel_samples
         passes_only = None if passes is None else set(passes)
@@ -349,6 +353,10 @@ def render(scene: Scene, settings: RenderSettings | None = None, progress=None, 
             if solved is not None:
                 estimate.add_pass(gp, radiance, lights, shadow, delta, stats, exact=solved == REFERENCE_SOLVER,
                                   own=getattr(res, "held_out", None))
+            if compensation is not None and len(gp) and not stopped:  # after the estimate: not the solver's error
+                with stats.phase("compensation"):
+                    radiance = radiance + compensation.radiance(gp, compensation_rng(settings.seed, k + 1),
+                                                                  lambda f, m, p=progress_k: p(1.0, m))
             unshadowed = None if stopped else _unshadowed(gp, film, direct_lights, catcher_tracer, delta, diagonal,
                                                           settings, stats)
             with stats.phase("film"):

@@ -197,6 +197,14 @@ SETTINGS: tuple[Setting, ...] = (
         min=0.0, max=1.0, soft_max=0.1, step=0.1, precision=3, subtype='FACTOR', panel=INDIRECT,
         order=2, active_when="indirect_bounces"),
     Setting(
+        "clamp_compensation", int, 4, "Clamp Compensation",
+        "Rays per pixel sample that put back the indirect light the Clamp removes near corners and "
+        "contacts (Kollig and Keller): each looks for a surface closer than the clamp distance and "
+        "shades it with the direct light, so corners converge to their true brightness as VPL Count "
+        "grows. More = less noise in corners; costs that many short rays per pixel sample and "
+        "shadow rays to every direct light for each ray that finds a surface. 0 = off",
+        min=0, max=1024, soft_max=64, panel=INDIRECT, order=3, active_when="indirect_bounces"),
+    Setting(
         "temporal", str, "PER_FRAME", "Temporal",
         "How the frames of an animation share Row-Column Sampling's work: Per Frame samples and "
         "clusters every frame on its own; Tensor clusters the lights once per chunk of frames, in "

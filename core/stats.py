@@ -22,6 +22,8 @@ class RenderStats:
     ray_seconds: wall time during which at least one occlusion query was running
     vpls: virtual point lights (indirect light) among ``lights``; vpl_paths: light paths started;
     path_rays: their closest-hit rays; vpl_dropped: VPLs left out for a non-finite value
+    compensation_rays: the VPL clamp compensation's closest-hit rays (``core.vpl_compensation``, at
+    most the clamp distance long); compensation_points: their hits, each shaded by brute force
     phase_peak_bytes: peak traced memory per phase, filled only while ``tracemalloc`` is tracing
         (a benchmark's choice: numpy's arrays are traced, at some cost in speed); phases restart
         tracemalloc's peak, so the render's overall peak is ``peak_traced_bytes``
@@ -54,6 +56,8 @@ class RenderStats:
     vpl_paths: int = 0
     path_rays: int = 0
     vpl_dropped: int = 0
+    compensation_rays: int = 0
+    compensation_points: int = 0
     phase_seconds: dict = field(default_factory=dict)
     phase_peak_bytes: dict = field(default_factory=dict)
     peak_traced_bytes: int = 0
@@ -143,6 +147,9 @@ class RenderStats:
             lines.append(f"  error estimate: {self.estimate_rays / 1e6:.2f} M rays (held-out pixels)")
         if self.vpl_paths:
             lines.append(f"  {self.vpl_paths} light paths, {self.path_rays} path rays, {self.vpls} VPLs")
+        if self.compensation_rays:
+            lines.append(f"  clamp compensation: {self.compensation_rays} rays, "
+                         f"{self.compensation_points} points shaded")
         if self.vpl_dropped:
             lines.append(f"  {self.vpl_dropped} VPLs with non-finite values were left out")
         lines += [f"  skip: {s}" for s in self.skips]

@@ -31,6 +31,7 @@ PHASE_KEYS = {
     "estimate": 4,         # the error estimate's held-out pixels (core/error_estimate.py, AUTO's too)
 }
 VPL_STREAM = 0x56504C  # "VPL": the light paths' entropy word next to the render seed (not a spawn key)
+COMPENSATION_STREAM = 0x564243  # "VBC": the VPL clamp compensation's word, next to the seed and the pass
 
 
 def lights_rng(seed: int) -> np.random.Generator:
@@ -47,6 +48,14 @@ def phase_rng(seed: int, phase: str) -> np.random.Generator:
 def vpl_rng(seed: int) -> np.random.Generator:
     """A fresh generator for the light paths of render seed ``seed`` (≥ 0)."""
     return np.random.default_rng(np.random.SeedSequence([int(seed), VPL_STREAM]))
+
+
+def compensation_rng(seed: int, index: int) -> np.random.Generator:
+    """A fresh generator for the VPL clamp compensation (``core.vpl_compensation``) of render seed
+    ``seed`` (≥ 0): index 0 draws its light subset once per render, index k + 1 the directions of
+    pass k. One per pass, so a pass draws the same numbers whichever other passes a render traces
+    (``core.tensor`` traces a chunk's passes apart), and no other stream moves with or without it."""
+    return np.random.default_rng(np.random.SeedSequence([int(seed), COMPENSATION_STREAM, int(index)]))
 
 
 @dataclass(frozen=True)

@@ -123,13 +123,16 @@ class RayTracer:
         """(n,) bool, True where the segment is blocked (see ``submit_occluded``)."""
         return self.submit_occluded(origins, directions, tfar).result()
 
-    def _intersect_chunk(self, o, d):
+    def _intersect_chunk(self, o, d, t=None):
         with self.clock:
-            return self.scene.run(o, d, query="INTERSECT", output=1)
+            if t is None:
+                return self.scene.run(o, d, query="INTERSECT", output=1)
+            return self.scene.run(o, d, dists=t, query="INTERSECT", output=1)
 
-    def intersect(self, origins, directions):
-        """Closest hits of rays (n, 3) float32. Returns (prim (n,) int32, -1 = miss; t (n,) float32;
-        u, v (n,) float32 barycentrics of corners 1 and 2)."""
+    def intersect(self, origins, directions, tfar=None):
+        """Closest hits of rays (n, 3) float32, within tfar (n,) float32 [m] of their origins (None:
+        unbounded). Returns (prim (n,) int32, -1 = miss; t (n,) float32; u, v (n,) float32
+        barycentrics of corners 1 and 2)."""
         self.check_cancel()
         n = len(origins)
         if self.stats is not None:
@@ -143,7 +146,9 @@ class RayTracer:
         o = np.ascontiguousarray(origins, np.float32)
         d = np.ascontiguousarray(directions, np.float32)
         spans = self._chunks(n)
-        futures = [self.pool.submit(self._intersect_chunk, o[a:b], d[a:b]) for a, b in spans]
+        far = None if tfar is None else np.ascontiguousarray(tfar, np.float32)
+        futures = [self.pool.submit(self._intersect_chunk, o[a:b], d[a:b], None if far is None else far[a:b])
+                   for a, b in spans]
         for (a, b), f in zip(spans, futures):
             r = f.result()
             prim[a:b] = r["primID"]

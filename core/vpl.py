@@ -359,7 +359,7 @@ def emit(scene: Scene, em: Emitters, n_paths: int, centre, radius: float, delta:
 
 # -- tracing ---------------------------------------------------------------------------------------
 
-def _diffuse_albedo(scene: Scene, tri, b1, b2, cos_in):
+def diffuse_albedo(scene: Scene, tri, b1, b2, cos_in):
     """ρ_d (k, 3) at barycentrics (b1, b2) of triangles ``tri`` for light arriving at |cos θ| =
     cos_in: the Lambert part of the receiver model (``core.brdf``, with the base colour's texture
     where there is one), what a diffuse bounce reflects. Light a glossy lobe would reflect is not
@@ -380,6 +380,9 @@ def _diffuse_albedo(scene: Scene, tri, b1, b2, cos_in):
                                         coat_roughness=mats.coat_roughness[mat], coat_ior=mats.coat_ior[mat],
                                         coat_tint=mats.coat_tint[mat])
     return np.asarray(diffuse, np.float64)
+
+
+_diffuse_albedo = diffuse_albedo  # its former name
 
 
 def trace(scene: Scene, tracer, triangle_index, n_paths: int, bounces: int, clamp: float, delta: float,
@@ -433,7 +436,7 @@ def trace(scene: Scene, tracer, triangle_index, n_paths: int, bounces: int, clam
         ng = _unit(np.cross(p1 - p0, p2 - p0))
         cos_in = np.sum(ng * d_in, 1)
         n = ng * np.where(cos_in > 0, -1.0, 1.0)[:, None]  # the face the path arrived on
-        rho = _diffuse_albedo(scene, tri, b1[:, 0], b2[:, 0], np.abs(cos_in))
+        rho = diffuse_albedo(scene, tri, b1[:, 0], b2[:, 0], np.abs(cos_in))
         phi = flux[hit]
         vpl_pos = pos + n * delta
         intensity = phi * rho / np.pi

@@ -207,7 +207,7 @@ def test_settings_panels_draw_the_declarations():
                         for name in names]
             assert _draw(cls) == expected, panel
     assert [e[1:] for e in _draw(ui.ROWCOL_PT_indirect)] == [
-        ("indirect_bounces", True), ("vpl_count", True), ("clamp", True)]
+        ("indirect_bounces", True), ("vpl_count", True), ("clamp", True), ("clamp_compensation", True)]
 
 
 def test_last_render_panel_shows_the_stats_line(tmp_path):

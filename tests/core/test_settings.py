@@ -193,9 +193,9 @@ def test_other_panels_show_their_settings_in_declared_order():
 
 def test_indirect_greys_out_vpls_without_bounces():
     assert S.panel_groups(S.INDIRECT, RenderSettings(indirect_bounces=0)) == [
-        (True, ("indirect_bounces",)), (False, ("vpl_count", "clamp"))]
+        (True, ("indirect_bounces",)), (False, ("vpl_count", "clamp", "clamp_compensation"))]
     assert S.panel_groups(S.INDIRECT, RenderSettings(indirect_bounces=2)) == [
-        (True, ("indirect_bounces",)), (True, ("vpl_count", "clamp"))]
+        (True, ("indirect_bounces",)), (True, ("vpl_count", "clamp", "clamp_compensation"))]
 
 
 def test_every_exposed_setting_is_drawn_once_somewhere():

@@ -165,10 +165,12 @@ def test_emitters_and_allotment():
 FURNACE_RHO, FURNACE_LE = 0.5, 1.0
 
 
-def furnace(bounces, clamp=0.005, seed=0, n=20000):
+def furnace(bounces, clamp=0.005, seed=0, n=20000, compensation=0):
+    """The closed furnace box rendered by brute force; the clamp's compensation off by default (the
+    clamp's own bias is measured here; test_vpl_compensation.py puts it back)."""
     s = closed_box(albedo=FURNACE_RHO, emission=FURNACE_LE)
     return render(s, RenderSettings(solver="BRUTE_FORCE", light_budget=4096, indirect_bounces=bounces,
-                                    vpl_count=n, clamp=clamp, seed=seed))
+                                    vpl_count=n, clamp=clamp, seed=seed, clamp_compensation=compensation))
 
 
 def partial_sum(bounces):
@@ -302,6 +304,7 @@ def test_bad_indirect_settings_are_refused(field, value):
 def test_default_settings():
     s = RenderSettings()
     assert (s.indirect_bounces, s.vpl_count, s.clamp) == (0, 10000, 0.01) and not s.validate()
+    assert s.clamp_compensation >= 0
 
 
 # -- textures and environment maps (core.textures, core.environment) -----------------------------

@@ -1,5 +1,5 @@
 """The light the VPL clamp removes, put back: bias compensation after Kollig and Keller 2004
-("Illumination in the presence of weak singularities"), docs/architecture.md §4 and §10.
+("Illumination in the presence of weak singularities"), docs/architecture.md §4.
 
 A VPL's element at gather point x is f · I · cos θ_l cos θ_x / max(d², d_c²) (``core.vpl``). Where
 a VPL is closer than d_c the clamp keeps 1 − max(0, 1 − d²/d_c²) of its unclamped term. In the

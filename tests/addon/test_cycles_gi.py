@@ -67,12 +67,13 @@ def cycles_one_bounce(scene, tmp_path, seed):
                             diffuse_bounces=1, filter_width=0.01)
 
 
-def rowcol_image(ex, clamp, seed):
-    """A brute-force render of the exported scene with one indirect bounce: (h, w, 3)."""
+def rowcol_image(ex, clamp, seed, compensation=0):
+    """A brute-force render of the exported scene with one indirect bounce: (h, w, 3); the clamp's
+    compensation off by default (the clamp's own bias is what the test below measures)."""
     from rowcol.core.render import render
     from rowcol.core.settings import RenderSettings
     r = render(ex.scene, RenderSettings(solver="BRUTE_FORCE", light_budget=LAMP_SAMPLES, indirect_bounces=1,
-                                        vpl_count=10000, clamp=clamp, seed=seed))
+                                        vpl_count=10000, clamp=clamp, seed=seed, clamp_compensation=compensation))
     assert r.stats.vpls > 8000 and r.stats.path_rays == 10000
     return r.combined[..., :3].astype(np.float64)
 
@@ -181,7 +182,7 @@ def test_indirect_properties_map_to_render_settings():
     assert (props.indirect_bounces, props.vpl_count) == (0, 10000)
     assert props.clamp == pytest.approx(0.01)
     rna = props.bl_rna.properties
-    for name in ("indirect_bounces", "vpl_count", "clamp"):
+    for name in ("indirect_bounces", "vpl_count", "clamp", "clamp_compensation"):
         assert len(rna[name].description) > 60, name  # tooltips say what it costs and buys
     assert "darker corners" in rna["clamp"].description
     props.indirect_bounces, props.vpl_count, props.clamp = 3, 5000, 0.02
@@ -218,4 +219,75 @@ def test_indirect_panel_rows():
         scene.rowcol.indirect_bounces = bounces
         log = []
         ui.ROWCOL_PT_indirect.draw(SimpleNamespace(layout=_Layout(log)), SimpleNamespace(scene=scene))
-        assert log == [("indirect_bounces", True), ("vpl_count", active), ("clamp", active)]
+        assert log == [("indirect_bounces", True), ("vpl_count", active), ("clamp", active),
+                       ("clamp_compensation", active)]
+
+
+# -- the clamp's compensation in a corner -------------------------------------------------------
+
+CORNER_CLAMP = 0.05  # d_clamp = 5 % of the diagonal, 0.16 m: a bias well above the noise near the edge
+CORNER_RAYS = 64  # compensation rays per gather point: its own noise below the VPLs'
+CORNER_RES = (32, 32)
+
+
+def corner_scene():
+    """Two diffuse planes meeting at a right angle (a floor and a wall standing on its far edge),
+    one point light in front of the wall, the camera looking into the edge from close by: most
+    pixels are within a few clamp distances of the edge."""
+    scene = au.reset_scene(*CORNER_RES)
+    grey = au.diffuse_material("Grey", (0.8, 0.8, 0.8))
+    au.add_mesh("Floor", [(-1, -1.5, 0), (1, -1.5, 0), (1, 0.5, 0), (-1, 0.5, 0)], [(0, 1, 2, 3)], grey)
+    au.add_mesh("Wall", [(-1, 0.5, 0), (1, 0.5, 0), (1, 0.5, 2), (-1, 0.5, 2)], [(0, 3, 2, 1)], grey)
+    au.add_light('POINT', (0.1, -0.2, 0.9), 60.0, shadow_soft_size=0.0)
+    au.add_camera((0.0, -0.5, 0.45), (0.0, 0.5, 0.05))
+    au.set_world((0.0, 0.0, 0.0))
+    return scene
+
+
+def test_corner_compensation_converges_to_cycles(tmp_path):
+    """Brute force with one bounce at d_clamp = 5 % of the diagonal in a corner, against Cycles
+    (2048 spp × 2, σ ≈ 0.03 %): without the compensation the error stays at the clamp's bias
+    (measured 4.7 % in L2 and 1.9 % dark at 1000, 4000 and 16 000 light paths) whatever the VPL
+    count; with 64 compensation rays per gather point it falls with the VPL count (0.63 %, 0.29 %,
+    0.23 %) and ends within 3σ + 3σ_R + MODEL of Cycles (σ_R RowCol's noise between two seeds; MODEL
+    the direct light's term above), in L2 and in the mean, where the uncompensated image is not."""
+    from rowcol.core.render import render
+    from rowcol.core.settings import RenderSettings
+    scene = corner_scene()
+    c1, c2 = (au.cycles_render(scene, tmp_path / f"cycles_corner_{seed}.exr", CYCLES_SAMPLES, seed,
+                               diffuse_bounces=1, filter_width=0.01) for seed in (1, 2))
+    cyc = 0.5 * (c1 + c2)
+    norm, mean = np.linalg.norm(cyc), cyc.mean()
+    sigma = np.linalg.norm(c1 - c2) / (2 * norm)
+    sigma_mean = abs(c1.mean() - c2.mean()) / (2 * mean) + sigma / math.sqrt(cyc.size)
+    print(f"\nCycles corner (one bounce, {CYCLES_SAMPLES} spp × 2): noise {sigma:.4f}, mean {mean:.5f}")
+    assert sigma < 0.005, "Cycles is not converged enough for this test"
+    scene.render.engine = 'ROWCOL'
+    ex = au.export_current(scene)
+
+    def image(n, rays, seed=0):
+        out = render(ex.scene, RenderSettings(solver="BRUTE_FORCE", indirect_bounces=1, vpl_count=n,
+                                              clamp=CORNER_CLAMP, clamp_compensation=rays, seed=seed))
+        assert rays == 0 or out.stats.compensation_points > 0
+        return out.combined[..., :3].astype(np.float64)
+
+    err, ratio = {}, {}
+    for n in (1000, 4000, 16000):
+        for rays in (0, CORNER_RAYS):
+            img = image(n, rays)
+            err[n, rays], ratio[n, rays] = np.linalg.norm(img - cyc) / norm, img.mean() / mean
+            print(f"vpl_count {n:6d}, compensation {rays:3d}: rel L2 {err[n, rays]:.4f}, "
+                  f"mean ratio {ratio[n, rays]:.4f}")
+    a, b = image(16000, CORNER_RAYS, 0), image(16000, CORNER_RAYS, 1)
+    sigma_r = np.linalg.norm(a - b) / (2 * norm) * math.sqrt(2)  # one seed's noise
+    sigma_r_mean = abs(a.mean() - b.mean()) / (2 * mean) * math.sqrt(2)
+    tol = 3 * sigma + 3 * sigma_r + MODEL
+    tol_mean = 3 * sigma_mean + 3 * sigma_r_mean + MODEL_MEAN
+    print(f"RowCol σ_R {sigma_r:.4f}: tolerance {tol:.4f} in L2, {tol_mean:.4f} in the mean")
+    # without: the clamp's bias, the same at every VPL count, outside the tolerance
+    assert err[16000, 0] > 0.8 * err[1000, 0] and err[16000, 0] > tol
+    assert all(ratio[n, 0] < 1 - tol_mean for n in (1000, 4000, 16000))
+    # with: converging, and at Cycles within its noise, RowCol's and the model term
+    assert err[16000, CORNER_RAYS] < 0.6 * err[1000, CORNER_RAYS] < err[1000, 0]
+    assert err[16000, CORNER_RAYS] <= tol
+    assert abs(ratio[16000, CORNER_RAYS] - 1) <= tol_mean

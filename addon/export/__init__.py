@@ -11,7 +11,8 @@ depsgraph's object instances and hands each datablock to the module that owns it
 - ``mesh``: each evaluated mesh read once (``foreach_get``) with its UVs; instances grouped by
   mesh, transformed to world space per group and concatenated
 - ``hair``: Curves objects and particle hair as thin tubes of triangles, under a triangle budget
-- ``lights``: light objects in Cycles' units
+- ``lights``: light objects in Cycles' units, each light datablock read once, all instances
+  transformed at once
 - ``world``: the world colour or environment map, the Mapping node's rotation
 - ``camera``: camera, view plane, render size and border, pixel filter
 
@@ -90,17 +91,18 @@ def export_scene(depsgraph, camera_override=None, bake=None) -> ExportResult:
     groups = InstanceGroups()
     hair = HairExport(ctx, depsgraph)
     unsupported = set()
-    for inst in depsgraph.object_instances:
+    for inst in depsgraph.object_instances:  # the one walk: each instance's object read only as needed
         ob = inst.object
+        kind = ob.type
+        if kind == 'LIGHT':  # the most numerous kind in a many-light scene: the fewest reads
+            if inst.show_self and not ob.hide_render:
+                lights.add(ob, inst.matrix_world)
+            continue
         if ob.hide_render:
             continue
         if hair.add(ob, inst, groups):  # a Curves object; particle hair shows even when its emitter does not
             continue
         if not inst.show_self:
-            continue
-        kind = ob.type
-        if kind == 'LIGHT':
-            lights.add(ob, inst.matrix_world)
             continue
         if kind not in GEOMETRY_TYPES:
             if kind in UNSUPPORTED_TYPES:

@@ -281,12 +281,14 @@ def render(scene: Scene, settings: RenderSettings | None = None, progress=None, 
         tris = scene.triangles[keep]
         shadow_tris = tris[scene.casts_shadow[keep]]
         cam_sel = keep[scene.camera_visible[keep]]
+    with stats.phase("lights"):
         lights = build_light_set(scene, settings.light_budget, streams.lights, settings.environment_lights)
         stats.lights = len(lights)
         if not len(lights):
             lit = len(emissive_triangles(scene)) > 0
             warnings.append("The scene has no light sources (no lights with power, no emissive "
                             "materials, black world)" + ("" if lit else ": the image is black"))
+    with stats.phase("setup"):
         # the box of the kept triangles: skipped ones and loose vertices must not move the epsilons
         diagonal = scene.diagonal(keep)
         delta = ray_offset(scene, diagonal)

@@ -138,6 +138,7 @@ class RowColRenderEngine(bpy.types.RenderEngine):
         for message in getattr(out, "warnings", ()) or ():
             self.report({'WARNING'}, str(message))
 
+        out.stats.add_phase("export", exported.counts.get("seconds", 0.0), first=True)  # the stats line: from F12 on
         summary = str(out.stats.summary())
         _last_stats[scene.name] = summary
         self.update_progress(1.0)

@@ -6,12 +6,21 @@ import tracemalloc
 from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass, field
 
+# The stats line's name of a phase whose key says less (the keys stay: benchmarks read them).
+PHASE_LABELS = {"cluster": "clustering", "vpl": "VPLs", "brute": "brute force"}
+
+
+def _seconds(v: float) -> str:
+    """A phase's time, compactly: two decimals below 10 s, one below 100 s, none above."""
+    return f"{v:.2f}" if v < 10 else f"{v:.1f}" if v < 100 else f"{v:.0f}"
+
 
 @dataclass
 class RenderStats:
     """Counters filled in by every stage of a render.
 
-    phase_seconds: wall time per phase name, in the order phases ran
+    phase_seconds: wall time per phase name, in the order phases ran (the summary shows them all;
+        the add-on's export comes first: :meth:`add_phase`)
     solver: the solver that ran; structure: its registry entry's account of what it built (a format
         string over ``rows`` and ``clusters``, see core.solvers.SolverInfo)
     pixel_samples: gather points per pixel; passes: solves they were traced in (one per sample)
@@ -102,6 +111,21 @@ class RenderStats:
         if message not in self.skips:
             self.skips.append(message)
 
+    def add_phase(self, name: str, seconds: float, first: bool = False) -> None:
+        """Count ``seconds`` of wall time spent outside core's own phases as phase ``name`` (the
+        add-on's scene export, before the render); ``first`` puts it before the phases timed so far."""
+        total = self.phase_seconds.get(name, 0.0) + float(seconds)
+        if first:
+            self.phase_seconds = {name: total, **{k: v for k, v in self.phase_seconds.items() if k != name}}
+        else:
+            self.phase_seconds[name] = total
+
+    def phase_breakdown(self) -> str:
+        """The phases' wall times [s] in the order they first ran, e.g. ``export 0.41, lights 0.05,
+        setup 0.02, gather 0.10, rows 0.82, clustering 0.31, columns 1.50, film 0.02``; a phase's
+        name as PHASE_LABELS gives it (the keys of ``phase_seconds`` stay as they are)."""
+        return ", ".join(f"{PHASE_LABELS.get(k, k)} {_seconds(v)}" for k, v in self.phase_seconds.items())
+
     @property
     def total_seconds(self) -> float:
         return sum(self.phase_seconds.values())
@@ -113,7 +137,8 @@ class RenderStats:
 
     def summary(self) -> str:
         """One line for Blender's stats bar and the CLI."""
-        parts = [f"{self.solver} {self.total_seconds:.2f} s",
+        parts = [f"{self.solver} {self.total_seconds:.2f} s"
+                 + (f" ({self.phase_breakdown()})" if self.phase_seconds else ""),
                  f"{self.rays_cast / 1e6:.2f} M rays ({self.rays_skipped / 1e6:.2f} M skipped)",
                  f"{self.lights} lights" + (f" ({self.vpls} VPLs)" if self.vpls else "")]
         if self.structure:

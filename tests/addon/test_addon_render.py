@@ -104,6 +104,11 @@ def test_stats_line_is_kept_for_the_panel(tmp_path):
     U.render_still(scene, tmp_path / "s.exr")
     line = engine.last_stats(scene.name)
     assert "rays" in line and "lights" in line
+    # the phases from F12 on: the add-on's export first, then core's, in the order they ran
+    phases = line.split(" | ")[0].split(" s (", 1)[1].rstrip(")").split(", ")
+    labels = [p.rsplit(" ", 1)[0] for p in phases]
+    assert labels[:3] == ["export", "setup", "lights"] and "film" in labels
+    assert "gather" in labels and "brute force" in labels  # one light: the exact solver (a budget shortcut)
 
 
 @pytest.mark.parametrize("crop", [False, True])

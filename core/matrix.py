@@ -21,6 +21,7 @@ every light.
 """
 from __future__ import annotations
 
+import threading
 import time
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
@@ -218,6 +219,71 @@ class Segments:
         return w, d
 
 
+_scratch = threading.local()
+
+
+def _buffer(name: str, shape, dtype=np.float32) -> np.ndarray:
+    """A scratch array of this thread, reused from block to block (grown when too small): no fresh
+    pages per block. Valid until the same thread asks for ``name`` again."""
+    size = int(np.prod(shape))
+    buf = getattr(_scratch, name, None)
+    if buf is None or buf.size < size or buf.dtype != dtype:
+        buf = np.empty(max(size, 1), dtype)
+        setattr(_scratch, name, buf)
+    return buf[:size].reshape(shape)
+
+
+def shadow_rays(position, offset_normal, seg: Segments, idx, delta: float):
+    """The shadow rays of block elements idx (flat indices into the (b, l) block, ascending; None:
+    every element), as ``Segments.rays`` builds them from origins offset by δ along
+    offset_normal (b, 3) float32 and shortened by 2δ [m], bit for bit the same values.
+
+    Built axis by axis in this thread's scratch buffers, per-receiver values broadcast (every
+    element) or repeated (idx ascending, so each receiver's elements are one run): (origins (k, 3),
+    directions (k, 3), tfar (k,)) float32, the (k, 3) arrays strided views of (3, k) rows (Embree
+    reads any strides), valid until this thread builds its next rays."""
+    b, n_lights = seg.d2.shape
+    dense = idx is None or len(idx) == b * n_lights
+    k = b * n_lights if dense else len(idx)
+    offs = offset_normal * np.float32(delta)
+    start = position + offs
+    positional = None
+    if np.any(seg.is_dir):
+        positional = (~seg.is_dir).astype(np.float32)
+        positional = np.tile(positional, b) if dense else positional[idx % n_lights]
+    if not dense:
+        per_receiver = np.diff(np.searchsorted(idx, np.arange(b + 1) * n_lights))
+    origin, direction = _buffer("origin", (3, k)), _buffer("direction", (3, k))
+    tmp, d = _buffer("tmp", (k,)), _buffer("length", (k,))
+    for a in range(3):
+        o_a, d_a = origin[a], direction[a]
+        if dense:  # (b, l) views: per-receiver columns broadcast along the lights
+            np.copyto(o_a.reshape(b, n_lights), start[:, a:a + 1])
+            np.copyto(d_a.reshape(b, n_lights), offs[:, a:a + 1])
+            w = seg.w[a].reshape(-1)
+        else:
+            o_a[:] = np.repeat(start[:, a], per_receiver)
+            d_a[:] = np.repeat(offs[:, a], per_receiver)
+            w = np.take(seg.w[a].reshape(-1), idx, out=tmp, mode="clip")
+        if positional is not None:
+            d_a *= positional
+        np.subtract(w, d_a, out=d_a)
+    np.multiply(direction[0], direction[0], out=d)
+    np.multiply(direction[1], direction[1], out=tmp)
+    d += tmp
+    np.multiply(direction[2], direction[2], out=tmp)
+    d += tmp
+    np.sqrt(d, out=d)
+    np.maximum(d, np.float32(1e-30), out=tmp)
+    for a in range(3):
+        direction[a] /= tmp
+    if positional is not None:
+        d[positional == 0] = FAR
+    np.subtract(d, np.float32(2 * delta), out=d)
+    np.maximum(d, np.float32(0), out=d)
+    return origin.T, direction.T, d
+
+
 def block_plan(m: int, n: int, block_elements: int = BLOCK_ELEMENTS):
     """Split an m × n product into (gather slice, light slice) blocks of about block_elements."""
     lb = max(1, min(n, block_elements))
@@ -236,52 +302,65 @@ def submit_shadow_rays(tracer, position, offset_normal, seg: Segments, idx, delt
     return tracer.submit_occluded(position[rows] + offset, dirs, tfar)
 
 
+def occluded_here(tracer, position, offset_normal, seg: Segments, idx, delta: float) -> np.ndarray:
+    """Occlusion of the block elements idx (flat, ascending; None: all) traced in this thread:
+    (k,) bool, True = blocked. The rays are ``shadow_rays``'s, the same as ``submit_shadow_rays``'s."""
+    origin, direction, tfar = shadow_rays(position, offset_normal, seg, idx, delta)
+    return tracer.occluded_here(origin, direction, tfar)
+
+
 def evaluate(gp: GatherPoints, tasks, tracer, delta: float, consume, stats=None, progress=None,
-             block_elements: int | None = None, raw: bool = False):
+             block_elements: int | None = None, raw: bool = False, shade=None):
     """Compute G·V for every (gather point, light) pair of each task and pass it on block by block.
 
     tasks: list of (gather (k,) int64 indices into gp, or None for all; LightSet).
-    consume(task, gather_block (b,) int64, light_slice, gv, seg) receives gv (b, l) float32 and
-    the block's Segments (for the BRDF's light directions, see ``lobes``) in a fixed order.
+    Each block — its G (``geometry_term``), shadow rays, occlusion queries and ``shade`` — is one
+    unit of ``tracer.map_ordered``: the blocks run on the ray threads and on this one, and
+    consume gets them in the fixed order of the plan, in this thread, whatever the thread count.
+    shade None: consume(task, gather_block (b,) int64, light_slice, gv, seg) receives gv (b, l)
+    float32 and the block's Segments (for the BRDF's light directions, see ``lobes``).
+    shade given: shade(task, gather_block, light_slice, gv, seg) runs in the block's thread (it may
+    write what only that block writes) and consume(task, gather_block, light_slice, value) gets
+    what it returned.
     delta: ray offset [m] tied to the scene size. progress(fraction) after each block.
-    Ray queries of up to PIPELINE_DEPTH blocks run while numpy prepares the next, across tasks too.
-    raw: cast a ray for every element, even where G = 0, and call
-    consume(task, gather_block, light_slice, gv, seg, g, visible) with the unoccluded G (b, l) and
-    the visibility (b, l) bool as well (visibility clustering needs V where S is 0).
+    raw: cast a ray for every element, even where G = 0, and call shade/consume with
+    (task, gather_block, light_slice, gv, seg, g, visible), the unoccluded G (b, l) and the
+    visibility (b, l) bool as well (visibility clustering needs V where S is 0).
     block_elements: elements per block (None: BLOCK_ELEMENTS); memory stays O(block_elements ×
-    PIPELINE_DEPTH) whatever the sizes of gp and the tasks."""
+    (threads + 2)) whatever the sizes of gp and the tasks."""
     block_elements = block_elements or BLOCK_ELEMENTS
     plan = []
     for t, (gather, lights) in enumerate(tasks):
         gather = np.arange(len(gp)) if gather is None else np.asarray(gather, np.int64)
         if len(gather) and len(lights):
             plan += [(t, gather[gs], ls) for gs, ls in block_plan(len(gather), len(lights), block_elements)]
-    pending = []
 
-    def finish(item):
-        t, gi, ls, g, seg, idx, handle = item
-        blocked = handle.result()
+    def block(item):
+        t, gi, ls = item
+        pos, off = gp.position[gi], gp.offset_normal[gi]
+        g, seg = geometry_term(pos, gp.normal[gi], tasks[t][1].subset(ls))
+        idx = None if raw else np.flatnonzero(g.reshape(-1) > 0)
+        blocked = occluded_here(tracer, pos, off, seg, idx, delta)
         if raw:
             visible = ~blocked.reshape(g.shape)
-            consume(t, gi, ls, g * visible, seg, g, visible)
-            return
-        g.reshape(-1)[idx[blocked]] = 0.0
-        consume(t, gi, ls, g, seg)
+            args = (t, gi, ls, g * visible, seg, g, visible)
+        else:
+            if len(idx) == g.size:  # every element has its ray: g·1 = g, g·0 = 0 (g ≥ 0, finite)
+                np.multiply(g, ~blocked.reshape(g.shape), out=g)
+            else:
+                g.reshape(-1)[idx[blocked]] = 0.0
+            args = (t, gi, ls, g, seg)
+        cast = g.size if raw else len(idx)
+        return cast, g.size - cast, args if shade is None else (t, gi, ls, shade(*args))
 
-    for k, (t, gi, ls) in enumerate(plan):
-        pos, nrm, off = gp.position[gi], gp.normal[gi], gp.offset_normal[gi]
-        g, seg = geometry_term(pos, nrm, tasks[t][1].subset(ls))
-        idx = np.arange(g.size) if raw else np.flatnonzero(g.reshape(-1) > 0)
+    for k, (cast, skipped, args) in enumerate(tracer.map_ordered(block, plan)):
+        if tracer.stats is not None:
+            tracer.stats.rays_cast += cast
         if stats is not None:
-            stats.rays_skipped += g.size - len(idx)
-        handle = submit_shadow_rays(tracer, pos, off, seg, idx, delta)
-        pending.append((t, gi, ls, g, seg, idx, handle))
-        if len(pending) > PIPELINE_DEPTH:
-            finish(pending.pop(0))
+            stats.rays_skipped += skipped
+        consume(*args)
         if progress is not None:
-            progress((k + 0.5) / len(plan))
-    while pending:
-        finish(pending.pop(0))
+            progress((k + 1) / len(plan))
     if progress is not None:
         progress(1.0)
 
@@ -300,13 +379,16 @@ def shade_sum_tasks(gp: GatherPoints, tasks, tracer, delta: float, stats=None, p
     total = np.zeros((len(gp), 3))
     show = Throttle(preview)
 
-    def consume(t, gi, ls, gv, seg):
+    def shade(t, gi, ls, gv, seg):  # in the block's thread: each lobe's (b, 3) sum over the lights
         intensity = tasks[t][1].intensity[ls]
-        for weight, colour in lobes(gp, gi, gv, seg):
-            total[gi] += colour * (weight.astype(np.float64) @ intensity)  # gi has no repeats
+        return [colour * (weight.astype(np.float64) @ intensity) for weight, colour in lobes(gp, gi, gv, seg)]
+
+    def consume(t, gi, ls, sums):  # in plan order: the same float64 sums whatever the thread count
+        for s in sums:
+            total[gi] += s  # gi has no repeats
         show(total)
 
-    evaluate(gp, tasks, tracer, delta, consume, stats, progress)
+    evaluate(gp, tasks, tracer, delta, consume, stats, progress, shade=shade)
     return total
 
 
@@ -344,10 +426,10 @@ def rows(gp: GatherPoints, lights: LightSet, tracer, delta: float, stats=None, p
     """The full matrix rows of gather points gp: (r, n, 3) float32, A_ij in RGB."""
     out = np.zeros((len(gp), len(lights), 3), np.float32)
 
-    def consume(t, gi, ls, gv, seg):
+    def shade(t, gi, ls, gv, seg):  # blocks write disjoint parts of out
         out[gi, ls] = _row_block(gp, gi, gv, seg, lights.intensity[ls])
 
-    evaluate(gp, [(None, lights)], tracer, delta, consume, stats, progress)
+    evaluate(gp, [(None, lights)], tracer, delta, _nothing, stats, progress, shade=shade)
     return out
 
 
@@ -369,10 +451,14 @@ def reduced_matrix(gp: GatherPoints, lights: LightSet, tracer, delta: float, sta
     tasks = [(None, lights.subset(slice(a, min(a + chunk, n)))) for a in starts]
     by_light = rho.reshape(n, r, 3)
 
-    def consume(t, gi, ls, gv, seg):
+    def shade(t, gi, ls, gv, seg):  # blocks write disjoint parts of ρ
         a = starts[t]
         block = _row_block(gp, gi, gv, seg, tasks[t][1].intensity[ls])
         by_light[a + ls.start:a + ls.stop, gi] = block.transpose(1, 0, 2)
 
-    evaluate(gp, tasks, tracer, delta, consume, stats, progress)
+    evaluate(gp, tasks, tracer, delta, _nothing, stats, progress, shade=shade)
     return rho
+
+
+def _nothing(*args):
+    """A consumer for blocks whose ``shade`` wrote their result already."""

@@ -5,12 +5,18 @@ dual; both reach Embree as big batches of independent rays. Batches are split in
 ``chunk_rays`` and run on a thread pool — embreex releases the GIL while it traces, so the chunks
 run in parallel and numpy shading of the next batch can overlap them. Results never depend on the
 thread count: each ray's answer is independent of how the batch was split.
+
+``RayTracer.map_ordered`` runs whole units of work — a block's numpy set-up, its queries
+(``occluded_here``, in the thread that runs the unit) and its shading — on the pool workers and on
+the calling thread while it waits, and hands the results back in submission order, so sums over
+them are made in a fixed order whatever the thread count.
 """
 from __future__ import annotations
 
 import os
 import threading
 import time
+from collections import deque
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
@@ -60,6 +66,53 @@ class PendingRays:
         return np.concatenate([f.result() for f in self._futures])
 
 
+class _Unit:
+    """One unit of work of ``map_ordered``: run once, by a pool worker or by the waiting thread."""
+
+    __slots__ = ("fn", "arg", "_lock", "_done", "_claimed", "value", "error")
+
+    def __init__(self, fn, arg):
+        self.fn, self.arg = fn, arg
+        self._lock = threading.Lock()
+        self._done = threading.Event()
+        self._claimed = False
+        self.value = self.error = None
+
+    def _claim(self) -> bool:
+        with self._lock:
+            if self._claimed:
+                return False
+            self._claimed = True
+            return True
+
+    def run(self) -> bool:
+        """Run the unit here unless another thread has taken it; True if it ran here."""
+        if not self._claim():
+            return False
+        try:
+            self.value = self.fn(self.arg)
+        except BaseException as e:  # handed to the thread that waits for the result
+            self.error = e
+        finally:
+            self.arg = None
+            self._done.set()
+        return True
+
+    def drop(self):
+        """Never run it (a cancelled or abandoned walk)."""
+        if self._claim():
+            self._done.set()
+
+    def done(self) -> bool:
+        return self._done.is_set()
+
+    def result(self):
+        self._done.wait()
+        if self.error is not None:
+            raise self.error
+        return self.value
+
+
 class RayTracer:
     """Occlusion and closest-hit queries against a triangle set.
 
@@ -99,6 +152,50 @@ class RayTracer:
         """Spans of at least MIN_CHUNK rays, at most self.chunk, spread over the threads."""
         step = max(MIN_CHUNK, min(self.chunk, -(-n // self.threads)))
         return [(a, min(a + step, n)) for a in range(0, n, step)]
+
+    def map_ordered(self, fn, items, ahead: int | None = None):
+        """Yield fn(item) for every item, in the order of ``items``.
+
+        Up to ``ahead`` units (None: threads + 1) are in flight: the pool workers run them, and the
+        calling thread runs the oldest itself or a later one that no worker has taken while it
+        waits, so with T threads T + 1 cores work. fn runs in any of these threads: it must not
+        wait on this pool (call ``occluded_here``, not ``submit_occluded``) and must only write
+        what no other unit writes. ``check_cancel`` is polled in the calling thread before each
+        unit; on cancellation (or when the caller stops iterating) units not yet started are dropped."""
+        ahead = max(1, self.threads + 1 if ahead is None else int(ahead))
+        units = deque()
+        try:
+            for item in items:
+                self.check_cancel()
+                unit = _Unit(fn, item)
+                units.append(unit)
+                self.pool.submit(unit.run)
+                if len(units) > ahead:
+                    yield self._next(units)
+            while units:
+                yield self._next(units)
+        finally:
+            for unit in units:
+                unit.drop()
+
+    @staticmethod
+    def _next(units):
+        """The oldest unit's result; the waiting thread helps with unstarted units meanwhile."""
+        head = units[0]
+        while not head.done():
+            if not any(u.run() for u in units):
+                break  # every unit is taken: wait
+        units.popleft()
+        return head.result()
+
+    def occluded_here(self, origins, directions, tfar) -> np.ndarray:
+        """Occlusion of rays (n, 3) float32 origins and unit directions (any strides) with segment
+        lengths tfar (n,) float32 [m], traced in the calling thread in one Embree call: (n,) bool,
+        True = occluded. Counts nothing in ``stats`` (the caller does)."""
+        if self.scene is None or len(origins) == 0:
+            return np.zeros(len(origins), bool)
+        with self.clock:
+            return self.scene.run(origins, directions, dists=tfar, query="OCCLUDED") != -1
 
     def _occluded_chunk(self, o, d, t):
         with self.clock:

@@ -17,7 +17,8 @@ count T, the same rays go through
   ``core.matrix.PIPELINE_DEPTH`` blocks in flight, as ``matrix.evaluate`` calls it (chunks on its
   thread pool, the ray clock, contiguity copies, result concatenation);
 - ``evaluate``: ``core.matrix.evaluate`` over the same blocks with a consumer that does nothing —
-  the whole solver path: G, ray set-up in numpy, the queries (its rays are the same set).
+  the whole solver path: G, ray set-up in numpy, the queries (its rays are the same set), each
+  block one unit of ``RayTracer.map_ordered`` on the T ray threads and the calling thread.
 
 Both probes share one Embree scene (the same BVH). ``ratio`` is the probe's rays/s over
 embreex's at the same T (1 = no overhead); ``cpu ratio`` the same in process CPU time, which

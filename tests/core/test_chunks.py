@@ -1,12 +1,16 @@
-"""MRCS at scale: the light, pixel and block chunks bound memory and change nothing in the image."""
+"""MRCS at scale: the light, pixel and block chunks and the thread count bound memory and change nothing
+in the image."""
 import tracemalloc
 
 import numpy as np
 import pytest
 
 from core import clustering, gather, matrix, mrcs
+from core.errors import RenderCancelled
+from core.lights import DIRECTIONAL
 from core.render import render
 from core.settings import RenderSettings
+from core.visibility import RayTracer
 
 from scenes import Prepared, mixed_scene, occluded_scene
 
@@ -90,3 +94,68 @@ def test_stats_record_peak_memory_per_phase_only_while_tracing():
     assert st.phase_peak_bytes["rows"] >= 400 * 3 * st.rows * 4  # ρ lives through the rows phase
     assert st.peak_traced_bytes >= max(st.phase_peak_bytes.values())
     assert "MB traced" in st.report()
+
+
+def test_shadow_rays_are_bit_identical_to_the_segments_rays():
+    """The batched ray set-up (broadcast for full blocks, repeated per receiver for sparse ones)
+    builds exactly the rays of ``Segments.rays``, directional lights included."""
+    s = Prepared(mixed_scene(16), budget=4)
+    rng = np.random.default_rng(5)
+    gi = np.arange(40)
+    lights = s.lights.subset(np.sort(rng.choice(len(s.lights), 60, replace=False)))
+    assert np.any(lights.kind == DIRECTIONAL) and np.any(lights.kind != DIRECTIONAL)
+    pos, off = s.gp.position[gi], s.gp.offset_normal[gi]
+    g, seg = matrix.geometry_term(pos, s.gp.normal[gi], lights)
+    for idx in (np.flatnonzero(g.reshape(-1) > 0), np.arange(g.size), np.flatnonzero(rng.random(g.size) < 0.3)):
+        rows = idx // g.shape[1]
+        offset = off[rows] * np.float32(s.delta)
+        dirs, d = seg.rays(idx, offset)
+        origin, direction, tfar = matrix.shadow_rays(pos, off, seg, idx, s.delta)
+        np.testing.assert_array_equal(origin, pos[rows] + offset)
+        np.testing.assert_array_equal(direction, dirs)
+        np.testing.assert_array_equal(tfar, np.maximum(d - np.float32(2 * s.delta), np.float32(0)))
+    origin, direction, tfar = matrix.shadow_rays(pos, off, seg, None, s.delta)
+    np.testing.assert_array_equal(direction, seg.rays(np.arange(g.size), off[np.arange(g.size) // g.shape[1]]
+                                                      * np.float32(s.delta))[0])
+
+
+@pytest.mark.parametrize("solver", ["BRUTE_FORCE", "MRCS", "VISIBILITY_CLUSTERING", "LIGHTSLICE"])
+def test_images_are_bit_identical_for_any_thread_count(solver, monkeypatch):
+    """Blocks run on the ray threads and the calling thread, their sums are made in plan order:
+    the same image, bit for bit, with 1, 2 or 3 threads (small blocks: many in flight)."""
+    scene = mixed_scene(20)
+    settings = RenderSettings(solver=solver, rows=24, columns=30, visibility_clusters=20, slices=12,
+                              global_clusters=12, slice_columns=20, seed=7, light_budget=4, threads=1)
+    monkeypatch.setattr(matrix, "BLOCK_ELEMENTS", 211)
+    ref = render(scene, settings)
+    for threads in (2, 3):
+        out = render(scene, RenderSettings(**{**settings.__dict__, "threads": threads}))
+        np.testing.assert_array_equal(out.combined, ref.combined)
+        assert out.stats.rays_cast == ref.stats.rays_cast
+    assert np.all(np.isfinite(ref.combined)) and ref.combined[..., :3].max() > 0
+
+
+def test_map_ordered_keeps_order_propagates_errors_and_drops_on_cancel():
+    tracer = RayTracer(np.zeros((0, 3), np.float32), np.zeros((0, 3), np.int32), threads=2)
+    try:
+        assert list(tracer.map_ordered(lambda x: x * x, range(50))) == [x * x for x in range(50)]
+
+        def fail(x):
+            if x == 7:
+                raise ValueError("unit 7")
+            return x
+        with pytest.raises(ValueError, match="unit 7"):
+            list(tracer.map_ordered(fail, range(20)))
+        ran, polls = [], [0]
+
+        def cancelled():
+            polls[0] += 1
+            return polls[0] > 5
+        tracer.cancelled = cancelled
+        with pytest.raises(RenderCancelled):
+            for _ in tracer.map_ordered(ran.append, range(100)):
+                pass
+        tracer.cancelled = None
+        assert len(ran) <= 5  # units never submitted are never run
+    finally:
+        tracer.close()

@@ -37,24 +37,43 @@ if TYPE_CHECKING:
     from .solve_context import SolveContext
 
 
+TERM_CHUNK = 4096  # lights per chunk while building RowTerms (bounds the float64 temporaries)
+SPLIT_CHUNK = 2048  # split points per chunk of the split costs' dot products (cache-sized pieces)
+
+
 @dataclass
 class RowTerms:
     """Per-light sums over the sampled rows (r rows, n lights), float64.
 
-    b: (n, r) S², a: (n, r) S²·V, A: (n,) Σ_i a, v: (n, r) V, w: (n,) representative weight."""
-    b: np.ndarray
-    a: np.ndarray
+    q: (n, 2r) the two per-light rows the split costs take prefix sums of, side by side:
+    q[:, :r] = w_j v_j and q[:, r:] = b_j − 2 a_j with b_j = (S_ij²)_i (RGB summed),
+    a_j = b_j ⊙ v_j, v_j = (V_ij)_i; A: (n,) Σ_i a_ij; w: (n,) representative weight Σ_i S_ij."""
+    q: np.ndarray
     A: np.ndarray
-    v: np.ndarray
     w: np.ndarray
+
+    @property
+    def r(self) -> int:
+        return self.q.shape[1] // 2
 
     @staticmethod
     def from_rows(S: np.ndarray, V: np.ndarray) -> "RowTerms":
-        """S: (r, n, 3) unoccluded RGB shading on the rows; V: (r, n) bool visibility."""
-        b = np.einsum("rnc,rnc->nr", S.astype(np.float64), S.astype(np.float64))
-        v = V.T.astype(np.float64)
-        a = b * v
-        return RowTerms(b, a, a.sum(1), v, S.astype(np.float64).sum(axis=(0, 2)))
+        """S: (r, n, 3) unoccluded RGB shading on the rows; V: (r, n) bool visibility. Built in
+        chunks of TERM_CHUNK lights: the only O(n·r) array is q."""
+        r, n = V.shape
+        q = np.empty((n, 2 * r))
+        A, w = np.empty(n), np.empty(n)
+        for a in range(0, n, TERM_CHUNK):
+            sl = slice(a, min(a + TERM_CHUNK, n))
+            s64 = S[:, sl].astype(np.float64)
+            b = np.einsum("rnc,rnc->nr", s64, s64)
+            v = V[:, sl].T.astype(np.float64)
+            w[sl] = s64.sum(axis=(0, 2))
+            ab = b * v
+            A[sl] = ab.sum(1)
+            np.multiply(w[sl, None], v, out=q[sl, :r])
+            np.subtract(b, 2 * ab, out=q[sl, r:])
+        return RowTerms(q, A, w)
 
 
 def cluster_cost(t: RowTerms, members) -> float:
@@ -62,8 +81,8 @@ def cluster_cost(t: RowTerms, members) -> float:
     W = float(t.w[members].sum())
     if not W > 0:
         return 0.0
-    vw = t.w[members] @ t.v[members]
-    c = t.A[members].sum() + vw @ (t.b[members].sum(0) - 2 * t.a[members].sum(0)) / W
+    s = t.q[members].sum(0)
+    c = t.A[members].sum() + s[:t.r] @ s[t.r:] / W
     return max(0.0, float(c))
 
 
@@ -79,20 +98,40 @@ def direct_cost(S: np.ndarray, V: np.ndarray, members) -> float:
     return float(per_rep @ (w / w.sum()))
 
 
+def _prefix_sums(x: np.ndarray):
+    """In place, x (k, c) → its running sums down axis 0, the same values as ``np.cumsum(x, 0)``
+    (each row added to the sum of the rows above it, in order) but in cache-sized chunks of rows,
+    each chunk's first row carrying the sum so far: several times faster than one cumsum, whose
+    column-wise walk misses the cache on every row."""
+    step = max(16, (1 << 17) // max(1, x.shape[1]))  # about 1 MB of float64 per chunk
+    for a in range(0, len(x), step):
+        if a:
+            x[a] += x[a - 1]
+        np.cumsum(x[a:a + step], 0, out=x[a:a + step])
+
+
 def _split_costs(t: RowTerms, order):
-    """Costs of the left and right parts for every split point of lights in ``order``."""
+    """Costs of the left and right parts for every split point of lights in ``order``: two
+    (len(order) − 1,) float64 arrays, clamped at 0. One gather and one prefix sum of q[order];
+    the dot products in chunks of SPLIT_CHUNK split points."""
+    r = t.r
     w = t.w[order]
     W = np.cumsum(w)[:-1]
-    P = np.cumsum(w[:, None] * t.v[order], 0)
-    Bm2A = np.cumsum(t.b[order] - 2 * t.a[order], 0)
+    Q = t.q[order]
+    _prefix_sums(Q)  # [Σ w v | Σ (b − 2a)] of the first lights
     SA = np.cumsum(t.A[order])
-    WT, PT, BT, AT = w.sum(), P[-1], Bm2A[-1], SA[-1]
-    P, Bm2A, SA = P[:-1], Bm2A[:-1], SA[:-1]
+    WT, PT, BT, AT = w.sum(), Q[-1, :r].copy(), Q[-1, r:].copy(), SA[-1]
+    SA = SA[:-1]
+    dot_left, dot_right = np.empty(len(W)), np.empty(len(W))
+    for a in range(0, len(W), SPLIT_CHUNK):
+        sl = slice(a, min(a + SPLIT_CHUNK, len(W)))
+        P, B = Q[sl, :r], Q[sl, r:]
+        dot_left[sl] = np.einsum("ij,ij->i", P, B)
+        dot_right[sl] = np.einsum("ij,ij->i", PT - P, BT - B)
     with np.errstate(divide="ignore", invalid="ignore"):
-        left = SA + np.where(W > 0, np.einsum("ij,ij->i", P, Bm2A) / W, 0.0)
+        left = SA + np.where(W > 0, dot_left / W, 0.0)
         WR = WT - W
-        PR, BR = PT - P, BT - Bm2A
-        right = (AT - SA) + np.where(WR > 0, np.einsum("ij,ij->i", PR, BR) / np.where(WR > 0, WR, 1), 0.0)
+        right = (AT - SA) + np.where(WR > 0, dot_right / np.where(WR > 0, WR, 1), 0.0)
     left = np.where(W > 0, left, 0.0)
     right = np.where(WR > 1e-300, right, 0.0)
     return np.maximum(left, 0.0), np.maximum(right, 0.0)
@@ -196,56 +235,63 @@ class VCResult:
     warnings: list = field(default_factory=list)
 
 
+RAYS_PER_UNIT = 1 << 16  # shadow rays per unit of the shading pass: one Embree call of ≥ 64k rays
+
+
 def shade_with_clustered_visibility(gp: GatherPoints, lights: LightSet, labels, reps, tracer, delta,
                                     stats=None, progress=None, block_elements=matrix.BLOCK_ELEMENTS,
                                     preview=None):
     """I_i = Σ_C V_{i,k(C)} Σ_{j∈C} S_ij for every gather point: (m, 3) float64 (S includes the BRDF).
 
     Every light is shaded (unoccluded, vectorised in blocks of ≈ block_elements); one shadow ray
-    per gather point and cluster whose shading sum is non-zero is cast toward the representative."""
+    per gather point and cluster whose shading sum is non-zero is cast toward the representative.
+    The gather points go in units of about RAYS_PER_UNIT / k points (``RayTracer.map_ordered``:
+    on the ray threads and this one), each unit's rays in one Embree call; every gather point is
+    summed in one unit alone, so the result does not depend on the thread count."""
     m, n = len(gp), len(lights)
     k = len(reps)
     order = np.argsort(labels, kind="stable")
     sorted_lights = lights.subset(order)
     bounds = np.r_[0, np.flatnonzero(np.diff(labels[order])) + 1]
     rep_lights = lights.subset(reps[labels[order][bounds]])
+    intensity = [np.ascontiguousarray(sorted_lights.intensity[:, c]) for c in range(3)]
     out = np.zeros((m, 3))
     show = matrix.Throttle(preview)
     gb = max(1, block_elements // max(n, 1))
-    starts = list(range(0, m, gb))
-    pending = None
+    ub = gb * max(1, -(-RAYS_PER_UNIT // max(k * gb, 1)))  # gather points per unit, whole blocks
+    units = [slice(a, min(a + ub, m)) for a in range(0, m, ub)]
 
-    def finish(item):
-        sl, cs, idx, handle = item
-        blocked = handle.result()
-        vis = np.ones(cs.shape[0] * cs.shape[1], bool)
-        vis[idx[blocked]] = False
-        out[sl] += np.einsum("bkc,bk->bc", cs, vis.reshape(cs.shape[:2]))
-        show(out)
+    def cluster_sums(a, b):
+        """Unoccluded shading per cluster of gather points a:b: (b − a, k, 3) float64."""
+        pos, nrm = gp.position[a:b], gp.normal[a:b]
+        g, seg = matrix.geometry_term(pos, nrm, sorted_lights)
+        cs = np.zeros((b - a, k, 3))
+        term = np.empty(g.shape)
+        for weight, colour in matrix.lobes(gp, np.arange(a, b), g, seg):
+            for c in range(3):
+                np.multiply(weight, intensity[c][None], out=term)  # float64 products, summed per cluster
+                cs[:, :, c] += colour[:, None, c] * np.add.reduceat(term, bounds, axis=1)
+        return cs
 
-    for step, a in enumerate(starts):
-        sl = slice(a, min(a + gb, m))
+    def unit(sl):
+        cs = np.concatenate([cluster_sums(a, min(a + gb, sl.stop)) for a in range(sl.start, sl.stop, gb)])
         pos, nrm, off = gp.position[sl], gp.normal[sl], gp.offset_normal[sl]
-        g, all_seg = matrix.geometry_term(pos, nrm, sorted_lights)
-        gi = np.arange(sl.start, sl.stop)
-        cs = np.zeros((len(gi), k, 3))  # (b, k, 3) unoccluded shading per cluster
-        for weight, colour in matrix.lobes(gp, gi, g, all_seg):
-            w64 = weight.astype(np.float64)
-            cs += colour[:, None, :] * np.stack(
-                [np.add.reduceat(w64 * sorted_lights.intensity[:, c][None], bounds, axis=1) for c in range(3)], -1)
-        del all_seg
         _, seg = matrix.geometry_term(pos, nrm, rep_lights, exact=False)
         idx = np.flatnonzero(np.any(cs > 0, axis=2).reshape(-1))
+        blocked = matrix.occluded_here(tracer, pos, off, seg, idx, delta)
+        vis = np.ones(cs.shape[0] * k, bool)
+        vis[idx[blocked]] = False
+        out[sl] += np.einsum("bkc,bk->bc", cs, vis.reshape(cs.shape[:2]))  # each point in this unit only
+        return len(idx), cs.shape[0] * k - len(idx)
+
+    for step, (cast, skipped) in enumerate(tracer.map_ordered(unit, units)):
+        if tracer.stats is not None:
+            tracer.stats.rays_cast += cast
         if stats is not None:
-            stats.rays_skipped += cs.shape[0] * k - len(idx)
-        handle = matrix.submit_shadow_rays(tracer, pos, off, seg, idx, delta)
-        if pending is not None:
-            finish(pending)
-        pending = (sl, cs, idx, handle)
+            stats.rays_skipped += skipped
+        show(out)
         if progress is not None:
-            progress((step + 0.5) / len(starts))
-    if pending is not None:
-        finish(pending)
+            progress((step + 1) / len(units))
     if progress is not None:
         progress(1.0)
     return out

@@ -304,14 +304,15 @@ def rows_split(gp: GatherPoints, lights: LightSet, tracer, delta, stats=None, pr
     S = np.zeros((len(gp), len(lights), 3), np.float32)
     V = np.zeros((len(gp), len(lights)), bool)
 
-    def consume(t, gi, ls, gv, seg, g, visible):
+    def shade(t, gi, ls, gv, seg, g, visible):  # in the block's thread: blocks write disjoint parts
         block = np.zeros((len(gi), g.shape[1], 3))
         for weight, colour in matrix.lobes(gp, gi, g, seg):
             block += weight[:, :, None] * colour[:, None, :]
         S[gi, ls] = (block * lights.intensity[ls][None]).astype(np.float32)
         V[gi, ls] = visible
 
-    matrix.evaluate(gp, [(None, lights)], tracer, delta, consume, stats, progress, raw=True)
+    matrix.evaluate(gp, [(None, lights)], tracer, delta, lambda *args: None, stats, progress, raw=True,
+                    shade=shade)
     return S, V
 
 

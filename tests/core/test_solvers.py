@@ -50,6 +50,25 @@ def test_visibility_cost_matches_direct_evaluation(occluded):
         assert vc.cluster_cost(t, m) == pytest.approx(vc.direct_cost(S, V, m), rel=1e-9, abs=1e-12)
 
 
+def test_split_costs_equal_each_side_cluster_cost(occluded, monkeypatch):
+    """The prefix-sum split costs (chunked: several chunks of split points and of prefix sums)
+    are the cost of each side evaluated on its own, at every split point."""
+    gp = occluded.gp.subset(np.arange(0, len(occluded.gp), 40))
+    S, V = vc.rows_split(gp, occluded.lights, occluded.tracer, occluded.delta)
+    monkeypatch.setattr(vc, "TERM_CHUNK", 37)
+    t = vc.RowTerms.from_rows(S, V)
+    monkeypatch.setattr(vc, "SPLIT_CHUNK", 29)
+    order = np.random.default_rng(3).permutation(len(occluded.lights))[:120]
+    cl, cr = vc._split_costs(t, order)
+    for s in (0, 7, 60, 118):
+        assert cl[s] == pytest.approx(vc.cluster_cost(t, order[:s + 1]), rel=1e-9, abs=1e-12)
+        assert cr[s] == pytest.approx(vc.cluster_cost(t, order[s + 1:]), rel=1e-9, abs=1e-12)
+    x = np.random.default_rng(4).random((3000, 400))  # chunks of 327 rows
+    y = x.copy()
+    vc._prefix_sums(y)
+    np.testing.assert_array_equal(y, np.cumsum(x, 0))  # the same sums in the same order
+
+
 def test_visibility_clustering_error_falls_with_clusters(occluded):
     errs = [np.mean([rel(occluded.vc(30, c, s).radiance, occluded.reference) for s in range(3)])
             for c in (2, 20, 100)]

@@ -237,7 +237,8 @@ def _solve_pass(gp, film, lights, tracer, delta, diagonal, settings, streams, st
         return np.zeros((len(gp), 3)), None, [], None
     solver = _cheaper_solver(settings.solver, settings, len(lights), stats)
     ctx = SolveContext(gp=gp, window=film.window, lights=lights, tracer=tracer, delta=delta, scale=diagonal,
-                       settings=settings, streams=streams, stats=stats, progress=progress, preview=preview)
+                       settings=settings, streams=streams, stats=stats, progress=progress, preview=preview,
+                       film=film)
     if solve is not None and solver != REFERENCE_SOLVER:
         res = solve(ctx)
     else:
@@ -353,7 +354,8 @@ def render(scene: Scene, settings: RenderSettings | None = None, progress=None, 
             pass_warnings += [w for w in new_warnings if k == 0 or w not in pass_warnings]
             stopped = getattr(res, "stopped", "")  # AUTO ended early (Esc): its last complete refinement
             if solved is not None:
-                estimate.add_pass(gp, radiance, lights, shadow, delta, stats, exact=solved == REFERENCE_SOLVER,
+                estimate.add_pass(gp, radiance, lights, shadow, delta, stats,
+                                  exact=solved == REFERENCE_SOLVER or getattr(res, "exact", False),
                                   own=getattr(res, "held_out", None))
             if compensation is not None and len(gp) and not stopped:  # after the estimate: not the solver's error
                 with stats.phase("compensation"):

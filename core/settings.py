@@ -224,6 +224,19 @@ SETTINGS: tuple[Setting, ...] = (
         "farms: make each task's range a whole number of chunks). Longer = steadier lighting over "
         "more frames; costs Frame Chunk times the rows' memory and exported scenes while clustering",
         min=1, max=1024, soft_max=64, panel=ANIMATION, order=1),
+    Setting(
+        "target_error", float, 0.02, "Target Error",
+        "Automatic: the estimated relative error (against brute force of the light set) at which "
+        "refining stops; half the error costs about four times the shadow rays and time. 0 = refine "
+        "until brute force is cheaper (exact) or the time limit",
+        min=0.0, max=1.0, soft_min=0.001, soft_max=0.2, step=0.1, precision=3, subtype='FACTOR',
+        panel=SAMPLING),
+    Setting(
+        "time_limit", float, 0.0, "Time Limit",
+        "Automatic: seconds of refining at most (shared by the pixel-sample passes); no refinement "
+        "starts that would end after it, the best image reached is the result. 0 = no limit: "
+        "refine until the target error",
+        min=0.0, max=1e6, soft_max=3600.0, step=100, precision=1, subtype='TIME_ABSOLUTE', panel=SAMPLING),
 )
 
 SETTING: dict[str, Setting] = {s.name: s for s in SETTINGS}

@@ -31,7 +31,9 @@ class SolveContext:
     solver reads the fields its ``SolverInfo.settings`` names); streams: the render's random
     streams (``core.streams``); stats: RenderStats to fill in, or None; progress(fraction in
     [0, 1], message) or None; preview(partial radiance (m, 3) float64) about once a second during
-    the final pass, or None."""
+    the final pass, or None; film: the pass's Film (``core.gather``: its ``radiance`` (P, 3) holds
+    the light the camera sees without a solve, the background and visible emitters), or None
+    (AUTO measures its error against the image, film included)."""
     gp: GatherPoints
     window: Window
     lights: LightSet
@@ -43,6 +45,7 @@ class SolveContext:
     stats: RenderStats | None = None
     progress: Callable[[float, str], None] | None = None
     preview: Callable[[np.ndarray], None] | None = None
+    film: object | None = None
 
 
 class SolveResult(Protocol):

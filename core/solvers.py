@@ -18,7 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Callable
 
-from . import lightcuts, lightslice, matrix, mrcs, visibility_clustering
+from . import auto, lightcuts, lightslice, matrix, mrcs, visibility_clustering
 
 if TYPE_CHECKING:
     from .settings import RenderSettings
@@ -104,7 +104,15 @@ SOLVERS: dict[str, SolverInfo] = {info.id: info for info in (
         "cost pixels × lights shadow rays",
         (),
         solve=matrix.brute_force),
+    SolverInfo(  # last: Blender keeps an enum's index in files, so earlier entries keep theirs
+        'AUTO', "Automatic",
+        "Refine until the estimated error is below Target Error (or Time Limit is reached): brute "
+        "force where it is cheaper, otherwise Row-Column Sampling or Lightcuts, whichever the first "
+        "refinement measures to be more efficient, with rows and columns doubled at every "
+        "refinement. Each refinement is shown as it completes; Esc keeps the last one",
+        ("target_error", "time_limit"),
+        solve=auto.solve, structure=""),
 )}
 
-DEFAULT_SOLVER = 'MRCS'      # what a new scene renders with
+DEFAULT_SOLVER = 'AUTO'      # what a new scene renders with (MRCS before issue 13)
 REFERENCE_SOLVER = 'BRUTE_FORCE'  # exact: the fallback where a solver's budget covers every light

@@ -52,3 +52,15 @@ KINDS = {"local lights": local_lights, "sky": sky, "area light + bounce": area_b
 def rel_l2(img, ref) -> float:
     """‖I − I_ref‖ / ‖I_ref‖ on linear RGB."""
     return float(np.linalg.norm(img[..., :3] - ref[..., :3]) / np.linalg.norm(ref[..., :3]))
+
+
+def refining(name):
+    """The kind ``name`` with enough lights that AUTO refines rather than brute-forcing it:
+    (scene, light-set settings)."""
+    scene, light_set = KINDS[name]()
+    if name == "sky":
+        light_set = dict(light_set, light_budget=2048)
+    if name == "area light + bounce":
+        scene.resolution = (64, 48)
+        light_set = dict(light_set, vpl_count=3000)
+    return scene, light_set

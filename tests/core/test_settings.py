@@ -7,11 +7,12 @@ import pytest
 
 from core import settings as S
 from core.settings import SETTING, SETTINGS, RenderSettings
-from core.solvers import SOLVERS
+from core.solvers import DEFAULT_SOLVER, SOLVERS
 
 # scene.rowcol is a stable interface for batch scripts: these names, types and defaults do not change.
+# The one sanctioned change: issue 13 made the default solver AUTO (it was "MRCS"; README, migration).
 STABLE = {
-    "solver": (str, "MRCS"), "rows": (int, 300), "columns": (int, 900), "visibility_clusters": (int, 300),
+    "solver": (str, "AUTO"), "rows": (int, 300), "columns": (int, 900), "visibility_clusters": (int, 300),
     "slices": (int, 300), "slice_neighbors": (int, 8), "global_clusters": (int, 300),
     "slice_columns": (int, 900), "light_budget": (int, 64), "environment_lights": (int, 1024),
     "pixel_samples": (int, 1), "seed": (int, 0), "threads": (int, 0), "indirect_bounces": (int, 0),
@@ -76,7 +77,7 @@ def test_declarations_are_consistent():
 
 def test_the_solver_enum_is_the_registry():
     solver = SETTING["solver"]
-    assert solver.type is str and solver.default == "MRCS" and solver.panel == S.SAMPLING
+    assert solver.type is str and solver.default == "AUTO" and solver.panel == S.SAMPLING
     assert solver.items == tuple((i.id, i.label, i.description) for i in SOLVERS.values())
     assert [item[0] for item in solver.items] == list(SOLVERS)
     for info in SOLVERS.values():
@@ -174,12 +175,12 @@ def test_sampling_shows_the_solver_then_its_settings(solver):
     if info.settings:
         assert groups[1:] == [(True, info.settings)]
     else:  # nothing of its own: the default solver's settings, greyed out
-        assert groups[1:] == [(False, SOLVERS["MRCS"].settings)]
+        assert groups[1:] == [(False, SOLVERS[DEFAULT_SOLVER].settings)]
 
 
 def test_sampling_copes_with_an_unknown_solver():
     groups = S.panel_groups(S.SAMPLING, RenderSettings(solver="NOPE"))
-    assert groups == [(True, ("solver",)), (True, SOLVERS["MRCS"].settings)]
+    assert groups == [(True, ("solver",)), (True, SOLVERS[DEFAULT_SOLVER].settings)]
 
 
 def test_other_panels_show_their_settings_in_declared_order():

@@ -1,0 +1,322 @@
+"""AUTO: a target error instead of a solver and its counts (issue 13; docs/architecture.md §14).
+
+One pass of AUTO is a sequence of **refinements**, each a complete, independent solve of the pass's
+gather points by a registered solver at a budget that doubles from one refinement to the next:
+
+1. **Brute force where it is cheaper.** With n lights and m gather points, when m · n shadow rays
+   are at most ``BRUTE_FORCE_SHARE`` × the first refinements' rays, the pass is brute force:
+   exact, and no dearer.
+2. **The first refinement measures the matrix.** MRCS with ``FIRST_ROWS`` rows and
+   ``FIRST_COLUMNS`` columns, then Lightcuts with cut size ``FIRST_CUT``. After the first, the
+   held-out pixels of the error estimate are drawn from its image and shaded exactly
+   (``core.error_estimate``: the same pixels, rays and stream the render's estimate uses, so the
+   render adopts them and pays nothing more). Each refinement's own squared error e_k² on them
+   gives its efficiency 1 / (e_k² · rays_k): MRCS wins where the reduced matrix is low rank (a
+   few clusters of lights explain every pixel: sky, sun, area lights, indirect light), Lightcuts
+   where lights are local (a light matters to a few pixels only: the hall, the street). The more
+   efficient solver is kept for the refinements that follow.
+3. **Refinements** double the kept solver's budget (MRCS: rows and columns; Lightcuts: the cut size,
+   its cut error falling by √2), each with the streams where the last one left them: new rows where
+   the last image was least certain ("row/column alternation": MRCS's rows are drawn half in
+   uniform tiles, half ∝ the squared difference of the last two refinements' images, an unbiased
+   per-pixel estimate of their summed squared error, weighted by 1/√(r · p) so that the clustering
+   still minimises the image's error, and the clusters that carry it are split by MRCS's
+   clustering on those rows), and twice the columns. No column is thrown away: the refinements'
+   images are unbiased and independent, and AUTO's image is their average weighted by 1/e_k²,
+   whose error is estimated on the held-out pixels directly.
+4. **It stops** when the estimated relative error of the pass's image (film included) is at most
+   ``target_error``; when the next refinement, predicted to take twice the last one's time, would
+   end after ``time_limit`` (seconds per render, shared evenly by the pixel-sample passes; 0 = no
+   limit); when brute force of what is left is predicted to be cheaper than refining to the target
+   (the pass is then finished by brute force: exact); or at Esc, after at least one complete
+   refinement: the result is then the last complete refinement (``AutoResult.stopped``).
+
+The refinement budgets do not depend on the target, so a tighter target runs the same refinements
+as a looser one, and more: its error is never larger (tests/core/test_auto.py). Each refinement goes
+to ``ctx.preview`` (the Image Editor while F12 runs).
+"""
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from . import clustering, error_estimate, lightcuts, matrix, mrcs
+from .errors import RenderCancelled
+from .stats import phase
+
+if TYPE_CHECKING:
+    from .solve_context import SolveContext
+
+FIRST_ROWS, FIRST_COLUMNS = 100, 300   # MRCS's first refinement
+FIRST_CUT, FIRST_CUT_ERROR = 100, 0.04  # Lightcuts' first refinement
+GROWTH = 2                             # budget factor from one refinement to the next
+MAX_REFINEMENTS = 12                   # 2^11 × the first budget at most
+BRUTE_FORCE_SHARE = 2.0                # brute force when m · n ≤ this × the first refinements' rays
+IMPORTANCE_ROWS = 0.5                  # share of MRCS's rows drawn where the last images disagree
+BOUND_COST = 0.5                       # a light-tree bound evaluation, in shadow rays (AUTO's work)
+ROW_BYTES = 1 << 29                    # MRCS's rows grow while the reduced matrix stays below 512 MB
+
+
+@dataclass
+class Refinement:
+    """One refinement: the solver and budget it ran with, its shadow rays, wall and CPU seconds
+    (the process's), its squared error estimated on the held-out pixels (absolute, Σ over pixels
+    of ‖ΔI‖²) and its work (``work``: rays and bounds, what AUTO's choices compare, deterministic)."""
+    solver: str
+    budget: dict
+    rays: int
+    seconds: float
+    error2: float
+    cpu: float = 0.0
+    work: float = 0.0
+
+
+@dataclass
+class AutoResult:
+    """radiance: (m, 3) float64 [W/(m²·sr)], AUTO's image of the pass; held_out: the error
+    estimate's held-out pixels (None when exact); estimate: the pass's estimated relative error;
+    exact: brute force made it exact; solver: the solver AUTO kept; refinements: what ran, in order;
+    stopped: '' when it reached its target, else why it stopped ('Esc', 'time limit');
+    warnings: user-facing messages."""
+    radiance: np.ndarray
+    held_out: error_estimate.HeldOut | None
+    estimate: float
+    exact: bool
+    solver: str
+    refinements: list = field(default_factory=list)
+    stopped: str = ""
+    warnings: list = field(default_factory=list)
+
+
+def mrcs_budget(k: int, n: int = 0) -> dict:
+    """MRCS's rows and columns at refinement k of the schedule for n lights: the rows stop growing
+    where the reduced matrix (12 bytes per row and light) would pass ``ROW_BYTES``."""
+    rows = min(FIRST_ROWS * GROWTH ** k, max(FIRST_ROWS, ROW_BYTES // (12 * max(n, 1))))
+    return dict(rows=int(rows), columns=FIRST_COLUMNS * GROWTH ** k)
+
+
+def lightcuts_budget(k: int, n: int = 0) -> dict:
+    """Lightcuts' cut size and cut error at refinement k of the schedule (n: unused)."""
+    return dict(cut_size=FIRST_CUT * GROWTH ** k, cut_error=FIRST_CUT_ERROR / np.sqrt(GROWTH) ** k)
+
+
+SCHEDULES = {"MRCS": mrcs_budget, "LIGHTCUTS": lightcuts_budget}
+
+
+def predicted_rays(solver: str, budget: dict, m: int, n: int) -> int:
+    """Shadow rays a refinement casts at most: MRCS rows · n + columns · m; Lightcuts (pilot + cut
+    size) per gather point; never more than brute force's m · n."""
+    if solver == "MRCS":
+        return min(budget["rows"] * n + budget["columns"] * m, m * n + budget["rows"] * n)
+    return m * min(n, lightcuts.PILOT_SIZE + budget["cut_size"])
+
+
+def _mrcs_rows(ctx: SolveContext, n_rows: int, disagreement: np.ndarray | None):
+    """MRCS's rows for a refinement: (indices (r,), row weights (r,)). Without ``disagreement``
+    MRCS's own tiles (weight 1); with it (per gather point, ≥ 0), a share IMPORTANCE_ROWS of them
+    drawn ∝ a mixture of it and uniform, weighted 1/√(r·p) relative to the tiles' uniform rows."""
+    gp, rng = ctx.gp, ctx.streams.rows
+    m = len(gp)
+    if disagreement is None or not np.any(disagreement > 0) or n_rows >= m:
+        return mrcs.pick_rows(gp, ctx.window, n_rows, rng), None
+    n_imp = int(n_rows * IMPORTANCE_ROWS)
+    tiles = mrcs.pick_rows(gp, ctx.window, n_rows - n_imp, rng)
+    p = 0.5 / m + 0.5 * disagreement / disagreement.sum()
+    order = error_estimate.morton_order(gp.pixel, ctx.window.width)
+    cdf = np.cumsum(p[order])
+    cdf /= cdf[-1]
+    u = (rng.random() + np.arange(n_imp)) / n_imp
+    extra = order[np.minimum(np.searchsorted(cdf, u, side="right"), m - 1)]
+    rows = np.concatenate([tiles, extra])
+    # a mixture estimator of the rows' population: each row stands for 1/(r_t/m + r_i p) gather points
+    dens = len(tiles) / m + n_imp * p[rows]
+    weight = 1.0 / np.sqrt(dens * m)
+    return rows, weight
+
+
+def _mrcs_refinement(ctx: SolveContext, budget: dict, disagreement) -> np.ndarray:
+    """One MRCS refinement (``mrcs.solve``'s steps with AUTO's rows): radiance (m, 3) float64."""
+    gp, lights, tracer, delta, stats = ctx.gp, ctx.lights, ctx.tracer, ctx.delta, ctx.stats
+    rows, weight = _mrcs_rows(ctx, budget["rows"], disagreement)
+    with phase(stats, "rows"):
+        rho = matrix.reduced_matrix(gp.subset(rows), lights, tracer, delta, stats)
+    with phase(stats, "cluster"):
+        if weight is not None:
+            rho.reshape(len(rho), len(rows), 3)[:] *= weight.astype(np.float32)[None, :, None]
+        norms = clustering.column_norms(rho)
+        labels, _ = mrcs.global_clustering(rho, norms, budget["columns"], lights, ctx.streams.clustering,
+                                           tracer.check_cancel, in_place=True)
+        del rho
+        chosen, w = mrcs.representatives(lights, labels, norms, ctx.streams.representatives)
+    if stats is not None:
+        stats.rows, stats.clusters = len(rows), len(chosen)
+    with phase(stats, "columns"):
+        return matrix.shade_sum(gp, lights.scaled(chosen, w), tracer, delta, stats)
+
+
+def _lightcuts_refinement(ctx: SolveContext, budget: dict) -> np.ndarray:
+    settings = dataclasses.replace(ctx.settings, cut_size=int(budget["cut_size"]),
+                                   cut_error=float(budget["cut_error"]))
+    return lightcuts.solve(dataclasses.replace(ctx, settings=settings, preview=None, progress=None)).radiance
+
+
+def _image(ctx: SolveContext, radiance: np.ndarray) -> np.ndarray:
+    """The pass's image (P, 3) float64 from radiance (the film's own light, when known, included)."""
+    win = ctx.window
+    film = getattr(ctx, "film", None)
+    img = np.zeros((win.width * win.height, 3)) if film is None else np.array(film.radiance, np.float64)
+    np.add.at(img, ctx.gp.pixel, radiance * ctx.gp.weight)
+    return img
+
+
+def solve(ctx: SolveContext) -> AutoResult:
+    """AUTO's radiance of the pass's gather points (module docstring): refinements until the
+    estimated error is at most ``ctx.settings.target_error`` or ``time_limit`` is reached.
+    Streams: rows, clustering, representatives (the solvers'), estimate (the held-out pixels)."""
+    gp, lights, stats, settings = ctx.gp, ctx.lights, ctx.stats, ctx.settings
+    m, n = len(gp), len(lights)
+    start = time.perf_counter()
+    limit = float(settings.time_limit) * float(gp.weight) if settings.time_limit > 0 else np.inf
+    target = float(settings.target_error)
+
+    def say(f, msg):
+        if ctx.progress is not None:
+            ctx.progress(float(min(max(f, 0.0), 1.0)), msg)
+
+    first = [("MRCS", mrcs_budget(0, n)), ("LIGHTCUTS", lightcuts_budget(0, n))]
+    if m * n <= BRUTE_FORCE_SHARE * sum(predicted_rays(s, b, m, n) for s, b in first):
+        say(0.0, "Brute force (cheaper than refining)")
+        radiance = matrix.brute_force(dataclasses.replace(ctx, settings=settings)).radiance
+        if stats is not None:
+            stats.auto = f"AUTO: brute force ({n} lights × {m} points is cheaper than refining)"
+        return AutoResult(radiance, None, 0.0, True, "BRUTE_FORCE",
+                          [Refinement("BRUTE_FORCE", {}, m * n, time.perf_counter() - start, 0.0)])
+    brute_work = np.inf  # the work of brute force of the pass, from the held-out pixels' exact rows
+
+    done: list[Refinement] = []
+    images: list[np.ndarray] = []
+    held = None
+    combined = None
+    estimate = np.inf
+    stopped = ""
+    kept = "MRCS"
+    step = {"MRCS": 0, "LIGHTCUTS": 0}
+    disagreement = None
+    exact = False
+
+    def combine():
+        """Images weighted by 1/e_k² (an exact one alone), and the combination's relative error."""
+        e2 = np.array([max(r.error2, 1e-300) for r in done])
+        lam = (1.0 / e2) / np.sum(1.0 / e2)
+        radiance = sum(w * im for w, im in zip(lam, images))
+        diff = (held.exact - radiance[held.index]) * gp.weight
+        return radiance, error_estimate.relative_error(_image(ctx, radiance), held.pixel, diff, held.weight)
+
+    try:
+        plan = list(first)
+        while len(done) < MAX_REFINEMENTS:
+            if done and time.perf_counter() - start + GROWTH * done[-1].seconds > limit:
+                stopped = "time limit"
+                break
+            if plan:
+                solver, budget = plan.pop(0)
+            else:
+                solver, budget = kept, SCHEDULES[kept](step[kept], n)
+                if _brute_force_is_cheaper(done, kept, target, estimate, brute_work):
+                    say(0.95, "Brute force (cheaper than refining further)")
+                    t, r0 = time.perf_counter(), _rays(stats)
+                    images, exact = [matrix.shade_sum(gp, lights, ctx.tracer, ctx.delta, stats)], True
+                    done.append(Refinement("BRUTE_FORCE", {}, _rays(stats) - r0, time.perf_counter() - t, 0.0))
+                    combined, estimate = images[0], 0.0
+                    if ctx.preview is not None:
+                        ctx.preview(combined)
+                    break
+            say(1.0 - 0.5 ** (len(done) + 1), f"Refinement {len(done) + 1}: {_describe(solver, budget)}")
+            t, r0, c0, w0 = time.perf_counter(), _rays(stats), time.process_time(), _work(stats)
+            image = (_mrcs_refinement(ctx, budget, disagreement) if solver == "MRCS"
+                     else _lightcuts_refinement(ctx, budget))
+            step[solver] += 1
+            cpu = time.process_time() - c0
+            if held is None:  # the held-out pixels, drawn from the first image
+                with phase(stats, "estimate"):
+                    held = error_estimate.held_out(gp, image, ctx.window.width, lights, ctx.tracer, ctx.delta,
+                                                   ctx.streams.estimate, stats)
+                    brute_work = held.rays * m / max(len(held.index), 1)
+            diff = held.exact - image[held.index]
+            error2 = float(np.sum(held.weight * np.sum(diff * diff, 1)))
+            if images:
+                disagreement = np.sum((image - images[-1]) ** 2, 1)
+            images.append(image)
+            done.append(Refinement(solver, budget, _rays(stats) - r0, time.perf_counter() - t, error2, cpu,
+                                   _work(stats) - w0))
+            combined, estimate = combine()
+            if len(done) == len(first):  # the first refinements measured both solvers
+                kept = _more_efficient(done)
+            if ctx.preview is not None:
+                ctx.preview(combined)
+            if error2 == 0.0 and solver == "MRCS" and budget["columns"] >= n:
+                exact = True  # a column per light: MRCS is brute force
+                break
+            if estimate <= target:
+                break
+    except RenderCancelled:
+        if combined is None:
+            raise
+        stopped = "Esc"
+    if stopped == "time limit" and estimate <= target:
+        stopped = ""
+    if stats is not None:
+        stats.auto = _summary(done, kept, exact)
+    return AutoResult(combined, None if exact else held, 0.0 if exact else estimate, exact,
+                      "BRUTE_FORCE" if exact and done[-1].solver == "BRUTE_FORCE" else kept, done, stopped)
+
+
+def _rays(stats) -> int:
+    return 0 if stats is None else stats.rays_cast
+
+
+def _work(stats) -> float:
+    """Work so far in ray units: shadow rays cast and, at BOUND_COST each, light-tree bounds
+    (Lightcuts' cuts): what AUTO's choices compare. Counted, not timed, so that they do not depend
+    on the machine's load and the same seed gives the same image."""
+    return 0.0 if stats is None else stats.rays_cast + BOUND_COST * stats.bound_evaluations
+
+
+def _more_efficient(done: list) -> str:
+    """The solver whose refinement bought the most precision per work, 1/(e² · work)."""
+    best = max(done, key=lambda r: 1.0 / (max(r.error2, 1e-300) * max(r.work, 1.0)))
+    return best.solver
+
+
+def _brute_force_is_cheaper(done, kept, target, estimate, brute_work) -> bool:
+    """Whether brute force of the pass (``brute_work``, from the held-out pixels' exact rows) costs
+    no more than the refinements the kept solver is predicted to need to reach the target (its
+    error² falling as 1/work), or than its next refinement alone (twice its last)."""
+    if not np.isfinite(brute_work) or not np.isfinite(estimate) or estimate <= 0:
+        return False
+    spent = sum(r.work for r in done if r.solver == kept)
+    last = next((r.work for r in reversed(done) if r.solver == kept), 0.0)
+    needed = (estimate / max(target, 1e-6)) ** 2 - 1.0  # the precision still to buy, × what was bought
+    return brute_work <= max(GROWTH * last, needed * spent)
+
+
+def _describe(solver: str, budget: dict) -> str:
+    if solver == "MRCS":
+        return f"MRCS {budget['rows']} rows, {budget['columns']} columns"
+    return f"Lightcuts cut size {budget['cut_size']}, cut error {budget['cut_error']:.3g}"
+
+
+def _summary(done: list, kept: str, exact: bool) -> str:
+    """The stats line's account of AUTO: the solver kept, the refinements and the last budget."""
+    last = next((r for r in reversed(done) if r.solver == kept), None)
+    parts = [f"AUTO: {kept}" if last is not None else "AUTO",
+             f"{len(done)} refinement" + ("s" if len(done) != 1 else "")]
+    if last is not None:
+        parts.append("last " + _describe(kept, last.budget).split(" ", 1)[1])
+    if exact:
+        parts.append("finished by brute force" if done[-1].solver == "BRUTE_FORCE" else "exact")
+    return ", ".join(parts)

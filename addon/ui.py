@@ -32,11 +32,31 @@ def draw_settings(layout, props, panel):
             col.prop(props, name)
 
 
+def auto_choice(summary: str) -> list[str]:
+    """What AUTO chose in the stats line ``summary`` (its solver, refinements and last counts, and
+    the estimated error, or where it stopped), one label each; [] without an AUTO render."""
+    parts = summary.split(" | ") if summary else []
+    if not any(p.startswith("AUTO:") for p in parts):
+        return []
+    return [p for p in parts if p.startswith("AUTO:") or "est. error" in p]
+
+
 class ROWCOL_PT_sampling(RowColButtonsPanel, Panel):
+    """Sampling: the solver, then its settings (AUTO: Target Error and Time Limit, and what the last
+    render chose)."""
     bl_label = SAMPLING
 
     def draw(self, context):
-        draw_settings(self.layout, context.scene.rowcol, SAMPLING)
+        props = context.scene.rowcol
+        draw_settings(self.layout, props, SAMPLING)
+        if props.solver == 'AUTO':
+            from .engine import last_stats
+            chosen = auto_choice(last_stats(context.scene.name))
+            if chosen:
+                col = self.layout.column(align=True)
+                col.label(text="Last render:")
+                for text in chosen:
+                    col.label(text=text)
 
 
 class ROWCOL_PT_lights(RowColButtonsPanel, Panel):

@@ -56,11 +56,13 @@ def test_engine_and_properties_are_registered():
     scene.render.engine = 'ROWCOL'  # an unknown engine would raise TypeError
     props = scene.rowcol
     assert (props.solver, props.rows, props.columns, props.light_budget, props.pixel_samples,
-            props.seed, props.threads) == ('MRCS', 300, 900, 64, 1, 0, 0)
+            props.seed, props.threads) == ('AUTO', 300, 900, 64, 1, 0, 0)  # AUTO: issue 13 (was MRCS)
     rna = props.bl_rna.properties
-    for name in ("solver", "rows", "columns", "light_budget", "pixel_samples", "seed", "threads"):
+    for name in ("solver", "rows", "columns", "light_budget", "pixel_samples", "seed", "threads", "target_error",
+                 "time_limit"):
         assert len(rna[name].description) > 40, f"{name} needs a tooltip that says cost and gain"
     assert "cost" in rna["rows"].description and "cost" in rna["columns"].description
+    assert "cost" in rna["target_error"].description
 
 
 def test_properties_convert_to_core_settings():
@@ -74,7 +76,7 @@ def test_properties_convert_to_core_settings():
     assert s.validate() == []
 
 
-def test_sampling_panel_greys_out_rows_and_columns_for_brute_force():
+def test_sampling_panel_greys_out_the_default_solver_s_settings_for_brute_force():
     from rowcol.addon import ui
     props = bpy.context.scene.rowcol
     props.solver = 'MRCS'
@@ -84,7 +86,8 @@ def test_sampling_panel_greys_out_rows_and_columns_for_brute_force():
     props.solver = 'BRUTE_FORCE'
     log = _draw(ui.ROWCOL_PT_sampling)
     active = {name: a for _, name, a in log}
-    assert active == {"solver": True, "rows": False, "columns": False}
+    # brute force reads nothing: the default solver's (AUTO's) settings, greyed out
+    assert active == {"solver": True, "target_error": False, "time_limit": False}
 
 
 def test_other_panels_draw():
@@ -136,7 +139,7 @@ def test_the_solver_enum_is_the_registry():
     p = bpy.context.scene.rowcol.bl_rna.properties["solver"]
     assert [(i.identifier, i.name, i.description) for i in p.enum_items] == \
         [(i.id, i.label, i.description) for i in SOLVERS.values()]
-    assert p.default == 'MRCS'
+    assert p.default == 'AUTO'  # issue 13's sanctioned change (was 'MRCS')
 
 
 def test_default_properties_are_the_default_settings():
@@ -181,16 +184,29 @@ def test_properties_clamp_to_the_declared_bounds():
     assert props.to_render_settings().validate() == []
 
 
-@pytest.mark.parametrize("solver", ['MRCS', 'VISIBILITY_CLUSTERING', 'LIGHTSLICE', 'LIGHTCUTS', 'BRUTE_FORCE'])
+@pytest.mark.parametrize("solver", ['MRCS', 'VISIBILITY_CLUSTERING', 'LIGHTSLICE', 'LIGHTCUTS', 'BRUTE_FORCE',
+                                    'AUTO'])
 def test_each_solver_draws_its_settings(solver):
     from rowcol.addon import ui
-    from rowcol.core.solvers import SOLVERS
-    assert set(SOLVERS) == {'MRCS', 'VISIBILITY_CLUSTERING', 'LIGHTSLICE', 'LIGHTCUTS', 'BRUTE_FORCE'}
+    from rowcol.core.solvers import DEFAULT_SOLVER, SOLVERS
+    assert set(SOLVERS) == {'MRCS', 'VISIBILITY_CLUSTERING', 'LIGHTSLICE', 'LIGHTCUTS', 'BRUTE_FORCE', 'AUTO'}
     bpy.context.scene.rowcol.solver = solver
-    log = _draw(ui.ROWCOL_PT_sampling)
+    log = [e for e in _draw(ui.ROWCOL_PT_sampling) if e[0] == "prop"]
     own = SOLVERS[solver].settings
-    shown = own or SOLVERS['MRCS'].settings
+    shown = own or SOLVERS[DEFAULT_SOLVER].settings
     assert log == [("prop", "solver", True)] + [("prop", name, bool(own)) for name in shown]
+
+
+def test_auto_shows_its_target_and_limit_first_and_after_a_render_what_it_chose(tmp_path):
+    from rowcol.addon import ui
+    scene = U.lit_plane_scene(8, 8)
+    scene.rowcol.solver = 'AUTO'
+    log = _draw(ui.ROWCOL_PT_sampling)
+    assert [e[1] for e in log][:3] == ["solver", "target_error", "time_limit"]
+    U.render_still(scene, tmp_path / "auto.exr")
+    labels = [text for kind, text, _ in _draw(ui.ROWCOL_PT_sampling) if kind == "label"]
+    assert labels[0] == "Last render:" and labels[1].startswith("AUTO: ") and "est. error" in labels[-1]
+    assert ui.auto_choice("MRCS 1.00 s | 1 M rays") == []
 
 
 def test_settings_panels_draw_the_declarations():
@@ -205,7 +221,7 @@ def test_settings_panels_draw_the_declarations():
             assert cls.bl_label == panel
             expected = [("prop", name, active) for active, names in S.panel_groups(panel, props)
                         for name in names]
-            assert _draw(cls) == expected, panel
+            assert [e for e in _draw(cls) if e[0] == "prop"] == expected, panel
     assert [e[1:] for e in _draw(ui.ROWCOL_PT_indirect)] == [
         ("indirect_bounces", True), ("vpl_count", True), ("clamp", True), ("clamp_compensation", True)]
 

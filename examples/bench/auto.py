@@ -1,0 +1,129 @@
+"""AUTO and the error estimate (issue 13) on the bench scenes, core only.
+
+    .venv/bin/python examples/bench/auto.py [--scenes hall street temple trees box] [--targets 0.05 0.02 0.01]
+                                            [--threads 2] [--seed 0]
+
+Scenes at the quick sizes of the other benchmarks (this machine is shared; the full sizes take
+brute force tens of minutes): the hall (5000 point lights, 80×60), the street (20,000 lights,
+96×72), the temple (sun, sky of 4000 directions, one bounce of 12,000 light paths, 80×60), the
+trees (4096 sky directions, sun samples, 80×60) and a box room with an area light and one bounce
+(``tests/core/kinds.py``'s, 64×48, 3000 light paths). The reference of each is brute force of the
+same light set (cached in .cache/bench/).
+
+1. **The estimate against the truth**: every solver's sweep (MRCS 100×300, 300×900, 600×1800;
+   visibility clustering 300 rows × 300 clusters; Lightcuts cut size 100, 300, 1000), the
+   estimated error beside the true relative L2 error and their ratio (the aim: within 2×).
+2. **AUTO at each target**: wall time, CPU time (the process's), true error, estimated error, what
+   AUTO chose, and brute force's time beside it.
+
+Writes out/bench/auto_estimate.csv, auto_targets.csv and auto_estimate.png (estimate against
+truth, log–log, with the 2× band), and prints both tables with the load average.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+
+from common import OUT, ROOT, RenderSettings, reference, rel_l2, render, write_csv
+
+# isort: split
+
+import street  # noqa: E402
+
+import hall  # noqa: E402
+import temple  # noqa: E402
+import trees  # noqa: E402
+
+sys.path.insert(0, os.path.join(ROOT, "tests", "core"))
+import kinds  # noqa: E402
+
+
+def _box():
+    return kinds.refining("area light + bounce")
+
+
+SCENES = {
+    "hall": lambda: (hall.build(5000, 80, 60), {}),
+    "street": lambda: (street.build(20000, 96, 72), {}),
+    "temple": lambda: (temple.build(80, 60), dict(temple.SETTINGS, environment_lights=4000, vpl_count=12000)),
+    "trees": lambda: (trees.build(80, 60), dict(trees.SETTINGS)),
+    "box": _box,
+}
+SWEEP = [("MRCS", dict(rows=100, columns=300)), ("MRCS", dict(rows=300, columns=900)),
+         ("MRCS", dict(rows=600, columns=1800)), ("VISIBILITY_CLUSTERING", dict(rows=300, visibility_clusters=300)),
+         ("LIGHTCUTS", dict(cut_size=100, cut_error=0.04)), ("LIGHTCUTS", dict(cut_size=300, cut_error=0.02)),
+         ("LIGHTCUTS", dict(cut_size=1000, cut_error=0.01))]
+
+
+def _timed(scene, settings):
+    t, c = time.perf_counter(), time.process_time()
+    out = render(scene, settings)
+    return out, time.perf_counter() - t, time.process_time() - c
+
+
+def plot(path, rows):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(6, 5))
+    for scene in sorted({r["scene"] for r in rows}):
+        pts = [(r["true"], r["estimate"]) for r in rows if r["scene"] == scene and r["true"] > 0]
+        ax.scatter(*zip(*pts), label=scene, s=18)
+    lo = min(min(r["true"], r["estimate"]) for r in rows if r["true"] > 0) / 1.5
+    hi = max(max(r["true"], r["estimate"]) for r in rows) * 1.5
+    ax.plot([lo, hi], [lo, hi], "k-", lw=0.8)
+    ax.plot([lo, hi], [2 * lo, 2 * hi], "k:", lw=0.8)
+    ax.plot([lo, hi], [lo / 2, hi / 2], "k:", lw=0.8)
+    ax.set(xscale="log", yscale="log", xlabel="true relative L2 error", ylabel="estimated error",
+           title="RowCol's error estimate against the truth (dotted: 2×)")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--scenes", nargs="+", default=list(SCENES))
+    ap.add_argument("--targets", nargs="+", type=float, default=[0.05, 0.02, 0.01])
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--no-sweep", action="store_true", help="AUTO only")
+    a = ap.parse_args(argv)
+    os.makedirs(OUT, exist_ok=True)
+    est_rows, auto_rows = [], []
+    for name in a.scenes:
+        scene, light_set = SCENES[name]()
+        base = RenderSettings(threads=a.threads, seed=a.seed, **light_set)
+        ref, ref_sec, _, _ = reference(scene, f"auto_{name}", a.threads, base)
+        print(f"\n== {name}: brute force {ref_sec:.1f} s (cached), load {os.getloadavg()[0]:.1f}", flush=True)
+        for solver, kw in ([] if a.no_sweep else SWEEP):
+            out, sec, cpu = _timed(scene, RenderSettings(**{**base.__dict__, "solver": solver, **kw}))
+            true = rel_l2(out.combined, ref)
+            est = out.stats.error_estimate
+            row = dict(scene=name, solver=solver, settings=repr(kw), seconds=round(sec, 2), cpu=round(cpu, 2),
+                       true=true, estimate=est, ratio=est / true if true > 0 else float("nan"),
+                       solver_rays=out.stats.rays_cast, estimate_rays=out.stats.estimate_rays,
+                       load=os.getloadavg()[0])
+            est_rows.append(row)
+            print(f"  {solver:<22} {kw!s:<42} true {100 * true:6.2f} %  est {100 * est:6.2f} %  "
+                  f"ratio {row['ratio']:.2f}  estimate rays {row['estimate_rays'] / max(row['solver_rays'], 1):.0%}"
+                  f" of the solver's", flush=True)
+        for target in a.targets:
+            out, sec, cpu = _timed(scene, RenderSettings(**{**base.__dict__, "solver": "AUTO", "target_error": target}))
+            true = rel_l2(out.combined, ref)
+            row = dict(scene=name, target=target, seconds=round(sec, 2), cpu=round(cpu, 2), true=true,
+                       estimate=out.stats.error_estimate, auto=out.stats.auto, brute_force_seconds=round(ref_sec, 2),
+                       load=os.getloadavg()[0])
+            auto_rows.append(row)
+            print(f"  AUTO {100 * target:4.1f} %: {sec:6.1f} s wall, {cpu:6.1f} s CPU, true {100 * true:6.2f} %, "
+                  f"est {100 * row['estimate']:6.2f} %  ({out.stats.auto}; load {row['load']:.1f})", flush=True)
+    if est_rows:
+        write_csv(os.path.join(OUT, "auto_estimate.csv"), est_rows)
+        plot(os.path.join(OUT, "auto_estimate.png"), est_rows)
+    write_csv(os.path.join(OUT, "auto_targets.csv"), auto_rows)
+
+
+if __name__ == "__main__":
+    main()

@@ -65,7 +65,8 @@ ROW_BYTES = 1 << 29                    # MRCS's rows grow while the reduced matr
 class Refinement:
     """One refinement: the solver and budget it ran with, its shadow rays, wall and CPU seconds
     (the process's), its squared error estimated on the held-out pixels (absolute, Σ over pixels
-    of ‖ΔI‖²) and its work (``work``: rays and bounds, what AUTO's choices compare, deterministic)."""
+    of ‖ΔI‖²) and relative (``relative``: its image's own estimated relative error), and its work
+    (``work``: rays and bounds, what AUTO's choices compare, deterministic)."""
     solver: str
     budget: dict
     rays: int
@@ -73,6 +74,7 @@ class Refinement:
     error2: float
     cpu: float = 0.0
     work: float = 0.0
+    relative: float = float("inf")
 
 
 @dataclass
@@ -226,7 +228,7 @@ def solve(ctx: SolveContext) -> AutoResult:
                 solver, budget = plan.pop(0)
             else:
                 solver, budget = kept, SCHEDULES[kept](step[kept], n)
-                if _brute_force_is_cheaper(done, kept, target, estimate, brute_work):
+                if _brute_force_is_cheaper(done, kept, target, brute_work):
                     say(0.95, "Brute force (cheaper than refining further)")
                     t, r0 = time.perf_counter(), _rays(stats)
                     images, exact = [matrix.shade_sum(gp, lights, ctx.tracer, ctx.delta, stats)], True
@@ -251,8 +253,9 @@ def solve(ctx: SolveContext) -> AutoResult:
             if images:
                 disagreement = np.sum((image - images[-1]) ** 2, 1)
             images.append(image)
+            relative = error_estimate.relative_error(_image(ctx, image), held.pixel, diff * gp.weight, held.weight)
             done.append(Refinement(solver, budget, _rays(stats) - r0, time.perf_counter() - t, error2, cpu,
-                                   _work(stats) - w0))
+                                   _work(stats) - w0, relative))
             combined, estimate = combine()
             if len(done) == len(first):  # the first refinements measured both solvers
                 kept = _more_efficient(done)
@@ -292,16 +295,33 @@ def _more_efficient(done: list) -> str:
     return best.solver
 
 
-def _brute_force_is_cheaper(done, kept, target, estimate, brute_work) -> bool:
+def convergence(own: list) -> float:
+    """The exponent α of the kept solver's error² ∝ work^(−α), from its last two refinements
+    (clamped to [0.5, 3]; 1, Monte Carlo's, with fewer)."""
+    if len(own) < 2:
+        return 1.0
+    a, b = own[-2], own[-1]
+    if not (a.relative > 0 and b.relative > 0 and b.work > a.work > 0):
+        return 1.0
+    return float(np.clip(2 * np.log(a.relative / b.relative) / np.log(b.work / a.work), 0.5, 3.0))
+
+
+def _brute_force_is_cheaper(done, kept, target, brute_work) -> bool:
     """Whether brute force of the pass (``brute_work``, from the held-out pixels' exact rows) costs
-    no more than the refinements the kept solver is predicted to need to reach the target (its
-    error² falling as 1/work), or than its next refinement alone (twice its last)."""
-    if not np.isfinite(brute_work) or not np.isfinite(estimate) or estimate <= 0:
+    no more than the refinements the kept solver is predicted to need to reach the target, or than
+    its next refinement alone (twice its last). Prediction: one refinement of work W reaches the
+    target at W_t = W_last · (e_last/target)^(2/α) (``convergence``), and the doubling schedule
+    spends about 2 W_t − W_last to get there."""
+    own = [r for r in done if r.solver == kept and np.isfinite(r.relative)]
+    if not own or not np.isfinite(brute_work):
         return False
-    spent = sum(r.work for r in done if r.solver == kept)
-    last = next((r.work for r in reversed(done) if r.solver == kept), 0.0)
-    needed = (estimate / max(target, 1e-6)) ** 2 - 1.0  # the precision still to buy, × what was bought
-    return brute_work <= max(GROWTH * last, needed * spent)
+    last = own[-1]
+    if last.relative <= 0:
+        return False
+    if target <= 0:
+        return True
+    w_t = last.work * (last.relative / target) ** (2.0 / convergence(own))
+    return brute_work <= max(GROWTH * last.work, 2.0 * w_t - last.work)
 
 
 def _describe(solver: str, budget: dict) -> str:

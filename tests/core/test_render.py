@@ -54,9 +54,9 @@ def test_no_geometry_warns_and_shows_the_world():
 
 def test_same_seed_same_image_at_any_thread_count():
     s = occluded_scene(400, 24)
-    a = render(s, RenderSettings(rows=20, columns=30, threads=1, seed=7, chunk_rays=4096))
-    b = render(s, RenderSettings(rows=20, columns=30, threads=2, seed=7))
-    c = render(s, RenderSettings(rows=20, columns=30, threads=2, seed=8))
+    a = render(s, RenderSettings(solver="MRCS", rows=20, columns=30, threads=1, seed=7, chunk_rays=4096))
+    b = render(s, RenderSettings(solver="MRCS", rows=20, columns=30, threads=2, seed=7))
+    c = render(s, RenderSettings(solver="MRCS", rows=20, columns=30, threads=2, seed=8))
     assert a.stats.solver == "MRCS"
     np.testing.assert_array_equal(a.combined, b.combined)
     assert not np.array_equal(a.combined, c.combined)
@@ -70,7 +70,7 @@ def test_cancel_stops_with_render_cancelled():
         return len(calls) > 2
 
     with pytest.raises(RenderCancelled):
-        render(occluded_scene(400, 24), RenderSettings(rows=20, columns=30), cancelled=cancelled)
+        render(occluded_scene(400, 24), RenderSettings(solver="MRCS", rows=20, columns=30), cancelled=cancelled)
 
 
 def test_progress_is_monotone_and_reaches_one():

@@ -20,7 +20,7 @@ ROOT = os.path.join(os.path.dirname(__file__), "..", "..")
 
 
 def test_every_solver_is_registered_with_a_solve_and_its_settings():
-    assert set(solvers.SOLVERS) == {"MRCS", "VISIBILITY_CLUSTERING", "LIGHTSLICE", "LIGHTCUTS", "BRUTE_FORCE"}
+    assert set(solvers.SOLVERS) == {"MRCS", "VISIBILITY_CLUSTERING", "LIGHTSLICE", "LIGHTCUTS", "BRUTE_FORCE", "AUTO"}
     fields = {f.name for f in dataclasses.fields(RenderSettings)}
     for key, info in solvers.SOLVERS.items():
         assert info.id == key and info.label and info.description and callable(info.solve)

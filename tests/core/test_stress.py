@@ -244,14 +244,14 @@ def spots_on_a_corner(n=40, seed=0):
 def test_rows_that_see_no_light_warn(lights):
     s = plane_scene(16, point_lights=lights)
     ref = image(render(s, BRUTE))
-    out = render(s, RenderSettings(rows=4, columns=8))
+    out = render(s, RenderSettings(solver="MRCS", rows=4, columns=8))
     img = image(out)
     assert out.stats.solver == "MRCS"
     assert any("see none of the 40 lights" in w for w in out.warnings), out.warnings
     # the brightest lights with weight 1 each: a partial sum, never more than the truth
     assert np.all(img <= ref * (1 + 1e-6) + 1e-12)
     # with a column for every light nothing is lost, and nothing needs saying
-    full = render(s, RenderSettings(rows=4, columns=40))
+    full = render(s, RenderSettings(solver="MRCS", rows=4, columns=40))
     np.testing.assert_allclose(image(full), ref, rtol=1e-6)
     assert full.warnings == []
 

@@ -43,7 +43,7 @@ def images(outs):
 
 
 def tensor_settings(**kw):
-    base = dict(rows=24, columns=30, temporal="TENSOR", frame_chunk=4)
+    base = dict(solver="MRCS", rows=24, columns=30, temporal="TENSOR", frame_chunk=4)
     base.update(kw)
     return RenderSettings(**base)
 
@@ -156,13 +156,14 @@ def test_representatives_are_unbiased_at_every_frame():
 # -- renders -------------------------------------------------------------------------------------
 
 def test_a_one_frame_chunk_is_per_frame_mrcs(animation):
-    per_frame = images(tensor.render_animation(animation[:3], RenderSettings(rows=24, columns=30)))
+    per_frame = images(tensor.render_animation(animation[:3], RenderSettings(solver="MRCS", rows=24, columns=30)))
     one = images(tensor.render_animation(animation[:3], tensor_settings(frame_chunk=1)))
     assert all(np.array_equal(a, b) for a, b in zip(per_frame, one))
     # a chunk of 2 over 3 frames: the last frame is a chunk of one
     last = tensor.render_animation(animation[:3], tensor_settings(frame_chunk=2))[-1]
     assert np.array_equal(last.combined, per_frame[-1]) and last.stats.temporal == ""
-    assert np.array_equal(render(animation[0], RenderSettings(rows=24, columns=30)).combined, per_frame[0])
+    alone = render(animation[0], RenderSettings(solver="MRCS", rows=24, columns=30))
+    assert np.array_equal(alone.combined, per_frame[0])
 
 
 def test_columns_covering_every_light_give_brute_force_on_every_frame(animation, brute):
@@ -210,7 +211,7 @@ def test_a_static_chunk_is_clustered_once():
     assert outs[0].stats.temporal.endswith("clustered") and outs[1].stats.temporal.endswith("shared")
     assert "0 time splits" in outs[0].stats.temporal
     assert all(np.array_equal(o.combined, outs[0].combined) for o in outs)  # the same representatives
-    per_frame = tensor.render_animation(frames, RenderSettings(rows=24, columns=30))
+    per_frame = tensor.render_animation(frames, RenderSettings(solver="MRCS", rows=24, columns=30))
     assert [o.stats.clusterings for o in per_frame] == [1, 1, 1, 1]
     # each pass its own clustering, once per chunk
     two = tensor.render_animation(frames, tensor_settings(pixel_samples=2))

@@ -66,7 +66,8 @@ class Refinement:
     """One refinement: the solver and budget it ran with, its shadow rays, wall and CPU seconds
     (the process's), its squared error estimated on the held-out pixels (absolute, Σ over pixels
     of ‖ΔI‖²) and relative (``relative``: its image's own estimated relative error), and its work
-    (``work``: rays and bounds, what AUTO's choices compare, deterministic)."""
+    (``work``: rays and bounds, what AUTO's choices compare, deterministic); halves: its squared
+    error on each half of the held-out draws (the cross-fitted estimate of the combination)."""
     solver: str
     budget: dict
     rays: int
@@ -75,6 +76,7 @@ class Refinement:
     cpu: float = 0.0
     work: float = 0.0
     relative: float = float("inf")
+    halves: tuple = (0.0, 0.0)
 
 
 @dataclass
@@ -211,12 +213,22 @@ def solve(ctx: SolveContext) -> AutoResult:
     exact = False
 
     def combine():
-        """Images weighted by 1/e_k² (an exact one alone), and the combination's relative error."""
-        e2 = np.array([max(r.error2, 1e-300) for r in done])
-        lam = (1.0 / e2) / np.sum(1.0 / e2)
-        radiance = sum(w * im for w, im in zip(lam, images))
-        diff = (held.exact - radiance[held.index]) * gp.weight
-        return radiance, error_estimate.relative_error(_image(ctx, radiance), held.pixel, diff, held.weight)
+        """Images weighted by 1/e_k² (an exact one alone), and the combination's relative error,
+        cross-fitted: weights fitted on one half of the held-out draws are judged on the other
+        (weights fitted and judged on the same pixels would find the error smaller than it is)."""
+        radiance = sum(w * im for w, im in zip(_weights([r.error2 for r in done]), images))
+        img = _image(ctx, radiance)
+        if len(images) == 1:
+            diff = (held.exact - radiance[held.index]) * gp.weight
+            return radiance, error_estimate.relative_error(img, held.pixel, diff, held.weight)
+        w_a, w_b = held.half_weights()
+        at = [im[held.index] for im in images]
+        judged = []
+        for fit, judge, key in ((w_a, w_b, 0), (w_b, w_a, 1)):
+            fitted = sum(w * im for w, im in zip(_weights([r.halves[key] for r in done]), at))
+            diff = (held.exact - fitted) * gp.weight
+            judged.append(error_estimate.relative_error(img, held.pixel, diff, judge))
+        return radiance, float(np.sqrt(np.mean(np.square(judged))))
 
     try:
         plan = list(first)
@@ -250,12 +262,13 @@ def solve(ctx: SolveContext) -> AutoResult:
                     brute_work = held.rays * m / max(len(held.index), 1)
             diff = held.exact - image[held.index]
             error2 = float(np.sum(held.weight * np.sum(diff * diff, 1)))
+            halves = tuple(float(np.sum(w * np.sum(diff * diff, 1))) for w in held.half_weights())
             if images:
                 disagreement = np.sum((image - images[-1]) ** 2, 1)
             images.append(image)
             relative = error_estimate.relative_error(_image(ctx, image), held.pixel, diff * gp.weight, held.weight)
             done.append(Refinement(solver, budget, _rays(stats) - r0, time.perf_counter() - t, error2, cpu,
-                                   _work(stats) - w0, relative))
+                                   _work(stats) - w0, relative, halves))
             combined, estimate = combine()
             if len(done) == len(first):  # the first refinements measured both solvers
                 kept = _more_efficient(done)
@@ -274,8 +287,16 @@ def solve(ctx: SolveContext) -> AutoResult:
         stopped = ""
     if stats is not None:
         stats.auto = _summary(done, kept, exact)
+    if held is not None and not exact:
+        held = dataclasses.replace(held, estimate=estimate)  # the render reports the cross-fitted one
     return AutoResult(combined, None if exact else held, 0.0 if exact else estimate, exact,
                       "BRUTE_FORCE" if exact and done[-1].solver == "BRUTE_FORCE" else kept, done, stopped)
+
+
+def _weights(error2) -> np.ndarray:
+    """Inverse-variance weights (k,) summing to 1 from squared errors (a zero error takes all)."""
+    e2 = np.maximum(np.asarray(error2, np.float64), 1e-300)
+    return (1.0 / e2) / np.sum(1.0 / e2)
 
 
 def _rays(stats) -> int:

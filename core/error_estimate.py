@@ -62,7 +62,11 @@ class HeldOut:
 
     index: (k,) int64 distinct gather point indices; pixel: (k,) their window pixels; count: (k,)
     int64 times each was drawn of ``draws``; q: (k,) float64 the probability of drawing it in one
-    draw; exact: (k, 3) float64 brute-force radiance [W/(m²·sr)]; rays: shadow rays that cost."""
+    draw; exact: (k, 3) float64 brute-force radiance [W/(m²·sr)]; rays: shadow rays that cost;
+    half: (k,) int64 of count, the draws at even positions (half A; the odd ones are half B: two
+    independent-ish systematic samples, for estimates of something fitted on the other half);
+    estimate: the solver's own estimate of its pass image's relative error when it fitted its image
+    to these pixels (AUTO's cross-fitted one), which the render then reports for a single pass."""
     index: np.ndarray
     pixel: np.ndarray
     count: np.ndarray
@@ -70,15 +74,32 @@ class HeldOut:
     draws: int
     exact: np.ndarray
     rays: int = 0
+    half: np.ndarray | None = None
+    estimate: float | None = None
 
     @property
     def weight(self) -> np.ndarray:
         """(k,) float64 Horvitz–Thompson weights count / (draws · q)."""
         return self.count / (self.draws * self.q)
 
+    def half_weights(self) -> tuple[np.ndarray, np.ndarray]:
+        """(weights of half A, weights of half B), each (k,) float64, each half's own estimate."""
+        a = self.half if self.half is not None else self.count
+        n_a, n_b = (self.draws + 1) // 2, self.draws // 2
+        return a / (n_a * self.q), (self.count - a) / (max(n_b, 1) * self.q)
+
 
 def draw(gp, radiance: np.ndarray, width: int, rng: np.random.Generator, draws: int = HELD_OUT):
-    """Draw held-out gather points: (index (k,) int64 sorted, count (k,) int64, q (k,) float64, draws).
+    """Draw held-out gather points: (index (k,) int64 sorted, count (k,) int64, q (k,) float64, draws)
+    (``picks``, counted)."""
+    pick, q, n = picks(gp, radiance, width, rng, draws)
+    index, count = np.unique(pick, return_counts=True)
+    return index.astype(np.int64), count.astype(np.int64), q[index], n
+
+
+def picks(gp, radiance: np.ndarray, width: int, rng: np.random.Generator, draws: int = HELD_OUT):
+    """The held-out draws: (pick (draws,) int64 gather point of each draw in draw order, q (m,)
+    float64 the probability of each gather point per draw, draws).
 
     gp: the pass's gather points (one per pixel at most); radiance: (m, 3) the solver's radiance of
     them (the importance; zeros give uniform draws); q_i = UNIFORM_SHARE/m + (1 − UNIFORM_SHARE) ·
@@ -87,10 +108,9 @@ def draw(gp, radiance: np.ndarray, width: int, rng: np.random.Generator, draws: 
     the estimate is then exact)."""
     m = len(gp)
     if m == 0:
-        z = np.zeros(0, np.int64)
-        return z, z, np.zeros(0), 0
+        return np.zeros(0, np.int64), np.zeros(0), 0
     if m <= max(draws, MIN_HELD_OUT):
-        return np.arange(m, dtype=np.int64), np.ones(m, np.int64), np.full(m, 1.0 / m), m
+        return np.arange(m, dtype=np.int64), np.full(m, 1.0 / m), m
     lum2 = _luminance(np.asarray(radiance, np.float64)) ** 2
     lum2 = np.where(np.isfinite(lum2), lum2, 0.0)
     total = lum2.sum()
@@ -101,9 +121,7 @@ def draw(gp, radiance: np.ndarray, width: int, rng: np.random.Generator, draws: 
     cdf = np.cumsum(q[order])
     cdf /= cdf[-1]
     u = (rng.random() + np.arange(draws)) / draws
-    pick = order[np.minimum(np.searchsorted(cdf, u, side="right"), m - 1)]
-    index, count = np.unique(pick, return_counts=True)
-    return index.astype(np.int64), count.astype(np.int64), q[index], draws
+    return order[np.minimum(np.searchsorted(cdf, u, side="right"), m - 1)], q, draws
 
 
 def exact_radiance(gp, lights, tracer, delta: float, stats=None) -> tuple[np.ndarray, int]:
@@ -121,10 +139,13 @@ def exact_radiance(gp, lights, tracer, delta: float, stats=None) -> tuple[np.nda
 
 
 def held_out(gp, radiance, width, lights, tracer, delta, rng, stats=None, draws: int = HELD_OUT) -> HeldOut:
-    """Draw held-out gather points (``draw``) and shade them exactly (``exact_radiance``)."""
-    index, count, q, n_draws = draw(gp, radiance, width, rng, draws)
+    """Draw held-out gather points (``picks``) and shade them exactly (``exact_radiance``)."""
+    pick, q, n_draws = picks(gp, radiance, width, rng, draws)
+    index, count = np.unique(pick, return_counts=True)
+    half = np.bincount(np.searchsorted(index, pick[0::2]), minlength=len(index))
     exact, rays = exact_radiance(gp.subset(index), lights, tracer, delta, stats)
-    return HeldOut(index, gp.pixel[index], count, q, n_draws, exact, rays)
+    return HeldOut(index.astype(np.int64), gp.pixel[index], count.astype(np.int64), q[index], n_draws, exact, rays,
+                   half.astype(np.int64))
 
 
 def relative_error(image_rgb: np.ndarray, pixel: np.ndarray, diff: np.ndarray, weight: np.ndarray) -> float:
@@ -160,6 +181,8 @@ class ErrorEstimate:
         self.weight = None    # (k,) Horvitz–Thompson weights
         self.diff = None      # (k, 3) Σ_passes w (exact − solver)
         self.exact = True     # only exact passes so far
+        self.given = None     # a single pass's solver's own estimate (HeldOut.estimate)
+        self.passes = 0       # passes with a solver
 
     def add_pass(self, gp, radiance, lights, tracer, delta, stats=None, exact: bool = False,
                  own: HeldOut | None = None) -> None:
@@ -168,6 +191,8 @@ class ErrorEstimate:
         if exact or not len(gp):
             return
         self.exact = False
+        self.passes += 1
+        self.given = own.estimate if own is not None and self.passes == 1 else None
         if self.pixel is None:
             if own is not None:
                 sel = own
@@ -197,5 +222,7 @@ class ErrorEstimate:
         exact; None when no pass was solved at all (no lights or no lit surface)."""
         if self.pixel is None:
             return 0.0 if self.exact else None
+        if self.given is not None and scale == 1.0:
+            return float(self.given)
         img = np.asarray(image_rgb)[..., :3].reshape(-1, 3)
         return relative_error(img, self.pixel, self.diff * scale, self.weight)

@@ -159,7 +159,8 @@ def test_the_summary_says_which_frames_shared_a_chunk(tmp_path):
     scene = animated_scene(frame_end=4, frame_chunk=4)
     render_animation(scene, tmp_path / "anim")
     summary = engine.last_stats(scene.name)
-    assert "tensor chunk 1–4" in summary and summary.endswith("shared"), summary
+    parts = summary.split(" | ")
+    assert any(p.startswith("tensor chunk 1–4") and p.endswith("shared") for p in parts), summary
     # Per Frame renders each frame on its own, and says nothing of chunks
     scene.rowcol.temporal = 'PER_FRAME'
     render_animation(scene, tmp_path / "per_frame")

@@ -16,9 +16,9 @@ only the shadows are noisy. RowCol keeps the matrix A_ij = f_i G_ij V_ij L_j (do
 where U_e is computed here (the unshadowed irradiance, no clamp) and D_e is the samples' own
 unshadowed sum of the same quantity (G without the spot cone, ℓ_j the luminance of the sample's
 intensity; ``core.matrix``). Then Σ_j c_e G_j V_j L_j = U_e · Σ_j G_j V_j L_j / Σ_j G_j L_j: the
-Lambert term is Heitz's estimator exactly (its BRDF is constant over e), and a GGX lobe is U_e
-times the samples' G-weighted mean of the BRDF (instead of the samples' sum, whose d² clamp made
-surfaces near an emitter too dark). Because c_e only rescales matrix elements, every solver keeps
+Lambert term is Heitz's estimator exactly (its BRDF is constant over e). The GGX lobes get their
+own ratio U_s/D_s of the lobe's unshadowed integral (linearly transformed cosines, ``core.ltc``) to
+the samples' sum of it (``matrix.glossy_factor``). Because the factors only rescale matrix elements, every solver keeps
 its structure and its guarantees against brute force (MRCS's and LightSlice's representatives
 stay unbiased for Σ_j A_ij, visibility clustering shades the scaled elements).
 

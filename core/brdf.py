@@ -413,6 +413,23 @@ def lobe_terms(g, w, d2, normal, view, diffuse, f0, alpha):
     return terms
 
 
+def split_coat(f0):
+    """A block's lobe descriptors f0 (b, LOBE_WIDTH) (or (b, 3) Schlick colours) as (base (b, ·):
+    the same without the coat, coat (b, LOBE_WIDTH) or None: the coat alone (None when no receiver
+    has one), coat α (b,) (0 without a coat), has_base (b,) bool: a base GGX lobe)."""
+    f0 = np.asarray(f0, np.float64)
+    if f0.shape[1] == 3:
+        return f0, None, np.zeros(len(f0)), np.any(f0 > 0, axis=1)
+    has_base = np.any(f0[:, :_ETA] != 0, axis=1)
+    coated = f0[:, _COAT_W] > 0
+    if not np.any(coated):
+        return f0, None, np.zeros(len(f0)), has_base
+    base, coat = f0.copy(), np.zeros_like(f0)
+    base[:, _COAT_W:] = 0
+    coat[:, _COAT_W:] = f0[:, _COAT_W:]
+    return base, coat, np.where(coated, f0[:, _COAT_ALPHA], 0.0), has_base
+
+
 # -- single-lobe helpers (Schlick F0) ----------------------------------------------------------------
 
 def directional_albedo(mu, alpha, f0):

@@ -14,7 +14,9 @@ scaled by c_e(x) = U_e(x)/D_e(x) per receiver (``exact_factor``): U_e the emitte
 unshadowed irradiance, D_e = Σ_{j∈e} G_j ℓ_j its samples' own (G without the spot cone, ℓ_j the
 luminance of their intensity). Unoccluded, the samples then sum to U_e exactly, and occluded they
 give U_e times their light-weighted visibility, Heitz, Hill and McGuire's ratio estimator (2018,
-eq. 5). Every solver sees the scaled elements, so none of them changes.
+eq. 5). The glossy lobes' weights get their own factor U_s/D_s instead (``lobes``,
+``glossy_factor``: the GGX lobe's unshadowed integral by linearly transformed cosines over the
+samples' sum of it). Every solver sees the scaled elements, so none of them changes.
 
 ``brute_force`` is the brute-force solver of the registry (``core.solvers``): ``shade_sum`` over
 every light.
@@ -28,7 +30,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .brdf import lobe_terms
+from . import ltc
+from .brdf import lobe_terms, split_coat
 from .gather import GatherPoints
 from .lights import DIRECTIONAL, NO_SPOT, ORIENTED, LightSet
 from .stats import phase, sub_progress
@@ -62,7 +65,8 @@ def geometry_term(position, normal, lights: LightSet, exact: bool = True, spot: 
 
     position, normal: (b, 3) float32 receiver points and unit normals; exact: scale the samples of
     analytic emitters by U_e/D_e (``exact_factor``); spot: apply spot cones.
-    Returns (G (b, l) float32 ≥ 0, Segments to build the shadow rays of selected elements)."""
+    Returns (G (b, l) float32 ≥ 0, Segments to build the shadow rays of selected elements; with
+    ``exact``, its ``exact`` holds what ``lobes`` needs to give the glossy lobes their own ratio)."""
     is_dir = lights.kind == DIRECTIONAL
     lp = lights.position
     # toward-light vectors, one (b, l) array per axis: light − receiver (directional: the direction)
@@ -110,11 +114,15 @@ def geometry_term(position, normal, lights: LightSet, exact: bool = True, spot: 
     # inverse-square falloff, clamped for split emitters; a directional light's vector is unit (d² = 1)
     g /= np.maximum(d2, np.maximum(lights.d2_min, np.float32(1e-30))[None, :])
     g[~np.isfinite(g)] = 0.0
+    scaled = None
     if exact and lights.emitters is not None:
-        _scale_exact(position, normal, lights, g)
+        scaled = _scale_exact(position, normal, lights, g)
     if len(spot):  # after the exact factor, whose D_e leaves the cone out
         g[:, spot] *= att
-    return g, Segments(wx, wy, wz, d2, is_dir)
+    seg = Segments(wx, wy, wz, d2, is_dir)
+    if scaled is not None:
+        seg.exact = (position, normal, lights.emitters) + scaled
+    return g, seg
 
 
 def _ranges(start, size):
@@ -126,10 +134,12 @@ def _ranges(start, size):
 def _scale_exact(position, normal, lights: LightSet, g):
     """Scale g's columns of analytic emitters' samples by c_e = U_e/D_e in place (``exact_factor``).
     Where the block holds all of an emitter's samples in the table's order (brute force, the rows),
-    D_e is summed from g itself: the same values in the same order as from the table."""
+    D_e is summed from g itself: the same values in the same order as from the table.
+    Returns None without analytic columns, else (present (k,) the emitters of the block's columns,
+    analytic (a,) those columns, column (a,) each one's emitter as an index into present, c (b, k))."""
     analytic = np.flatnonzero(lights.emitter >= 0)
     if not len(analytic):
-        return
+        return None
     em = lights.emitters
     present, first, column, count = np.unique(lights.emitter[analytic], return_index=True, return_inverse=True,
                                               return_counts=True)
@@ -155,10 +165,11 @@ def _scale_exact(position, normal, lights: LightSet, g):
         scaled = view * (np.repeat(c, count, axis=1) if np.all(np.diff(column) >= 0) else c[:, column])
         scaled[~(scaled < np.float32(3e38))] = 0.0  # float32 overflow or NaN: no light
         view[...] = scaled
-        return
+        return present, analytic, column, c
     scaled = g[:, analytic] * c[:, column]
     scaled[~(scaled < np.float32(3e38))] = 0.0
     g[:, analytic] = scaled
+    return present, analytic, column, c
 
 
 def exact_factor(position, normal, emitters, index, D=None) -> np.ndarray:
@@ -193,6 +204,8 @@ def exact_factor(position, normal, emitters, index, D=None) -> np.ndarray:
 
 class Segments:
     """Shadow-ray geometry of a block, built only for the elements that need a ray."""
+
+    exact = None  # ``geometry_term``'s (position, normal, emitters, present, analytic, column, c_d)
 
     def __init__(self, wx, wy, wz, d2, is_dir):
         self.w = (wx, wy, wz)
@@ -367,9 +380,86 @@ def evaluate(gp: GatherPoints, tasks, tracer, delta: float, consume, stats=None,
 
 def lobes(gp: GatherPoints, gi, gv, seg: Segments):
     """The BRDF of gather points gi applied to a block's G·V: [(weight (b, l), colour (b, 3)), ...]
-    with A_ij = Σ weight_ij · colour_i ⊗ L_j (see ``brdf.lobe_terms``)."""
-    return lobe_terms(gv, seg.w, seg.d2, gp.normal[gi], gp.view[gi], gp.albedo[gi].astype(np.float64),
-                      gp.f0[gi].astype(np.float64), gp.alpha[gi])
+    with A_ij = Σ weight_ij · colour_i ⊗ L_j (see ``brdf.lobe_terms``).
+
+    gv's analytic columns carry the Lambert ratio c_d = U_d/D_d (``geometry_term``); the glossy
+    lobes of those columns get their own, c_s = U_s/D_s (``glossy_factor``): their weights are
+    multiplied by c_s/c_d, the base GGX lobe and a coat each with its own α. Emitters without a
+    glossy form (an environment map) keep c_d for them."""
+    normal, view = gp.normal[gi], gp.view[gi]
+    diffuse, f0, alpha = gp.albedo[gi].astype(np.float64), gp.f0[gi].astype(np.float64), gp.alpha[gi]
+    if seg.exact is None or not ltc.ENABLED:
+        return lobe_terms(gv, seg.w, seg.d2, normal, view, diffuse, f0, alpha)
+    base, coat, coat_alpha, has_base = split_coat(f0)
+    terms = [(gv, diffuse / np.pi)]
+    none = np.zeros_like(diffuse)
+    for lobe, a, rows in ((base, alpha, has_base), (coat, coat_alpha, coat_alpha > 0)):
+        if lobe is not None and np.any(rows):
+            ratio = _glossy_ratio(seg.exact, view, a, rows, gv.shape)
+            terms += lobe_terms(gv * ratio, seg.w, seg.d2, normal, view, none, lobe, alpha)[1:]
+    return terms
+
+
+def _glossy_ratio(exact, view, alpha, rows, shape) -> np.ndarray:
+    """c_s/c_d (b, l) float32 for the receivers ``rows`` (b,) bool of a block (1 in the other rows
+    and in columns of no analytic emitter; c_d where the emitter has no glossy form)."""
+    position, normal, emitters, present, analytic, column, c_d = exact
+    ratio = np.ones(shape, np.float32)
+    r = np.flatnonzero(rows)
+    c_s = glossy_factor(position[r], normal[r], view[r], np.asarray(alpha, np.float64)[r], emitters, present)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        q = np.where(c_d[r] > 0, c_s / c_d[r], 0.0)
+    q = np.where(np.isnan(c_s), 1.0, np.clip(np.nan_to_num(q), 0.0, 1e30))
+    ratio[np.ix_(r, analytic)] = q[:, column]
+    return ratio
+
+
+def glossy_factor(position, normal, view, alpha, emitters, index) -> np.ndarray:
+    """c_s = U_s / D_s (b, k) float64 of the GGX lobe (α (b,)) for analytic emitters ``index`` (k,)
+    at b receivers (position, normal, view (b, 3)); 0 where D_s = 0, NaN for emitters without a
+    glossy form (their glossy terms keep c_d).
+
+    D_s = Σ_{j∈e} D_ij Vis_ij G_ij ℓ_j, the samples' own sum of the lobe without Fresnel (G and ℓ_j
+    as in ``exact_factor``). U_s is the unshadowed ∫_e D Vis cos θ_i L_e dω by the LTC (``core.ltc``)
+    with the samples as a control variate for the fit's error:
+
+        U_s = max(0, U_ltc + w (D_s − S)),   S = Σ_{j∈e} (E/N_o) D_o,ij / cos θ_ij · G_ij ℓ_j,
+
+    S the samples' own sum of the LTC, and w = clip(1 − |S/U_ltc − 1|/ltc.CONTROL_WIDTH, 0, 1) how well
+    they resolve it: where they integrate the fitted lobe right, they integrate the real one as well
+    and their residual D_s − S corrects the fit (which is off by up to a third at grazing views);
+    where they miss it (a sharp lobe, the near field), the LTC stands alone. w = 0 for a uniform
+    sky, whose U_ltc = L_e E is exact.
+
+    Unoccluded, the samples' glossy terms then sum to U_s times their D·Vis·G-weighted mean of the
+    Fresnel factor, and occluded to that times their glossy-weighted visibility: the ratio
+    estimator of the glossy lobe, as c_d is the Lambert term's. Each emitter's sums run over its
+    samples in one piece and in their order, so c_s does not depend on the block."""
+    index = np.asarray(index, np.int64)
+    fit = ltc.Lobes.fit(normal, view, alpha)
+    U = ltc.glossy_irradiance(emitters, index, position, fit)
+    D = np.zeros(U.shape)
+    S = np.zeros(U.shape)
+    start, size = emitters.start[index], emitters.start[index + 1] - emitters.start[index]
+    todo = (size > 0) & ~np.isnan(U[0]) if len(U) else np.zeros(len(index), bool)
+    group = (np.cumsum(size) - size) // max(1, BLOCK_ELEMENTS // max(len(position), 1))
+    for g0 in np.unique(group[todo]):
+        cols = np.flatnonzero((group == g0) & todo)
+        first = np.cumsum(size[cols]) - size[cols]
+        rows = _ranges(start[cols], size[cols])
+        g, seg = geometry_term(position, normal, emitters.samples.subset(rows), exact=False, spot=False)
+        g = g.astype(np.float64) * emitters.weight[rows][None, :]
+        D[:, cols] = np.add.reduceat(g * ltc.lobe_values(seg.w, seg.d2, normal, view, alpha), first, axis=1)
+        S[:, cols] = np.add.reduceat(g * fit.density(seg.w, seg.d2), first, axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        w = np.clip(1 - np.abs(S / U - 1) / ltc.CONTROL_WIDTH, 0, 1)
+        w[~np.isfinite(w)] = 0
+        w[:, emitters.kind[index] == ltc.SKY] = 0
+        u = np.maximum(U + w * (D - S), 0)
+        c = np.where(D > 0, u / D, 0.0)
+    c[~np.isfinite(c)] = 0.0
+    c[:, np.isnan(U[0]) if len(U) else []] = np.nan
+    return c
 
 
 def shade_sum_tasks(gp: GatherPoints, tasks, tracer, delta: float, stats=None, progress=None, preview=None):

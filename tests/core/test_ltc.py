@@ -22,12 +22,13 @@ Q = 512
 # The fit's error, measured against the quadrature over the cases below (roughness 0.05–1): the
 # LTC integral is within RTOL[case] of the reference plus ATOL of the lobe's albedo (where the
 # emitter holds a sliver of the lobe). Measured worst: 1.8 % from above, 0.1 % in the near field,
-# 36 % at grazing view (84°, roughness 0.5) and 13 % for a light tilted across the horizon: an LTC
+# 36 % at grazing view (84°, roughness 0.5), 13 % for a light tilted across the horizon and 7.3 %
+# for a sphere subtending 84° at 50° view (roughness 0.5; its 32-gon is 0.2 % of it): an LTC
 # is a cosine lobe stretched by a 3 × 3 matrix and cannot follow the GGX lobe the horizon cuts.
 # The renders correct that with their samples where they resolve the lobe (``matrix.glossy_factor``,
 # test_glossy_light_matches_quadrature below).
 RTOL = {"above": 0.03, "highlight": 0.03, "near field": 0.003, "grazing view": 0.4,
-        "tilted across the horizon": 0.15, "sphere": 0.03}
+        "tilted across the horizon": 0.15, "sphere": 0.08}
 ATOL = 0.005
 
 
@@ -183,16 +184,16 @@ def test_sphere_matches_quadrature(d, r):
 
 
 def test_whole_hemisphere_is_the_albedo():
-    """A uniform sky, and a huge light a hair above the receiver, hold the whole lobe: E."""
+    """A uniform sky, and a huge light 1e-3 of its size above the receiver, hold the whole lobe: E."""
     sky = Emitters.make(SKY, [1.0], LightSet.empty(), [0, 0])
-    big = polygon_emitter(rectangle(np.array([0, 0, 1e-3]), np.eye(3), 1e3, 1e3)[2])
+    big = polygon_emitter(rectangle(np.array([0, 0, 1.0]), np.eye(3), 1e3, 1e3)[2])
     for r in ROUGHNESS:
         for mu in (1.0, 0.3, 0.05):
             v = np.array([np.sqrt(1 - mu * mu), 0, mu])
             e = brdf.albedo(r, mu)
             a = max(r * r, brdf.ALPHA_MIN)
             assert ltc_value(sky, np.zeros(3), [0, 0, 1], v, a) == pytest.approx(e, rel=1e-12)
-            assert ltc_value(big, np.zeros(3), [0, 0, 1], v, a) == pytest.approx(e, rel=2e-3)
+            assert ltc_value(big, np.zeros(3), [0, 0, 1], v, a) == pytest.approx(e, rel=5e-3)  # 0.1° of sky left
 
 
 def test_behind_a_one_sided_light_is_dark():

@@ -308,7 +308,7 @@ def render(scene: Scene, settings: RenderSettings | None = None, progress=None, 
         # the light the VPL clamp removes, put back after every solve (core/vpl_compensation.py)
         compensation = vpl_compensation.ClampCompensation.build(
             scene, direct_lights, vpls, settings.indirect_bounces, settings.clamp_compensation, settings.clamp,
-            diagonal, shadow, keep[scene.casts_shadow[keep]], delta, compensation_rng(settings.seed, 0), stats)
+            diagonal, shadow, keep[scene.casts_shadow[keep]], delta, stats)
         stats.lights = len(lights)
         n = settings.pixel_samples
         passes_only = None if passes is None else set(passes)

@@ -52,9 +52,9 @@ def vpl_rng(seed: int) -> np.random.Generator:
 
 def compensation_rng(seed: int, index: int) -> np.random.Generator:
     """A fresh generator for the VPL clamp compensation (``core.vpl_compensation``) of render seed
-    ``seed`` (≥ 0): index 0 draws its light subset once per render, index k + 1 the directions of
-    pass k. One per pass, so a pass draws the same numbers whichever other passes a render traces
-    (``core.tensor`` traces a chunk's passes apart), and no other stream moves with or without it."""
+    ``seed`` (≥ 0): index k + 1 draws the directions and light subsets of pass k. One per pass, so a
+    pass draws the same numbers whichever other passes a render traces (``core.tensor`` traces a
+    chunk's passes apart), and no other stream moves with or without it."""
     return np.random.default_rng(np.random.SeedSequence([int(seed), COMPENSATION_STREAM, int(index)]))
 
 

@@ -19,8 +19,10 @@ gather point (an nx × ny jittered grid):
 with one closest-hit ray of length d_c per direction (a farther hit adds nothing, so the rays are
 short and most of them find nothing away from corners and contacts) against the surfaces light
 paths hit (the shadow casters), and L_o(y_k) for the hits only, by brute force (``core.matrix``)
-over the light set above, the VPLs of bounce < B (B ≥ 2) subsampled to at most ``SUBSET_VPLS``
-systematically ∝ luminance, each scaled by 1/(S p_j) (unbiased). The estimate is unbiased given
+over the light set above, or where it has more than ``SUBSET_LIGHTS`` = S lights over S of them
+drawn afresh for each group of ``SUBSET_GROUP`` hits, systematically ∝ luminance, each scaled by
+1/(S p_j) (an unbiased subset: ``light_subset``; the groups' errors are independent, so they average
+out over the image). The estimate is unbiased given
 the VPLs, so brute force plus ΔL converges to the unclamped light, Cycles', as ``vpl_count`` grows.
 Not recursive: for B ≥ 2 the VPLs that light y are themselves clamped there (a second-order loss).
 
@@ -28,8 +30,8 @@ Where no surface is within d_c of a gather point ΔL is exactly 0 and the image 
 one. It is an additive per-gather-point term, so it works after every solver's solve, in chunks of
 ``POINT_CHUNK`` gather points (K rays each). Its random numbers come from their own stream per pass
 (``core.streams.compensation_rng``), drawn on the main thread in a fixed order: the same image at
-any thread count. Cost: K · m closest-hit rays of length d_c per pass, plus |lights at y| shadow
-rays per hit (``RenderStats.compensation_rays``, ``compensation_points``).
+any thread count. Cost: K · m closest-hit rays of length d_c per pass, plus at most
+min(S, |lights at y|) shadow rays per hit (``RenderStats.compensation_rays``, ``compensation_points``).
 """
 from __future__ import annotations
 
@@ -41,36 +43,45 @@ from . import sampling
 from .brdf import lobe_terms
 from .gather import GatherPoints
 from .lights import LightSet
-from .matrix import shade_sum
+from .matrix import shade_sum_tasks
 from .vpl import VPLs, cosine_hemisphere, diffuse_albedo
 
 POINT_CHUNK = 1 << 15  # gather points per chunk: K closest-hit rays each, bounded temporaries
-SUBSET_VPLS = 4096  # VPLs of bounce < B kept to light the secondary points (B ≥ 2), at most
+SUBSET_LIGHTS = 1024  # lights that shade a secondary point, at most (an unbiased subset of larger light sets)
+SUBSET_GROUP = 256  # secondary points that share one subset (each group draws its own: their errors average out)
 
 
 def luminance(rgb) -> np.ndarray:
     return np.asarray(rgb, np.float64) @ np.array([0.2126, 0.7152, 0.0722])
 
 
-def secondary_lights(direct: LightSet, vpls: VPLs, bounces: int, rng: np.random.Generator,
-                     limit: int = SUBSET_VPLS) -> LightSet:
-    """What lights the secondary points y: the direct light set and the VPLs of bounce < ``bounces``
-    (none for one bounce), more than ``limit`` of them subsampled systematically ∝ luminance of
-    their intensity, each pick's intensity scaled by 1/(limit · p_j) (an unbiased subset)."""
+def secondary_lights(direct: LightSet, vpls: VPLs, bounces: int) -> LightSet:
+    """What lights the secondary points y: the direct light set and the VPLs of bounce <
+    ``bounces`` (none for one bounce)."""
     lower = np.flatnonzero(vpls.bounce < int(bounces)) if len(vpls.bounce) else np.zeros(0, np.int64)
     if not len(lower):
         return direct
-    sub = vpls.lights.subset(lower)
-    if len(sub) > limit:
-        w = np.maximum(luminance(sub.intensity), 0.0)
-        if w.sum() > 0:
-            cdf = np.cumsum(w) / w.sum()
-            picks = np.minimum(np.searchsorted(cdf, (np.arange(limit) + rng.random()) / limit, side="right"),
-                               len(w) - 1)
-            scale = w.sum() / (limit * w[picks])
-            sub = sub.subset(picks)
-            sub.intensity = (sub.intensity.astype(np.float64) * scale[:, None]).astype(sub.intensity.dtype)
-    return LightSet.concatenate([direct, sub])
+    return LightSet.concatenate([direct, vpls.lights.subset(lower)])
+
+
+def light_subset(lights: LightSet, rng: np.random.Generator, limit: int = SUBSET_LIGHTS) -> LightSet:
+    """``lights`` itself when it has at most ``limit`` lights; otherwise ``limit`` draws by
+    systematic sampling ∝ the luminance of their intensity (one uniform number), each distinct light
+    once with its intensity × (its draws)/(limit · p_j): an unbiased estimate of any sum over the
+    lights (the analytic emitters' factor c_e is computed from their whole sample table, so it holds
+    for a subset of their samples too)."""
+    if len(lights) <= limit:
+        return lights
+    w = np.maximum(luminance(lights.intensity), 0.0)
+    total = w.sum()
+    if not total > 0:
+        return lights
+    cdf = np.cumsum(w) / total
+    picks = np.minimum(np.searchsorted(cdf, (np.arange(limit) + rng.random()) / limit, side="right"), len(w) - 1)
+    picks, draws = np.unique(picks, return_counts=True)
+    sub = lights.subset(picks)
+    sub.intensity = sub.intensity * (draws * total / (limit * w[picks]))[:, None]
+    return sub
 
 
 @dataclass
@@ -92,14 +103,14 @@ class ClampCompensation:
 
     @staticmethod
     def build(scene, direct: LightSet, vpls: VPLs, bounces: int, rays: int, clamp: float, diagonal: float,
-              tracer, triangle_index, delta: float, rng: np.random.Generator, stats=None):
+              tracer, triangle_index, delta: float, stats=None):
         """The compensation, or None where it is 0 by construction: no bounce, K = 0, no clamp
         (d_c = clamp · diagonal = 0), no VPL or no light."""
         d_clamp = float(clamp) * float(diagonal)
         if int(bounces) <= 0 or int(rays) <= 0 or not d_clamp > 0 or not len(vpls.lights) or not len(direct):
             return None
         return ClampCompensation(scene, tracer, np.asarray(triangle_index, np.int64),
-                                 secondary_lights(direct, vpls, bounces, rng), d_clamp, float(delta), int(rays), stats)
+                                 secondary_lights(direct, vpls, bounces), d_clamp, float(delta), int(rays), stats)
 
     def radiance(self, gp: GatherPoints, rng: np.random.Generator, progress=None) -> np.ndarray:
         """ΔL (m, 3) float64 [W/(m²·sr)] at every gather point of ``gp`` (0 where no surface is
@@ -162,7 +173,13 @@ class ClampCompensation:
                                  np.zeros(len(y), np.int64), 1.0, n_y.astype(f32))
         if stats is not None:
             stats.compensation_points += len(y)
-        L_y = shade_sum(secondary, self.lights, self.tracer, self.delta, stats)  # ρ_d/π × irradiance at y
+        # ρ_d/π × irradiance at y: over all the lights, or each group of points over its own subset
+        if len(self.lights) <= SUBSET_LIGHTS:
+            tasks = [(None, self.lights)]
+        else:
+            tasks = [(np.arange(a, min(a + SUBSET_GROUP, len(y))), light_subset(self.lights, rng))
+                     for a in range(0, len(y), SUBSET_GROUP)]
+        L_y = shade_sum_tasks(secondary, tasks, self.tracer, self.delta, stats)
         # f(x, ω) of the gather point's full BRDF (the VPLs' elements use it): lobe_terms with g = 1
         who = owner[hit]
         ones = np.ones((len(who), 1), np.float32)

@@ -158,21 +158,31 @@ def test_extreme_powers_give_no_nan():
     assert np.all(np.isfinite(out.combined)) and out.stats.nonfinite_values == 0
 
 
-def test_secondary_lights_one_bounce_is_the_direct_set_and_more_bounces_an_unbiased_subset():
+def test_secondary_lights_and_their_unbiased_subset():
     direct = LightSet.make(ORIENTED, np.zeros((2, 3)), np.ones((2, 3)), normal=[[0, 0, 1]] * 2)
     n = 10000
     rng = np.random.default_rng(3)
     lum = rng.random(n) ** 4
     bounce = np.where(np.arange(n) < n // 2, 1, 2).astype(np.int16)
-    v = VPLs(LightSet.make(ORIENTED, rng.random((n, 3)), lum[:, None] * np.ones(3), normal=[[0, 0, 1]] * n),
+    colour = rng.random((n, 3)) + 0.1
+    v = VPLs(LightSet.make(ORIENTED, rng.random((n, 3)), lum[:, None] * colour, normal=[[0, 0, 1]] * n),
              bounce, np.zeros((n, 3)))
-    assert vpl_compensation.secondary_lights(direct, v, 1, rng) is direct
-    all_lower = vpl_compensation.secondary_lights(direct, v, 2, rng, limit=n)  # 5000 ≤ limit: all of them
-    assert len(all_lower) == 2 + n // 2
-    sub = vpl_compensation.secondary_lights(direct, v, 3, rng, limit=512)  # bounces 1 and 2, 10 000 → 512
-    assert len(sub) == 2 + 512
-    np.testing.assert_allclose(sub.intensity[2:].sum(0), v.lights.intensity.sum(0), rtol=1e-9)
-    np.testing.assert_array_equal(sub.intensity[:2], direct.intensity)
+    assert vpl_compensation.secondary_lights(direct, v, 1) is direct  # one bounce: the direct light only
+    assert len(vpl_compensation.secondary_lights(direct, v, 2)) == 2 + n // 2  # and the first bounce's VPLs
+    pool = vpl_compensation.secondary_lights(direct, v, 3)
+    assert len(pool) == 2 + n
+    assert vpl_compensation.light_subset(pool, rng, limit=len(pool)) is pool
+    # 512 of 10 002: each distinct pick once, the luminance sum exact, RGB sums unbiased over draws
+    sums = []
+    for _ in range(200):
+        sub = vpl_compensation.light_subset(pool, rng, limit=512)
+        assert len(sub) <= 512 and len(np.unique(sub.position, axis=0)) == len(sub)
+        np.testing.assert_allclose(vpl_compensation.luminance(sub.intensity).sum(),
+                                   vpl_compensation.luminance(pool.intensity).sum(), rtol=1e-9)
+        sums.append(sub.intensity.sum(0))
+    sums = np.array(sums)
+    stderr = sums.std(0) / np.sqrt(len(sums))
+    assert np.all(np.abs(sums.mean(0) - pool.intensity.sum(0)) < 4 * stderr + 1e-9)
 
 
 def test_settings():

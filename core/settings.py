@@ -197,7 +197,7 @@ SETTINGS: tuple[Setting, ...] = (
         min=0.0, max=1.0, soft_max=0.1, step=0.1, precision=3, subtype='FACTOR', panel=INDIRECT,
         order=2, active_when="indirect_bounces"),
     Setting(
-        "clamp_compensation", int, 4, "Clamp Compensation",
+        "clamp_compensation", int, 16, "Clamp Compensation",
         "Rays per pixel sample that put back the indirect light the Clamp removes near corners and "
         "contacts (Kollig and Keller): each looks for a surface closer than the clamp distance and "
         "shades it with the direct light, so corners converge to their true brightness as VPL Count "

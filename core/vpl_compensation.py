@@ -48,7 +48,8 @@ from .vpl import VPLs, cosine_hemisphere, diffuse_albedo
 
 POINT_CHUNK = 1 << 15  # gather points per chunk: K closest-hit rays each, bounded temporaries
 SUBSET_LIGHTS = 1024  # lights that shade a secondary point, at most (an unbiased subset of larger light sets)
-SUBSET_GROUP = 256  # secondary points that share one subset (each group draws its own: their errors average out)
+SUBSET_GROUP = 256  # secondary points that share one subset (each group draws its own: errors average out);
+# 256 × S = 2¹⁸ elements, so each group's shadow rays reach Embree in large batches
 
 
 def luminance(rgb) -> np.ndarray:
@@ -64,12 +65,13 @@ def secondary_lights(direct: LightSet, vpls: VPLs, bounces: int) -> LightSet:
     return LightSet.concatenate([direct, vpls.lights.subset(lower)])
 
 
-def light_subset(lights: LightSet, rng: np.random.Generator, limit: int = SUBSET_LIGHTS) -> LightSet:
+def light_subset(lights: LightSet, rng: np.random.Generator, limit: int | None = None) -> LightSet:
     """``lights`` itself when it has at most ``limit`` lights; otherwise ``limit`` draws by
     systematic sampling ∝ the luminance of their intensity (one uniform number), each distinct light
     once with its intensity × (its draws)/(limit · p_j): an unbiased estimate of any sum over the
     lights (the analytic emitters' factor c_e is computed from their whole sample table, so it holds
-    for a subset of their samples too)."""
+    for a subset of their samples too). limit: None = ``SUBSET_LIGHTS``."""
+    limit = SUBSET_LIGHTS if limit is None else int(limit)
     if len(lights) <= limit:
         return lights
     w = np.maximum(luminance(lights.intensity), 0.0)

@@ -1,7 +1,7 @@
 """The VPL clamp's compensation (core/vpl_compensation.py) against converged Cycles: error and time.
 
     .venv/bin/python examples/bench/vpl_compensation.py [--scenes cornell,temple] [--threads 2]
-        [--spp 1024] [--rays 0,4,16] [--vpls 12000,48000] [--size 80x60]
+        [--spp 1024] [--rays 0,4,16] [--vpls 12000,48000] [--size 80x60] [--subset 1024] [--no-mrcs]
 
 For each scene (the quick .blend files of ``error_vs_time.py``, optionally at another resolution),
 converged Cycles with one diffuse bounce (two seeds, cached in .cache/bench/; their mean is the
@@ -45,7 +45,11 @@ def main(argv=None) -> int:
     ap.add_argument("--vpls", default="", help="VPL counts for brute force (default: the scene's)")
     ap.add_argument("--size", default="", help="WxH instead of the quick file's resolution")
     ap.add_argument("--no-mrcs", action="store_true")
+    ap.add_argument("--subset", type=int, default=0, help="vpl_compensation.SUBSET_LIGHTS (0: its default)")
     a = ap.parse_args(argv)
+    from core import vpl_compensation
+    if a.subset:
+        vpl_compensation.SUBSET_LIGHTS = a.subset
     from core.render import render
     from core.settings import RenderSettings
     rays = [int(r) for r in a.rays.split(",")]
@@ -87,16 +91,19 @@ def main(argv=None) -> int:
                 img = out.combined[..., :3].astype(np.float64)
                 st = out.stats
                 row = dict(scene=name, size=f"{w}x{h}", solver=solver, vpl_count=n, vpls=st.vpls, compensation=k,
+                           subset=vpl_compensation.SUBSET_LIGHTS,
                            rel_l2_vs_cycles=round(rel_l2(img, cyc), 5), mean_ratio=round(img.mean() / cyc.mean(), 5),
                            seconds=round(wall, 2), cpu_seconds=round(cpu, 2),
                            compensation_seconds=round(st.phase_seconds.get("compensation", 0.0), 2),
                            compensation_rays=st.compensation_rays, compensation_points=st.compensation_points,
+                           shadow_rays=st.rays_cast,
                            cycles_sigma=round(sigma, 5), load=round(load, 2))
                 rows.append(row)
                 print(f"  {solver:<11} {n:6d} paths ({st.vpls} VPLs), compensation {k:3d}: vs Cycles "
                       f"{row['rel_l2_vs_cycles']:.4f}, mean {row['mean_ratio']:.4f}; {wall:6.1f} s wall, "
                       f"{cpu:6.1f} s CPU, compensation {row['compensation_seconds']:5.1f} s "
-                      f"({st.compensation_rays} rays, {st.compensation_points} points); load {load:.1f}", flush=True)
+                      f"({st.compensation_rays} rays, {st.compensation_points} points); "
+                      f"{st.rays_cast / 1e6:.2f} M shadow rays in all; load {load:.1f}", flush=True)
                 os.makedirs(OUT, exist_ok=True)
                 from core.png import write_png
                 write_png(os.path.join(OUT, f"vplc_{name}_{solver.lower()}_{n}_{k}.png"), img)

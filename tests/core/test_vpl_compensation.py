@@ -187,5 +187,5 @@ def test_secondary_lights_and_their_unbiased_subset():
 
 def test_settings():
     s = RenderSettings()
-    assert s.clamp_compensation == 4 and not s.validate()
+    assert s.clamp_compensation == 16 and not s.validate()
     assert RenderSettings(clamp_compensation=-1).validate()

@@ -35,6 +35,7 @@ min(S, |lights at y|) shadow rays per hit (``RenderStats.compensation_rays``, ``
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -47,9 +48,9 @@ from .matrix import shade_sum_tasks
 from .vpl import VPLs, cosine_hemisphere, diffuse_albedo
 
 POINT_CHUNK = 1 << 15  # gather points per chunk: K closest-hit rays each, bounded temporaries
-SUBSET_LIGHTS = 1024  # lights that shade a secondary point, at most (an unbiased subset of larger light sets)
-SUBSET_GROUP = 256  # secondary points that share one subset (each group draws its own: errors average out);
-# 256 × S = 2¹⁸ elements, so each group's shadow rays reach Embree in large batches
+SUBSET_LIGHTS = 256  # lights that shade a secondary point, at most (an unbiased subset of larger light sets)
+SUBSET_GROUP = 1024  # secondary points that share one subset (each group draws its own: errors average out);
+# 1024 × S = 2¹⁸ elements, so each group's shadow rays reach Embree in large batches
 
 
 def luminance(rgb) -> np.ndarray:
@@ -65,24 +66,72 @@ def secondary_lights(direct: LightSet, vpls: VPLs, bounces: int) -> LightSet:
     return LightSet.concatenate([direct, vpls.lights.subset(lower)])
 
 
+def _emitter_by_emitter(emitter) -> bool:
+    """Whether the analytic emitters' samples (ids ``emitter`` ≥ 0, (n,)) come in increasing ids,
+    each emitter's as one contiguous run of lights."""
+    idx = np.flatnonzero(emitter >= 0)
+    ids = emitter[idx]
+    if np.any(np.diff(ids) < 0):
+        return False
+    _, first, count = np.unique(ids, return_index=True, return_counts=True)
+    return bool(np.all(idx[first + count - 1] - idx[first] == count - 1))
+
+
 def light_subset(lights: LightSet, rng: np.random.Generator, limit: int | None = None) -> LightSet:
-    """``lights`` itself when it has at most ``limit`` lights; otherwise ``limit`` draws by
-    systematic sampling ∝ the luminance of their intensity (one uniform number), each distinct light
-    once with its intensity × (its draws)/(limit · p_j): an unbiased estimate of any sum over the
-    lights (the analytic emitters' factor c_e is computed from their whole sample table, so it holds
-    for a subset of their samples too). limit: None = ``SUBSET_LIGHTS``."""
+    """``lights`` itself when it has at most ``limit`` lights; otherwise an unbiased subset of at most
+    ``limit``: the lights bright enough to be drawn whatever the offset (luminance ≥ the rest's sum
+    over the draws left) as they are, and the others by systematic sampling ∝ the luminance of their
+    intensity (one uniform number), each distinct light once with its intensity × (its draws)/(r ·
+    p_j), r the draws left. limit: None = ``SUBSET_LIGHTS``.
+
+    The drawn samples of each analytic emitter (``core.analytic``) become that emitter's own sample
+    table, their D_e weights the luminance of their scaled intensity divided by q_e, the chance
+    that the emitter has a light in the subset at all: so c_e =
+    U_e/D_e is the ratio over the drawn samples, and unoccluded they sum to U_e/q_e — to U_e exactly
+    where the emitter is always drawn, and to U_e in expectation otherwise. (With the table's own
+    D_e instead a subset would be unbiased but as noisy as the few samples that dominate D_e near
+    the emitter.)"""
     limit = SUBSET_LIGHTS if limit is None else int(limit)
     if len(lights) <= limit:
         return lights
     w = np.maximum(luminance(lights.intensity), 0.0)
-    total = w.sum()
-    if not total > 0:
+    if not w.sum() > 0:
         return lights
-    cdf = np.cumsum(w) / total
-    picks = np.minimum(np.searchsorted(cdf, (np.arange(limit) + rng.random()) / limit, side="right"), len(w) - 1)
-    picks, draws = np.unique(picks, return_counts=True)
+    # lights that would be drawn at least once whatever the offset are taken as they are (weight 1)
+    certain = np.zeros(len(w), bool)
+    for _ in range(16):
+        rest, rest_total = limit - int(certain.sum()), w[~certain].sum()
+        new = ~certain & (w * rest >= rest_total)
+        if rest <= 0 or not np.any(new):
+            break
+        certain |= new
+    rest, rest_total = limit - int(certain.sum()), w[~certain].sum()
+    weight = np.zeros(len(w))
+    weight[certain] = 1.0
+    if rest > 0 and rest_total > 0:
+        others = np.flatnonzero(~certain)
+        cdf = np.cumsum(w[others]) / rest_total
+        drawn = others[np.minimum(np.searchsorted(cdf, (np.arange(rest) + rng.random()) / rest, side="right"),
+                                  len(others) - 1)]
+        drawn, draws = np.unique(drawn, return_counts=True)
+        weight[drawn] = draws * rest_total / (rest * w[drawn])
+    picks = np.flatnonzero(weight > 0)
     sub = lights.subset(picks)
-    sub.intensity = sub.intensity * (draws * total / (limit * w[picks]))[:, None]
+    sub.intensity = sub.intensity * weight[picks][:, None]
+    em = lights.emitters
+    if em is None or not np.any(sub.emitter >= 0) or not _emitter_by_emitter(lights.emitter):
+        return sub  # not emitter by emitter: the table's own D_e (still unbiased)
+    # q_e: 1 with a certain sample, else its uncertain samples' chance of a draw (one run of the CDF)
+    own = lights.emitter >= 0
+    share = np.bincount(lights.emitter[own & ~certain], weights=w[own & ~certain], minlength=len(em.kind))
+    q = np.minimum(1.0, rest * share / rest_total) if rest > 0 and rest_total > 0 else np.zeros(len(em.kind))
+    q[np.unique(lights.emitter[own & certain])] = 1.0
+    analytic = np.flatnonzero(sub.emitter >= 0)
+    ids = sub.emitter[analytic]
+    table = sub.subset(analytic)
+    start = np.concatenate([[0], np.cumsum(np.bincount(ids, minlength=len(em.kind)))]).astype(np.int64)
+    sub.emitters = dataclasses.replace(em, samples=table, start=start,
+                                       weight=luminance(table.intensity) / np.maximum(q[ids], 1e-300))
     return sub
 
 

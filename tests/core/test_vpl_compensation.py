@@ -189,3 +189,34 @@ def test_settings():
     s = RenderSettings()
     assert s.clamp_compensation == 16 and not s.validate()
     assert RenderSettings(clamp_compensation=-1).validate()
+
+
+def test_a_subset_of_an_analytic_emitters_samples_keeps_its_unshadowed_light_exact():
+    # an area light of 4096 samples (its unshadowed light exact, core/analytic.py) and a point light
+    # over a plane, no occluder: 64 of the 4097 lights shade the plane points as all of them do
+    from core.gather import GatherPoints
+    from core.lights import build_light_set
+    from core.matrix import shade_sum
+    from core.streams import lights_rng
+    from core.visibility import RayTracer
+    v, t = shapes.plane(4.0)
+    m = np.eye(4)
+    m[:3, 3] = [0.3, 0.0, 0.4]
+    s = Scene(vertices=v, triangles=t, area_lights=AreaLights(matrix=[m], shape=[0], size=[[0.5, 0.5]],
+                                                               power=[[40, 40, 40]]),
+              point_lights=PointLights(position=[[-0.5, 0.2, 1.0]], power=[[100, 100, 100]]))
+    lights = build_light_set(s, 4096, lights_rng(0))
+    assert len(lights) == 4097 and lights.emitters is not None
+    xy = np.random.default_rng(1).uniform(-1.5, 1.5, (300, 2))
+    pos = np.c_[xy, np.zeros(len(xy))].astype(np.float32)
+    up = np.tile(np.float32([0, 0, 1]), (len(pos), 1))
+    gp = GatherPoints(pos, up, up, np.full((len(pos), 3), 0.5, np.float32), np.zeros(len(pos), np.int64), 1.0)
+    tracer = RayTracer(v, t, 1)
+    try:
+        full = shade_sum(gp, lights, tracer, 1e-5)
+        for seed in range(3):
+            sub = vpl_compensation.light_subset(lights, np.random.default_rng(seed), limit=64)
+            assert len(sub) <= 64
+            np.testing.assert_allclose(shade_sum(gp, sub, tracer, 1e-5), full, rtol=1e-5)
+    finally:
+        tracer.close()

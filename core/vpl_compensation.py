@@ -19,11 +19,13 @@ gather point (an nx × ny jittered grid):
 with one closest-hit ray of length d_c per direction (a farther hit adds nothing, so the rays are
 short and most of them find nothing away from corners and contacts) against the surfaces light
 paths hit (the shadow casters), and L_o(y_k) for the hits only, by brute force (``core.matrix``)
-over the light set above, or where it has more than ``SUBSET_LIGHTS`` = S lights over S of them
-drawn afresh for each group of ``SUBSET_GROUP`` hits, systematically ∝ luminance, each scaled by
-1/(S p_j) (an unbiased subset: ``light_subset``; the groups' errors are independent, so they average
-out over the image). The estimate is unbiased given
-the VPLs, so brute force plus ΔL converges to the unclamped light, Cycles', as ``vpl_count`` grows.
+over the light set above, or where it has more than ``SUBSET_LIGHTS`` = S lights over at most S
+of them drawn afresh for each group of ``SUBSET_GROUP`` hits (``light_subset``: the brightest as
+they are, the others systematically ∝ luminance and reweighted, each analytic emitter's drawn
+samples its own ratio estimator, so an unoccluded emitter's light stays exact; the groups' errors
+are independent and average out over the image). The estimate is unbiased given the VPLs (up to
+the ratio estimator's own bias in a subset's penumbrae), so brute force plus ΔL converges to the
+unclamped light, Cycles', as ``vpl_count`` grows.
 Not recursive: for B ≥ 2 the VPLs that light y are themselves clamped there (a second-order loss).
 
 Where no surface is within d_c of a gather point ΔL is exactly 0 and the image is the uncompensated

@@ -1,7 +1,8 @@
 """The VPL clamp's compensation (core/vpl_compensation.py) against converged Cycles: error and time.
 
     .venv/bin/python examples/bench/vpl_compensation.py [--scenes cornell,temple] [--threads 2]
-        [--spp 1024] [--rays 0,4,16] [--vpls 12000,48000] [--size 80x60] [--subset 1024] [--no-mrcs]
+        [--spp 1024] [--rays 0,4,16] [--vpls 12000,48000] [--size 80x60] [--subset 256]
+        [--solvers BRUTE_FORCE,MRCS] [--full]
 
 For each scene (the quick .blend files of ``error_vs_time.py``, optionally at another resolution),
 converged Cycles with one diffuse bounce (two seeds, cached in .cache/bench/; their mean is the
@@ -10,7 +11,9 @@ export: brute force at each VPL count and default MRCS (300 × 900) at the first
 ``--rays`` compensation setting (0 = off) and the same seed. Each line: relative L2 against Cycles,
 mean brightness ratio, wall time, CPU time of this process, the compensation phase's wall time,
 its rays and shaded points, and the load average (2 cores shared by other processes: compare the
-lines of one run side by side, not with other runs). Writes out/bench/vpl_compensation.csv.
+lines of one run side by side, not with other runs). ``--full`` takes the full benchmark's light
+set (the temple's 40 000 sky directions and 180 000 light paths) instead of the quick one's.
+Writes out/bench/vpl_compensation.csv.
 """
 from __future__ import annotations
 
@@ -44,7 +47,9 @@ def main(argv=None) -> int:
     ap.add_argument("--rays", default="0,4,16", help="clamp_compensation values (0 = off)")
     ap.add_argument("--vpls", default="", help="VPL counts for brute force (default: the scene's)")
     ap.add_argument("--size", default="", help="WxH instead of the quick file's resolution")
-    ap.add_argument("--no-mrcs", action="store_true")
+    ap.add_argument("--solvers", default="BRUTE_FORCE,MRCS", help="brute force at every VPL count, MRCS at the first")
+    ap.add_argument("--full", action="store_true", help="the full benchmark's light set (scene.rowcol) "
+                                                         "instead of the quick one's")
     ap.add_argument("--subset", type=int, default=0, help="vpl_compensation.SUBSET_LIGHTS (0: its default)")
     a = ap.parse_args(argv)
     from core import vpl_compensation
@@ -78,11 +83,14 @@ def main(argv=None) -> int:
         sigma = float(np.linalg.norm(conv[0]["image"] - conv[1]["image"]) / (2 * np.linalg.norm(cyc)))
         print(f"\n== {name} {w}×{h}: converged Cycles {a.spp} spp × 2 ({float(conv[0]['seconds']):.0f} s each), "
               f"σ = {sigma:.4f}; load average {loadavg():.1f}", flush=True)
-        vpls = [int(v) for v in a.vpls.split(",")] if a.vpls else [spec.rowcol.get("vpl_count", 10000)]
-        runs = [("BRUTE_FORCE", n) for n in vpls] + ([] if a.no_mrcs else [("MRCS", vpls[0])])
+        rowcol = evt.scenes(False)[name].rowcol if a.full else spec.rowcol
+        vpls = [int(v) for v in a.vpls.split(",")] if a.vpls else [rowcol.get("vpl_count", 10000)]
+        solvers = a.solvers.split(",")
+        runs = ([("BRUTE_FORCE", n) for n in vpls] if "BRUTE_FORCE" in solvers else []) + (
+            [("MRCS", vpls[0])] if "MRCS" in solvers else [])
         for solver, n in runs:
             for k in rays:
-                settings = RenderSettings(**{**spec.rowcol, "solver": solver, "vpl_count": n, "clamp_compensation": k,
+                settings = RenderSettings(**{**rowcol, "solver": solver, "vpl_count": n, "clamp_compensation": k,
                                              "threads": a.threads, "seed": 0})
                 load = loadavg()
                 t, c = time.perf_counter(), time.process_time()

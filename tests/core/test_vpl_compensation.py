@@ -11,6 +11,7 @@ from core.lights import ORIENTED, LightSet
 from core.render import render
 from core.scene import AreaLights, Camera, Materials, PointLights, Scene
 from core.settings import RenderSettings
+from core.solvers import REFERENCE_SOLVER, SOLVERS
 from core.vpl import VPLs
 
 
@@ -66,7 +67,7 @@ def test_the_same_term_is_added_after_every_solver():
     ref_on, ref_off = furnace(1, 0.08, 4, **kw).combined, furnace(1, 0.08, 0, **kw).combined
     added = ref_on - ref_off
     assert added[..., :3].mean() > 0.005
-    for solver in ("MRCS", "VISIBILITY_CLUSTERING", "LIGHTSLICE", "LIGHTCUTS"):
+    for solver in (s for s in SOLVERS if s != REFERENCE_SOLVER):  # every registered solver
         on, off = furnace(1, 0.08, 4, solver=solver, **kw), furnace(1, 0.08, 0, solver=solver, **kw)
         assert on.stats.solver == solver
         np.testing.assert_allclose(on.combined - off.combined, added, atol=2e-6)

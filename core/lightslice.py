@@ -23,7 +23,7 @@ import numpy as np
 
 from . import clustering, matrix
 from .gather import GatherPoints
-from .mrcs import global_clustering, reduced_columns, representatives
+from .mrcs import global_clustering, representatives
 from .stats import phase, sub_progress
 
 if TYPE_CHECKING:
@@ -172,11 +172,11 @@ def solve(ctx: SolveContext) -> LightSliceResult:
         near = neighbours(feats, labels, n_neighbours)
     if stats is not None:
         stats.rows = len(rows)
-    with phase(stats, "rows"):
-        R = matrix.rows(gp.subset(rows), lights, tracer, delta, stats,
-                        sub_progress(progress, 0.0, 0.15, "Rows"))
+    with phase(stats, "rows"):  # ρ (n, 3r) straight from the blocks, as MRCS: no (r, n, 3) rows beside it
+        rho = matrix.reduced_matrix(gp.subset(rows), lights, tracer, delta, stats,
+                                    sub_progress(progress, 0.0, 0.15, "Rows"))
+    by_row = rho.reshape(len(lights), len(rows), 3)
     with phase(stats, "cluster"):
-        rho = reduced_columns(R)
         norms = clustering.column_norms(rho)
         glabels, _ = global_clustering(rho, norms, n_columns, lights, streams.clustering, tracer.check_cancel)
         tasks = []
@@ -186,7 +186,7 @@ def solve(ctx: SolveContext) -> LightSliceResult:
         for s in range(len(rows)):
             if s % 16 == 0:
                 tracer.check_cancel()
-            local = reduced_columns(R[near[s]])
+            local = by_row[:, near[s]].reshape(len(lights), -1)  # = reduced_columns of those rows
             if slice_columns > n_columns:
                 lab, lnorm, b, a = refine(local, glabels, slice_columns, streams.clustering)
             else:
@@ -201,7 +201,7 @@ def solve(ctx: SolveContext) -> LightSliceResult:
             tasks.append((members[s], lights.scaled(chosen, weight)))
             if progress is not None and s % 32 == 0:
                 progress(0.15 + 0.1 * s / len(rows), "Refining slices")
-        del R
+        del rho, by_row
     columns = sum(len(t[1]) for t in tasks)
     if stats is not None:
         stats.clusters = columns // max(len(rows), 1)  # mean per slice

@@ -5,7 +5,7 @@ import tracemalloc
 import numpy as np
 import pytest
 
-from core import clustering, gather, matrix, mrcs
+from core import clustering, gather, lightslice, matrix, mrcs
 from core.errors import RenderCancelled
 from core.lights import DIRECTIONAL
 from core.render import render
@@ -159,3 +159,23 @@ def test_map_ordered_keeps_order_propagates_errors_and_drops_on_cancel():
         assert len(ran) <= 5  # units never submitted are never run
     finally:
         tracer.close()
+
+
+def test_lightslice_holds_one_reduced_matrix_and_no_rows_beside_it(monkeypatch):
+    """LightSlice builds ρ (n, 3r) float32 straight from the blocks, as MRCS, and takes each
+    slice's local columns from it: no (r, n, 3) rows beside ρ (they doubled its memory)."""
+    n = 60000
+    s = Prepared(occluded_scene(n, 24), budget=4)
+    monkeypatch.setattr(matrix, "BLOCK_ELEMENTS", 1 << 14)
+    monkeypatch.setattr(clustering, "CHUNK", 256)
+    tracemalloc.start()
+    try:
+        tracemalloc.reset_peak()
+        base = tracemalloc.get_traced_memory()[0]
+        res = lightslice.solve(s.context(1, slices=60, slice_neighbors=2, global_clusters=100, slice_columns=100))
+        peak = tracemalloc.get_traced_memory()[1] - base
+    finally:
+        tracemalloc.stop()
+    assert len(res.rows) == 60 and np.all(np.isfinite(res.radiance)) and res.radiance.max() > 0
+    rho_bytes = n * 3 * len(res.rows) * 4
+    assert rho_bytes < peak < 1.35 * rho_bytes, (peak, rho_bytes)

@@ -3,8 +3,9 @@
 ``geometry_term`` evaluates G_ij (cosines, falloff, spot cone, clamp) for a block of gather points
 × lights without visibility; ``evaluate`` walks a (gather points × lights) product in bounded
 blocks, casts one occlusion ray per element whose G is non-zero (the others are skipped and
-counted) and hands each block's G·V to a consumer. Ray queries of one block run while numpy
-prepares the next, so shading overlaps Embree.
+counted) and hands each block's G·V to a consumer. Each block — G, ray set-up (``shadow_rays``),
+queries and the caller's ``shade`` — is one unit of work on the ray threads and the calling
+thread (numpy and Embree release the GIL), its result consumed in a fixed order.
 
 Lambert receivers: f_i = ρ_i / π; the RGB element is (G·V)_ij · (ρ_i/π) ⊗ L_j where L_j is the
 light's ``intensity`` (I, Φ or E by kind).
@@ -43,7 +44,7 @@ BLOCK_ELEMENTS = 1 << 19  # matrix elements per block: bounds every (gather poin
 LIGHT_CHUNK = None  # lights per task of ``reduced_matrix`` (None: as many as fill one block with all rows)
 FAR = np.float32(1e30)
 PREVIEW_SECONDS = 1.0  # at most one intermediate image per second
-PIPELINE_DEPTH = 2  # blocks whose rays are in flight while numpy prepares the next one
+PIPELINE_DEPTH = 2  # batches in flight ahead: evaluate's blocks beyond one per ray thread, lightcuts' batches
 
 
 class Throttle:
@@ -340,7 +341,7 @@ def evaluate(gp: GatherPoints, tasks, tracer, delta: float, consume, stats=None,
     (task, gather_block, light_slice, gv, seg, g, visible), the unoccluded G (b, l) and the
     visibility (b, l) bool as well (visibility clustering needs V where S is 0).
     block_elements: elements per block (None: BLOCK_ELEMENTS); memory stays O(block_elements ×
-    (threads + 2)) whatever the sizes of gp and the tasks."""
+    (threads + PIPELINE_DEPTH)) whatever the sizes of gp and the tasks."""
     block_elements = block_elements or BLOCK_ELEMENTS
     plan = []
     for t, (gather, lights) in enumerate(tasks):
@@ -366,7 +367,7 @@ def evaluate(gp: GatherPoints, tasks, tracer, delta: float, consume, stats=None,
         cast = g.size if raw else len(idx)
         return cast, g.size - cast, args if shade is None else (t, gi, ls, shade(*args))
 
-    for k, (cast, skipped, args) in enumerate(tracer.map_ordered(block, plan)):
+    for k, (cast, skipped, args) in enumerate(tracer.map_ordered(block, plan, tracer.threads + PIPELINE_DEPTH)):
         if tracer.stats is not None:
             tracer.stats.rays_cast += cast
         if stats is not None:

@@ -14,8 +14,8 @@ count T, the same rays go through
 - ``embreex``: ``EmbreeScene.run(..., query="OCCLUDED")`` in one call per thread on 1/T of the
   rays (T plain threads, no chunking): the floor of what Embree costs;
 - ``RayTracer``: ``core.visibility.RayTracer.submit_occluded`` once per block with up to
-  ``core.matrix.PIPELINE_DEPTH`` blocks in flight, as ``matrix.evaluate`` calls it (chunks on its
-  thread pool, the ray clock, contiguity copies, result concatenation);
+  ``core.matrix.PIPELINE_DEPTH`` blocks in flight (chunks on its thread pool, the ray clock,
+  contiguity copies, result concatenation): the visibility layer alone;
 - ``evaluate``: ``core.matrix.evaluate`` over the same blocks with a consumer that does nothing —
   the whole solver path: G, ray set-up in numpy, the queries (its rays are the same set), each
   block one unit of ``RayTracer.map_ordered`` on the T ray threads and the calling thread.
@@ -108,7 +108,7 @@ def run_embreex(escene, o, d, t, pool=None):
 
 
 def run_tracer(tracer, o, d, t, sizes):
-    """The blocks through RayTracer.submit_occluded, PIPELINE_DEPTH in flight, as matrix.evaluate."""
+    """The blocks through RayTracer.submit_occluded, PIPELINE_DEPTH in flight."""
     out, pending, a = [], [], 0
     for n in sizes:
         pending.append(tracer.submit_occluded(o[a:a + n], d[a:a + n], t[a:a + n]))

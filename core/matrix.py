@@ -353,18 +353,22 @@ def evaluate(gp: GatherPoints, tasks, tracer, delta: float, consume, stats=None,
         t, gi, ls = item
         pos, off = gp.position[gi], gp.offset_normal[gi]
         g, seg = geometry_term(pos, gp.normal[gi], tasks[t][1].subset(ls))
-        idx = None if raw else np.flatnonzero(g.reshape(-1) > 0)
+        idx = None  # None: every element has its ray
+        if not raw:
+            positive = g.reshape(-1) > 0
+            if np.count_nonzero(positive) < g.size:
+                idx = np.flatnonzero(positive)
         blocked = occluded_here(tracer, pos, off, seg, idx, delta)
         if raw:
             visible = ~blocked.reshape(g.shape)
             args = (t, gi, ls, g * visible, seg, g, visible)
         else:
-            if len(idx) == g.size:  # every element has its ray: g·1 = g, g·0 = 0 (g ≥ 0, finite)
+            if idx is None:  # g·1 = g, g·0 = 0 (g ≥ 0, finite)
                 np.multiply(g, ~blocked.reshape(g.shape), out=g)
             else:
                 g.reshape(-1)[idx[blocked]] = 0.0
             args = (t, gi, ls, g, seg)
-        cast = g.size if raw else len(idx)
+        cast = len(blocked)
         return cast, g.size - cast, args if shade is None else (t, gi, ls, shade(*args))
 
     for k, (cast, skipped, args) in enumerate(tracer.map_ordered(block, plan, tracer.threads + PIPELINE_DEPTH)):

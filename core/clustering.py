@@ -191,6 +191,18 @@ def best_split(rho: np.ndarray, norms: np.ndarray, rng: np.random.Generator, mem
     return left, float(cost_l[cut]), float(cost_r[cut])
 
 
+def prefix_sums(x: np.ndarray):
+    """In place, x (k, c) float64 → its running sums down axis 0, the same values as
+    ``np.cumsum(x, 0)`` (each row added to the sum of the rows above it, in order) but in
+    cache-sized chunks of rows, each chunk's first row carrying the sum so far: several times
+    faster than one cumsum down a wide array, whose column-wise walk misses the cache on every row."""
+    step = max(16, (1 << 17) // max(1, x.shape[1]))  # about 1 MB of float64 per chunk
+    for a in range(0, len(x), step):
+        if a:
+            x[a] += x[a - 1]
+        np.cumsum(x[a:a + step], 0, out=x[a:a + step])
+
+
 def cluster_costs(rho: np.ndarray, norms: np.ndarray, labels: np.ndarray, k: int | None = None) -> np.ndarray:
     """cost(C) of every cluster 0..k−1 given by labels (n,), at once: (k,) float64 ≥ 0."""
     k = int(labels.max()) + 1 if k is None else k
@@ -199,10 +211,19 @@ def cluster_costs(rho: np.ndarray, norms: np.ndarray, labels: np.ndarray, k: int
     # Σρ per cluster over its members in index order, CHUNK at a time (np.add.at over all of
     # rho, the same sums, is ~7× slower and needed a float64 copy of it)
     order = np.argsort(labels, kind="stable")
-    bounds = np.r_[0, np.cumsum(np.bincount(labels, minlength=k))]
-    for c in np.flatnonzero(bounds[1:] > bounds[:-1]):
+    sizes = np.bincount(labels, minlength=k)
+    bounds = np.r_[0, np.cumsum(sizes)]
+    for c in np.flatnonzero(sizes > CHUNK):
         for a in range(bounds[c], bounds[c + 1], CHUNK):
             S[c] += rho[order[a:min(a + CHUNK, bounds[c + 1])]].sum(0, dtype=np.float64)
+    # clusters of at most CHUNK members: whole clusters together, about CHUNK columns per piece,
+    # each cluster's sum one sequential float64 sum in index order (the same sums as above)
+    small = np.flatnonzero((sizes > 0) & (sizes <= CHUNK))
+    piece = bounds[small] // CHUNK
+    for cs in np.split(small, np.flatnonzero(np.diff(piece)) + 1) if len(small) else ():
+        a = bounds[cs[0]]
+        blk = rho[order[a:bounds[cs[-1] + 1]]].astype(np.float64)
+        S[cs] = np.add.reduceat(blk, bounds[cs] - a, axis=0)
     return np.maximum(0.0, 2.0 * (W * W - np.einsum("ij,ij->i", S, S)))
 
 
@@ -277,11 +298,13 @@ def split_in_rounds(rho: np.ndarray, norms: np.ndarray, labels: np.ndarray, n_cl
         order = np.lexsort((proj, labels))
         lab = labels[order]
         cw = np.cumsum(norms[order])
-        cr = np.cumsum(r64[order], axis=0)
+        cr = r64[order]
+        prefix_sums(cr)
         wl = cw - np.r_[0.0, cw][start][lab]
         sl = cr - np.vstack([np.zeros((1, cr.shape[1])), cr])[start][lab]
-        S = np.zeros((k, r64.shape[1]))
-        np.add.at(S, labels, r64)
+        S = np.zeros((k, r64.shape[1]))  # Σρ per cluster, in index order (as np.add.at sums, 10× faster)
+        filled = sizes > 0
+        S[filled] = np.add.reduceat(r64[by_label], start[filled], axis=0)
         sr = S[lab] - sl
         W = tot[lab]
         cost_l = np.maximum(0.0, 2.0 * (wl * wl - np.einsum("ij,ij->i", sl, sl)))

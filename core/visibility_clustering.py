@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from . import matrix
+from . import clustering, matrix
 from .gather import GatherPoints
 from .lights import DIRECTIONAL, LightSet
 from .mrcs import pick_rows
@@ -98,18 +98,6 @@ def direct_cost(S: np.ndarray, V: np.ndarray, members) -> float:
     return float(per_rep @ (w / w.sum()))
 
 
-def _prefix_sums(x: np.ndarray):
-    """In place, x (k, c) → its running sums down axis 0, the same values as ``np.cumsum(x, 0)``
-    (each row added to the sum of the rows above it, in order) but in cache-sized chunks of rows,
-    each chunk's first row carrying the sum so far: several times faster than one cumsum, whose
-    column-wise walk misses the cache on every row."""
-    step = max(16, (1 << 17) // max(1, x.shape[1]))  # about 1 MB of float64 per chunk
-    for a in range(0, len(x), step):
-        if a:
-            x[a] += x[a - 1]
-        np.cumsum(x[a:a + step], 0, out=x[a:a + step])
-
-
 def _split_costs(t: RowTerms, order):
     """Costs of the left and right parts for every split point of lights in ``order``: two
     (len(order) − 1,) float64 arrays, clamped at 0. One gather and one prefix sum of q[order];
@@ -118,7 +106,7 @@ def _split_costs(t: RowTerms, order):
     w = t.w[order]
     W = np.cumsum(w)[:-1]
     Q = t.q[order]
-    _prefix_sums(Q)  # [Σ w v | Σ (b − 2a)] of the first lights
+    clustering.prefix_sums(Q)  # [Σ w v | Σ (b − 2a)] of the first lights
     SA = np.cumsum(t.A[order])
     WT, PT, BT, AT = w.sum(), Q[-1, :r].copy(), Q[-1, r:].copy(), SA[-1]
     SA = SA[:-1]

@@ -65,7 +65,7 @@ def test_split_costs_equal_each_side_cluster_cost(occluded, monkeypatch):
         assert cr[s] == pytest.approx(vc.cluster_cost(t, order[s + 1:]), rel=1e-9, abs=1e-12)
     x = np.random.default_rng(4).random((3000, 400))  # chunks of 327 rows
     y = x.copy()
-    vc._prefix_sums(y)
+    clustering.prefix_sums(y)
     np.testing.assert_array_equal(y, np.cumsum(x, 0))  # the same sums in the same order
 
 

@@ -35,7 +35,7 @@ export PIP_DISABLE_PIP_VERSION_CHECK := 1
 EXT_SOURCES := __init__.py blender_manifest.toml \
 	$(shell find addon core -type f -not -path '*/__pycache__/*' -not -name '*.pyc' 2>/dev/null)
 
-.PHONY: help venv venv-ext venv-compat compat-site demo test test-compat lint bench bench-quick bench-solvers bench-scale wheels extension validate clean distclean
+.PHONY: help venv venv-ext venv-compat compat-site demo test test-compat lint bench bench-quick bench-solvers bench-scale bench-growth bench-export wheels extension validate clean distclean
 
 help:
 	@echo "make demo         render the demo scene (examples/demo.py) with the dev venv"
@@ -47,6 +47,9 @@ help:
 	@echo "make bench-quick  the same on small scenes with short sweeps (under 5 minutes)"
 	@echo "make bench-solvers  MRCS, visibility clustering and LightSlice on the hall (core only)"
 	@echo "make bench-scale  1M lights at 1920x1080 through MRCS: time and peak memory"
+	@echo "make bench-growth time and error of every solver on the hall, 1k to 1M lights, 160x120 to 1920x1080"
+	@echo "                  (log-log plots in docs/bench/growth_*.png; long renders skipped, see --max-seconds)"
+	@echo "make bench-export Blender's depsgraph walk against RowCol's export of 20 000 lights (bpy)"
 	@echo "make extension    build dist/rowcol-$(VERSION)-{$(PLATFORMS)}.zip"
 	@echo "make wheels       download the bundled embreex/OpenEXR wheels into wheels/"
 	@echo "make validate     check blender_manifest.toml with Blender's extension CLI"
@@ -128,6 +131,12 @@ bench-solvers: venv
 
 bench-scale: venv
 	$(PY) examples/bench/scale.py
+
+bench-growth: venv
+	$(PY) examples/bench/growth.py
+
+bench-export: venv
+	$(PY) examples/bench/export.py
 
 # The smoke test (tests/addon/test_extension_install.py) runs its Blender work in a
 # child process on ROWCOL_EXT_PYTHON, a venv without embreex/OpenEXR, so they can only

@@ -45,7 +45,6 @@ from core.render import render  # noqa: E402
 import hall  # noqa: E402  (examples/scenes, put on sys.path by common)
 
 CSV = os.path.join(OUT, "growth.csv")
-ERROR_FLOOR = 1e-5  # plotted in place of an error of 0 (a solver that fell back to brute force)
 DOCS = os.path.join(ROOT, "docs", "bench")
 SOLVERS = ("MRCS", "VISIBILITY_CLUSTERING", "LIGHTSLICE", "LIGHTCUTS")
 SHORT = {"MRCS": "MRCS", "VISIBILITY_CLUSTERING": "VC", "LIGHTSLICE": "LightSlice", "LIGHTCUTS": "Lightcuts",
@@ -154,12 +153,17 @@ def read_rows(path=CSV) -> list[dict]:
     return rows
 
 
+def fell_back(r) -> bool:
+    """A render whose budget covered every light, so the exact brute force ran instead (error 0)."""
+    return r["status"] == "ok" and r.get("solver_ran") not in (None, "", r["solver"])
+
+
 def curves(rows, sweep_name, axis, value):
-    """{solver: ([x], [y])} of the sweep's measured rows (status ok; brute force's reference time
-    too for the time plots)."""
+    """{solver: ([x], [y])} of the sweep's measured rows in order of x (status ok and the solver
+    itself ran; brute force's reference time too for the time plots)."""
     out = {}
-    for r in rows:
-        if r["sweep"] != sweep_name or r.get(value) is None:
+    for r in sorted(rows, key=lambda r: r[axis]):
+        if r["sweep"] != sweep_name or r.get(value) is None or fell_back(r):
             continue
         if r["status"] != "ok" and not (r["solver"] == "BRUTE_FORCE" and value in ("wall_s", "cpu_s")):
             continue
@@ -181,15 +185,18 @@ def plot(rows, sweep_name, axis, xlabel, path, note):
         ax_t.plot(xs, ys, "o-", color=colours.get(solver, "k"),
                   label=f"{SHORT.get(solver, solver)} CPU" + (f" (∝ x^{k:.2f})" if k is not None else ""))
     for solver, (xs, ys) in curves(rows, sweep_name, axis, "wall_s").items():
-        ax_t.plot(xs, ys, ".:", color=colours.get(solver, "k"), alpha=0.6)
+        ax_t.plot(xs, ys, ".:", color=colours.get(solver, "k"), alpha=0.6,
+                  label="brute force wall (reference)" if solver == "BRUTE_FORCE" else None)
+    exact = sorted({f"{SHORT.get(r['solver'], r['solver'])} at {r[axis]:,}" for r in rows
+                    if r["sweep"] == sweep_name and fell_back(r)})
     for solver, (xs, ys) in curves(rows, sweep_name, axis, "error").items():
         k = exponent(xs, ys)
-        ys = [max(y, ERROR_FLOOR) for y in ys]
+        xs, ys = [x for x, y in zip(xs, ys) if y > 0], [y for y in ys if y > 0]
         ax_e.plot(xs, ys, "o-", color=colours.get(solver, "k"),
                   label=f"{SHORT.get(solver, solver)} vs brute force" + (f" (∝ x^{k:.2f})" if k is not None else ""))
     for solver, (xs, ys) in curves(rows, sweep_name, axis, "est_error").items():
         k = exponent(xs, ys)
-        ys = [max(y, ERROR_FLOOR) for y in ys]
+        xs, ys = [x for x, y in zip(xs, ys) if y > 0], [y for y in ys if y > 0]
         ax_e.plot(xs, ys, "s--", mfc="none", color=colours.get(solver, "k"),
                   label=f"{SHORT.get(solver, solver)} estimated" + (f" (∝ x^{k:.2f})" if k is not None else ""))
     for ax, ylabel in ((ax_t, "seconds (solid: CPU, dotted: wall)"), (ax_e, "relative L2 error")):
@@ -201,6 +208,9 @@ def plot(rows, sweep_name, axis, xlabel, path, note):
         ax.legend(fontsize=7)
     ax_t.set_title(f"time against {xlabel}")
     ax_e.set_title(f"error against {xlabel}")
+    if exact:  # a budget at or above the lights: the exact brute force ran (error 0), not on the curves
+        ax_e.text(0.02, 0.02, "ran as brute force (budget ≥ lights; error 0, left out): " + ", ".join(exact),
+                  transform=ax_e.transAxes, fontsize=7)
     fig.suptitle(note, fontsize=8)
     fig.tight_layout()
     os.makedirs(os.path.dirname(path), exist_ok=True)

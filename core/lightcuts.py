@@ -51,6 +51,7 @@ PILOT_SIZE = 32  # nodes of the pilot cut per slice: shadow rays per gather poin
 IMPORTANCE = True  # representatives drawn ∝ light_tree.node_importance (False: ∝ luminance alone)
 CHUNK_ENTRIES = 1 << 19  # (slice, node) entries of the cuts handled at once (memory bound)
 BATCH_ELEMENTS = 1 << 17  # (gather point, representative) elements per Embree call: ≥ 2¹⁶ rays mostly
+PREPARE_AHEAD = 3  # batches whose geometry and rays are prepared on the pool ahead of their query
 
 
 @dataclass
@@ -68,67 +69,135 @@ class LightcutsResult:
     warnings: list = field(default_factory=list)
 
 
-def shade_slices(gp, tasks, tracer, delta: float, stats=None, progress=None) -> np.ndarray:
-    """Σ_j A_ij per gather point over each task's lights: (m, 3) float64 radiance [W/(m²·sr)], the
-    same sums as ``matrix.shade_sum_tasks`` (each element through ``matrix.geometry_term`` and
-    ``matrix.lobes``, its shadow ray as ``matrix.submit_shadow_rays`` builds it), for many small
-    tasks (a slice × its cut): the rays of consecutive tasks go to Embree together, in batches of
-    at least BATCH_ELEMENTS elements, PIPELINE_DEPTH batches in flight while numpy prepares the
-    next. tasks: [(gather (b,) int64, LightSet)]; a task of more than matrix.BLOCK_ELEMENTS
-    elements is split by lights. progress(fraction) after each batch."""
-    total = np.zeros((len(gp), 3))
-    parts, rays, pending = [], [], []
-    size = 0
-    n_tasks = max(len(tasks), 1)
-
-    def finish(item):
-        batch, handle = item
-        blocked = handle.result()
-        at = 0
-        for gi, lights, g, seg, idx in batch:
-            g.reshape(-1)[idx[blocked[at:at + len(idx)]]] = 0.0
-            at += len(idx)
-            for weight, colour in matrix.lobes(gp, gi, g, seg):
-                total[gi] += colour * (weight.astype(np.float64) @ lights.intensity)
-
-    def submit():
-        nonlocal parts, rays, size
-        o = np.concatenate([r[0] for r in rays]) if rays else np.zeros((0, 3), np.float32)
-        d = np.concatenate([r[1] for r in rays]) if rays else np.zeros((0, 3), np.float32)
-        t = np.concatenate([r[2] for r in rays]) if rays else np.zeros(0, np.float32)
-        pending.append((parts, tracer.submit_occluded(o, d, t)))
-        parts, rays, size = [], [], 0
-        if len(pending) > matrix.PIPELINE_DEPTH:
-            finish(pending.pop(0))
-
+def _plan_batches(tasks) -> list:
+    """The tasks' (gather (b,), LightSet) parts grouped into batches of at least BATCH_ELEMENTS
+    elements (the last may be smaller), in task order; a task of more than matrix.BLOCK_ELEMENTS
+    elements is split by lights. Returns [(task index of the batch's last part, [(gi, lights)])]."""
+    batches, parts, size = [], [], 0
     for k, (gi, lights) in enumerate(tasks):
         if not len(gi) or not len(lights):
             continue
-        pos, nrm, off = gp.position[gi], gp.normal[gi], gp.offset_normal[gi]
         step = max(1, matrix.BLOCK_ELEMENTS // len(gi))
         for a in range(0, len(lights), step):
-            part = lights if step >= len(lights) else lights.subset(slice(a, a + step))
-            g, seg = matrix.geometry_term(pos, nrm, part)
-            idx = np.flatnonzero(g.reshape(-1) > 0)
-            if stats is not None:
-                stats.rays_skipped += g.size - len(idx)
-            row = idx // g.shape[1]
-            offset = off[row] * np.float32(delta)
-            dirs, dist = seg.rays(idx, offset)
-            rays.append((pos[row] + offset, dirs, np.maximum(dist - np.float32(2 * delta), np.float32(0))))
-            parts.append((gi, part, g, seg, idx))
-            size += g.size
+            parts.append((gi, lights if step >= len(lights) else lights.subset(slice(a, a + step))))
+            size += len(gi) * min(step, len(lights) - a)
             if size >= BATCH_ELEMENTS:
-                submit()
-                if progress is not None:
-                    progress((k + 1) / n_tasks)
+                batches.append((k, parts))
+                parts, size = [], 0
     if parts:
-        submit()
-    while pending:
-        finish(pending.pop(0))
+        batches.append((len(tasks) - 1, parts))
+    return batches
+
+
+def _prepare(gp, parts, delta: float):
+    """The shadow rays of a batch's parts (worker thread): (items [(gi, lights, G (b, l), Segments,
+    idx (k,) flat indices of the elements with G > 0)], origins (K, 3), directions (K, 3), tfar (K,)
+    float32, elements skipped), each element's G and ray built as ``matrix.submit_shadow_rays`` does."""
+    items, origins, dirs, tfar = [], [], [], []
+    skipped = 0
+    for gi, lights in parts:
+        pos, nrm, off = gp.position[gi], gp.normal[gi], gp.offset_normal[gi]
+        g, seg = matrix.geometry_term(pos, nrm, lights)
+        idx = np.flatnonzero(g.reshape(-1) > 0)
+        skipped += g.size - len(idx)
+        row = idx // g.shape[1]
+        offset = off[row] * np.float32(delta)
+        d, dist = seg.rays(idx, offset)
+        origins.append(pos[row] + offset)
+        dirs.append(d)
+        tfar.append(np.maximum(dist - np.float32(2 * delta), np.float32(0)))
+        items.append((gi, lights, g, seg, idx))
+    return items, np.concatenate(origins), np.concatenate(dirs), np.concatenate(tfar), skipped
+
+
+def _shade(gp, items, blocked) -> list:
+    """A batch's sums once its rays are traced (worker thread): [(gi, [(b, 3) float64 per lobe])],
+    Σ_j A_ij over each part's lights, lobe by lobe as ``matrix.shade_sum_tasks`` adds them."""
+    out, at = [], 0
+    for gi, lights, g, seg, idx in items:
+        g.reshape(-1)[idx[blocked[at:at + len(idx)]]] = 0.0
+        at += len(idx)
+        out.append((gi, [colour * (weight.astype(np.float64) @ lights.intensity)
+                         for weight, colour in matrix.lobes(gp, gi, g, seg)]))
+    return out
+
+
+def shade_slices(gp, tasks, tracer, delta: float, stats=None, progress=None) -> np.ndarray:
+    """Σ_j A_ij per gather point over each task's lights: (m, 3) float64 radiance [W/(m²·sr)], the
+    same sums as ``matrix.shade_sum_tasks`` (each element through ``matrix.geometry_term`` and
+    ``matrix.lobes``, its shadow ray as ``matrix.submit_shadow_rays`` builds it; bit-identical),
+    for many small tasks (a slice × its cut). tasks: [(gather (b,) int64 without repeats,
+    LightSet)]; the elements of consecutive tasks are handled in batches of at least
+    BATCH_ELEMENTS (``_plan_batches``).
+
+    Every batch's numpy work runs on the tracer's own thread pool beside its ray queries: its
+    geometry and rays (``_prepare``, up to PREPARE_AHEAD batches ahead), its Embree query, then its
+    BRDF sums (``_shade``); the main thread only submits and adds each batch's sums into the
+    radiance in batch order, so the image does not depend on the thread count.
+    progress(fraction) after each batch."""
+    total = np.zeros((len(gp), 3))
+    batches = _plan_batches(tasks)
+    pool = tracer.pool
+    n_tasks = max(len(tasks), 1)
+    prepared, traced, shaded = [], [], []  # futures and handles in batch order
+    nxt = 0
+
+    def prepare_ahead():
+        nonlocal nxt
+        while nxt < len(batches) and len(prepared) < PREPARE_AHEAD:
+            prepared.append((batches[nxt][0], pool.submit(_prepare, gp, batches[nxt][1], delta)))
+            nxt += 1
+
+    def add(item):
+        k, future = item
+        for gi, terms in future.result():
+            for term in terms:
+                total[gi] += term
+        if progress is not None:
+            progress((k + 1) / n_tasks)
+
+    prepare_ahead()
+    while prepared or traced or shaded:
+        if prepared:
+            k, future = prepared.pop(0)
+            items, o, d, t, skipped = future.result()
+            if stats is not None:
+                stats.rays_skipped += skipped
+            traced.append((k, items, tracer.submit_occluded(o, d, t)))
+            prepare_ahead()
+        if traced and (len(traced) > matrix.PIPELINE_DEPTH or not prepared):
+            k, items, handle = traced.pop(0)
+            shaded.append((k, pool.submit(_shade, gp, items, handle.result())))
+        while shaded and (shaded[0][1].done() or len(shaded) > PREPARE_AHEAD or not (prepared or traced)):
+            add(shaded.pop(0))
     if progress is not None:
         progress(1.0)
     return total
+
+
+def column_locality(rho: np.ndarray, chunk: int = 4096) -> float:
+    """How local the lights are, measured on MRCS's reduced matrix: L ∈ [0, 1], the mean over
+    lights of the fraction of the sampled rows that a light reaches (a non-zero element in any
+    channel), each light weighted by its energy on those rows (the sum of its elements).
+
+    rho: (n, 3r) float32 reduced columns, ρ[j, 3i:3i+3] = A_ij in RGB (``matrix.reduced_matrix``);
+    read ``chunk`` lights at a time, sums in float64. L is near 1 where every light reaches every
+    pixel (a sky, a sun, lights in an open room: a low-rank matrix, MRCS's case) and small where
+    most of the light comes from lights each reaching a few pixels (lights between blocks, in
+    niches, under balconies: the case this solver exists for; docs/benchmarks.md gives the measured
+    rule). 1.0 when the rows see no light (no evidence of locality)."""
+    n, width = rho.shape
+    r = width // 3
+    if n == 0 or r == 0:
+        return 1.0
+    weighted, total = 0.0, 0.0
+    for a in range(0, n, chunk):
+        blk = rho[a:a + chunk].reshape(-1, r, 3)
+        energy = blk.sum(axis=(1, 2), dtype=np.float64)  # (l,) ≥ 0
+        reach = np.count_nonzero(np.any(blk != 0, axis=2), axis=1) / r  # (l,) fraction of rows
+        weighted += float(energy @ reach)
+        total += float(energy.sum())
+    return weighted / total if total > 0 else 1.0
 
 
 _TREE: list = [None, None, None]  # (weak reference to a LightSet, its fingerprint, its tree)

@@ -18,6 +18,16 @@ prints a table, the times to 2 % and 1 % relative L2 (interpolated) and the issu
 ≤ 1/10 of brute force's time, ≤ 1 % in ≤ 1/5, no hot spot above 20 %. About 10 minutes from cold
 caches on a quiet 2-core machine (the two brute-force references are most of it); --quick: 5000
 lights at 160×120 and 20,000 at 96×72, two settings per solver, about 2 minutes.
+
+--cycles (needs bpy; the hall at 320×240 only): the hall's .blend (``error_vs_time.blend_file``, with
+the core scene's pixel filter, so that it exports the scene of the core runs and their cached brute
+force is its reference) rendered as F12 does it, so every wall time includes the scene export
+(RowCol) or sync (Cycles): Lightcuts' sweep and MRCS 300×900 through the add-on, and Cycles (the
+bounces and threads of error_vs_time) at 1, 2, 4, … spp until it has taken more CPU time than the
+slowest RowCol point; both errors of every point against the brute force,
+and Cycles' relative L2 interpolated (log–log) at each RowCol point's wall time and at its CPU time
+(all threads of the process: Cycles' too; on a shared machine wall time moves with others' load).
+Writes out/bench/local_hall_cycles.csv. About 3 minutes with a cached reference.
 """
 from __future__ import annotations
 
@@ -33,6 +43,7 @@ from common import OUT, RenderSettings, error_at_time, reference, rel_l2, timed_
 
 import street  # noqa: E402
 
+import blend  # noqa: E402
 import hall  # noqa: E402
 
 LIGHTCUTS = [dict(cut_size=1000, cut_error=0.04), dict(cut_size=1000, cut_error=0.02),
@@ -109,14 +120,74 @@ def plot(path: str, title: str, curves: dict, reference_seconds: float) -> None:
     plt.close(fig)
 
 
+def cycles_comparison(sweep, threads: int = 2, spp_cap: int = 512) -> list:
+    """F12 renders of the hall's .blend (module docstring, --cycles): rows of (method, settings,
+    seconds, CPU seconds, load, rel_l2, hot_spots, Cycles' rel_l2 at equal wall and CPU time, ratios)."""
+    import bpy
+    import error_vs_time as evt
+
+    scene = evt.open_scene(evt.blend_file("hall", False))  # registers the add-on as package rowcol
+    from rowcol.addon import export
+
+    core_scene = hall.build(*SCENES["hall"][1:])
+    scene.cycles.filter_width = core_scene.filter_width  # the core scene's pixel filter, in both renderers
+    exported = export.export_scene(bpy.context.evaluated_depsgraph_get()).scene
+    same = all(np.allclose(getattr(exported, k), getattr(core_scene, k), atol=1e-5) for k in ("vertices", "triangles"))
+    same = same and np.allclose(exported.point_lights.position, core_scene.point_lights.position, atol=1e-5)
+    same = same and exported.filter_width == core_scene.filter_width
+    ref_img, ref_sec, _, _ = reference(core_scene, "hall_{}_{}x{}".format(*SCENES["hall"][1:]))
+    print(f"\nhall through the add-on (F12, {threads} threads), filter {exported.filter_width:g} px; the .blend "
+          f"exports the core scene: {same}; brute force (core, cached) {ref_sec:.1f} s", flush=True)
+    rows = []
+
+    def record(method, text, img, sec, cpu):
+        rows.append(dict(method=method, settings=text, seconds=round(sec, 3), cpu_seconds=round(cpu, 3),
+                         load=round(os.getloadavg()[0], 2), rel_l2=round(rel_l2(img, ref_img), 5),
+                         hot_spots=round(hot_spots(img, ref_img), 5)))
+    for solver, kw in [("LIGHTCUTS", kw) for kw in sweep] + [("MRCS", dict(rows=300, columns=900))]:
+        cpu = time.process_time()
+        img, sec, _ = evt.render_rowcol(scene, solver, kw, threads)
+        record(solver, " ".join(f"{k}={v}" for k, v in kw.items()), img, sec, time.process_time() - cpu)
+    slowest = max(r["cpu_seconds"] for r in rows)
+    spp = 1
+    while spp <= spp_cap:
+        cpu = time.process_time()
+        blend.configure_cycles(scene, spp, 7, 0, threads)
+        img, sec = blend.render_still(scene)
+        record("CYCLES", f"{spp} spp", img, sec, time.process_time() - cpu)
+        if rows[-1]["cpu_seconds"] > 1.2 * slowest:
+            break
+        spp *= 2
+    for clock, name in (("seconds", "time"), ("cpu_seconds", "cpu")):  # equal wall time, equal CPU time
+        cycles = [(r[clock], r["rel_l2"]) for r in rows if r["method"] == "CYCLES"]
+        first = min(t for t, _ in cycles)
+        for r in rows:
+            c = None
+            if r["method"] != "CYCLES":  # before Cycles' first image, its first image
+                c = error_at_time(cycles, max(r[clock], first))
+            r[f"cycles_rel_l2_at_equal_{name}"] = "" if c is None else round(c, 5)
+            r[f"ratio_at_equal_{name}"] = "" if c is None else round(c / max(r["rel_l2"], 1e-9), 2)
+    for r in rows:
+        print(f"| {r['method']} | {r['settings']} | {r['seconds']:.1f} s | {r['cpu_seconds']:.1f} s "
+              f"| {r['rel_l2']:.4f} | {r['hot_spots']:.3f} | {r['cycles_rel_l2_at_equal_time']} "
+              f"| {r['ratio_at_equal_time']} | {r['cycles_rel_l2_at_equal_cpu']} | {r['ratio_at_equal_cpu']} |",
+              flush=True)
+    write_csv(os.path.join(OUT, "local_hall_cycles.csv"), rows)
+    return rows
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--scenes", nargs="+", default=list(SCENES), choices=list(SCENES))
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--quick", action="store_true", help="small scenes, two settings per solver")
+    ap.add_argument("--cycles", action="store_true", help="only the hall through the add-on against Cycles (bpy)")
     a = ap.parse_args(argv)
     scenes = QUICK_SCENES if a.quick else SCENES
     os.makedirs(OUT, exist_ok=True)
+    if a.cycles:
+        cycles_comparison(SWEEPS["hall"]["LIGHTCUTS"][:4])
+        return
     for name in a.scenes:
         sweeps = QUICK if a.quick else SWEEPS[name]
         build, n, w, h = scenes[name]

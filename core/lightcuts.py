@@ -176,28 +176,32 @@ def shade_slices(gp, tasks, tracer, delta: float, stats=None, progress=None) -> 
 
 
 def column_locality(rho: np.ndarray, chunk: int = 4096) -> float:
-    """How local the lights are, measured on MRCS's reduced matrix: L ∈ [0, 1], the mean over
-    lights of the fraction of the sampled rows that a light reaches (a non-zero element in any
-    channel), each light weighted by its energy on those rows (the sum of its elements).
+    """How far the lights reach, measured on MRCS's reduced matrix: L ∈ (0, 1], the lights' mean
+    effective reach weighted by their energy on the sampled rows.
 
-    rho: (n, 3r) float32 reduced columns, ρ[j, 3i:3i+3] = A_ij in RGB (``matrix.reduced_matrix``);
-    read ``chunk`` lights at a time, sums in float64. L is near 1 where every light reaches every
-    pixel (a sky, a sun, lights in an open room: a low-rank matrix, MRCS's case) and small where
-    most of the light comes from lights each reaching a few pixels (lights between blocks, in
-    niches, under balconies: the case this solver exists for; docs/benchmarks.md gives the measured
-    rule). 1.0 when the rows see no light (no evidence of locality)."""
+    rho: (n, 3r) float32 reduced columns, ρ[j, 3i:3i+3] = A_ij in RGB (``matrix.reduced_matrix``),
+    read ``chunk`` lights at a time, sums in float64. With a_ij = Σ_rgb A_ij, a light's energy is
+    e_j = Σ_i a_ij and its reach the participation ratio of its column, (Σ_i a_ij)² / (r Σ_i a_ij²):
+    1 for a light that gives every row the same, k/r for one that gives k rows the same and the
+    others nothing, small for one that matters to a few rows however many it faintly reaches.
+    L = Σ_j e_j · reach_j / Σ_j e_j. Near 1 for a sky or a sun (a low-rank matrix, MRCS's case),
+    small where most of the light comes from lights each of which matters to a few pixels
+    (between blocks, in niches, under balconies: this solver's case; docs/benchmarks.md gives the
+    measured rule). 1.0 when the rows see no light (no evidence of locality)."""
     n, width = rho.shape
     r = width // 3
     if n == 0 or r == 0:
         return 1.0
     weighted, total = 0.0, 0.0
     for a in range(0, n, chunk):
-        blk = rho[a:a + chunk].reshape(-1, r, 3)
-        energy = blk.sum(axis=(1, 2), dtype=np.float64)  # (l,) ≥ 0
-        reach = np.count_nonzero(np.any(blk != 0, axis=2), axis=1) / r  # (l,) fraction of rows
-        weighted += float(energy @ reach)
+        col = rho[a:a + chunk].reshape(-1, r, 3).sum(axis=2, dtype=np.float64)  # (l, r) a_ij
+        energy = col.sum(axis=1)
+        square = np.einsum("ij,ij->i", col, col)
+        seen = square > 0
+        e = energy[seen]
+        weighted += float(np.sum(e * (e * e / (r * square[seen]))))  # e_j · reach_j
         total += float(energy.sum())
-    return weighted / total if total > 0 else 1.0
+    return min(weighted / total, 1.0) if total > 0 else 1.0
 
 
 _TREE: list = [None, None, None]  # (weak reference to a LightSet, its fingerprint, its tree)

@@ -305,12 +305,13 @@ def test_the_tree_is_built_once_per_light_set(monkeypatch):
 
 def test_column_locality_is_the_energy_weighted_reach_of_the_lights():
     r = 10
-    rho = np.zeros((3, 3 * r), np.float32)
-    by_row = rho.reshape(3, r, 3)
-    by_row[0, :, 0] = 1.0  # reaches every row, energy 10
-    by_row[1, :2, :] = 5.0  # reaches 2 rows of 10, energy 30
-    # light 2 reaches nothing (energy 0: no weight)
-    expected = (10 * 1.0 + 30 * 0.2) / 40
+    rho = np.zeros((4, 3 * r), np.float32)
+    by_row = rho.reshape(4, r, 3)
+    by_row[0, :, 0] = 1.0  # the same on every row: reach 1, energy 10
+    by_row[1, :2, :] = 5.0  # the same on 2 rows of 10: reach 0.2, energy 30
+    by_row[2, :5, 1] = [4, 1, 1, 1, 1]  # on 5 rows, but mostly on one: reach 8² / (10 · 20) = 0.32, energy 8
+    # light 3 reaches nothing (energy 0: no weight)
+    expected = (10 * 1.0 + 30 * 0.2 + 8 * 0.32) / 48
     assert lightcuts.column_locality(rho) == pytest.approx(expected, rel=1e-12)
     assert lightcuts.column_locality(rho, chunk=1) == pytest.approx(expected, rel=1e-12)  # chunks change nothing
     assert lightcuts.column_locality(np.zeros((4, 3 * r), np.float32)) == 1.0  # no light seen: no evidence
@@ -319,7 +320,7 @@ def test_column_locality_is_the_energy_weighted_reach_of_the_lights():
 
 def test_column_locality_separates_the_hall_from_an_open_room():
     """Measured on real reduced matrices: the hall's lights (hidden between blocks) reach a small
-    share of its rows; as many lights over an empty floor reach every row."""
+    share of its rows; as many lights high over an empty floor light all of it nearly alike."""
     def locality(scene):
         p = Prepared(scene)
         rows = np.linspace(0, len(p.gp) - 1, 200).astype(np.int64)
@@ -327,10 +328,10 @@ def test_column_locality_separates_the_hall_from_an_open_room():
         return lightcuts.column_locality(rho)
     rng = np.random.default_rng(3)
     v, tri, m = shapes.merge([(*shapes.box((-10, -10, -0.1), (10, 10, 0)), 0)])
-    pos = np.c_[rng.uniform(-8, 8, (2000, 2)), rng.uniform(0.5, 3, 2000)]
+    pos = np.c_[rng.uniform(-8, 8, (2000, 2)), rng.uniform(20, 30, 2000)]
     open_room = Scene(vertices=v, triangles=tri, material_index=m,
                       materials=Materials([[0.7, 0.7, 0.7]], [[0, 0, 0]], ["floor"]),
                       point_lights=PointLights(position=pos, power=np.full((2000, 3), 5.0)),
                       camera=Camera.look_at((0, -12, 8), (0, 0, 0), fov_y=0.9), resolution=(48, 36))
     local, spread = locality(hall.build(2000, 48, 36)), locality(open_room)
-    assert local < 0.3 and spread > 0.95, (local, spread)
+    assert local < 0.1 and spread > 0.8, (local, spread)

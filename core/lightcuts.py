@@ -40,7 +40,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from . import light_tree, matrix
-from .lights import LUMINANCE
+from .lights import DIRECTIONAL, LUMINANCE
 from .stats import phase
 
 if TYPE_CHECKING:
@@ -202,6 +202,20 @@ def column_locality(rho: np.ndarray, chunk: int = 4096) -> float:
         weighted += float(np.sum(e * (e * e / (r * square[seen]))))  # e_j · reach_j
         total += float(energy.sum())
     return min(weighted / total, 1.0) if total > 0 else 1.0
+
+
+def directional_share(rho: np.ndarray, lights, chunk: int = 4096) -> float:
+    """The share ∈ [0, 1] of the sampled rows' energy (Σ of every element of ``rho`` (n, 3r), the
+    reduced matrix over ``lights``, n lights) that comes from directional lights (sky directions,
+    sun samples); 0.0 when the rows see no light. With ``column_locality``, the measured rule of
+    docs/benchmarks.md: near 1 (a sky and a sun, direct light) MRCS's low-rank clustering does best."""
+    directional = lights.kind == DIRECTIONAL
+    part, total = 0.0, 0.0
+    for a in range(0, len(rho), chunk):
+        energy = rho[a:a + chunk].sum(axis=1, dtype=np.float64)
+        part += float(energy[directional[a:a + chunk]].sum())
+        total += float(energy.sum())
+    return part / total if total > 0 else 0.0
 
 
 _TREE: list = [None, None, None]  # (weak reference to a LightSet, its fingerprint, its tree)

@@ -318,6 +318,20 @@ def test_column_locality_is_the_energy_weighted_reach_of_the_lights():
     assert lightcuts.column_locality(np.zeros((0, 0), np.float32)) == 1.0
 
 
+def test_directional_share_is_the_directional_lights_share_of_the_rows_energy():
+    from core.lights import DIRECTIONAL
+    lights = Prepared(mixed_scene(16)).lights
+    kinds = np.unique(lights.kind)
+    assert DIRECTIONAL in kinds and len(kinds) > 1  # the mixed scene has both
+    rng = np.random.default_rng(1)
+    rho = rng.uniform(0, 1, (len(lights), 3 * 7)).astype(np.float32)
+    e = rho.sum(1, dtype=np.float64)
+    expected = e[lights.kind == DIRECTIONAL].sum() / e.sum()
+    assert lightcuts.directional_share(rho, lights) == pytest.approx(expected, rel=1e-12)
+    assert lightcuts.directional_share(rho, lights, chunk=3) == pytest.approx(expected, rel=1e-12)
+    assert lightcuts.directional_share(np.zeros_like(rho), lights) == 0.0
+
+
 def test_column_locality_separates_the_hall_from_an_open_room():
     """Measured on real reduced matrices: the hall's lights (hidden between blocks) reach a small
     share of its rows; as many lights high over an empty floor light all of it nearly alike."""

@@ -51,7 +51,6 @@ PILOT_SIZE = 32  # nodes of the pilot cut per slice: shadow rays per gather poin
 IMPORTANCE = True  # representatives drawn ∝ light_tree.node_importance (False: ∝ luminance alone)
 CHUNK_ENTRIES = 1 << 19  # (slice, node) entries of the cuts handled at once (memory bound)
 BATCH_ELEMENTS = 1 << 17  # (gather point, representative) elements per Embree call: ≥ 2¹⁶ rays mostly
-PREPARE_AHEAD = 3  # batches whose geometry and rays are prepared on the pool ahead of their query
 
 
 @dataclass
@@ -89,87 +88,60 @@ def _plan_batches(tasks) -> list:
     return batches
 
 
-def _prepare(gp, parts, delta: float):
-    """The shadow rays of a batch's parts (worker thread): (items [(gi, lights, G (b, l), Segments,
-    idx (k,) flat indices of the elements with G > 0)], origins (K, 3), directions (K, 3), tfar (K,)
-    float32, elements skipped), each element's G and ray built as ``matrix.submit_shadow_rays`` does."""
-    items, origins, dirs, tfar = [], [], [], []
-    skipped = 0
+def _shade_batch(gp, tracer, delta: float, parts):
+    """One batch of parts [(gi (b,), LightSet)], in whichever thread ``tracer.map_ordered`` runs it:
+    each part's G (``matrix.geometry_term``) and shadow rays (``matrix.shadow_rays``, for the
+    elements with G > 0), all of the batch's rays in one Embree call, then each part's BRDF sums
+    lobe by lobe as ``matrix.shade_sum_tasks`` computes them. Returns (rays cast, elements skipped,
+    [(gi, [(b, 3) float64 per lobe])])."""
+    blocks = []
     for gi, lights in parts:
-        pos, nrm, off = gp.position[gi], gp.normal[gi], gp.offset_normal[gi]
-        g, seg = matrix.geometry_term(pos, nrm, lights)
-        idx = np.flatnonzero(g.reshape(-1) > 0)
-        skipped += g.size - len(idx)
-        row = idx // g.shape[1]
-        offset = off[row] * np.float32(delta)
-        d, dist = seg.rays(idx, offset)
-        origins.append(pos[row] + offset)
-        dirs.append(d)
-        tfar.append(np.maximum(dist - np.float32(2 * delta), np.float32(0)))
-        items.append((gi, lights, g, seg, idx))
-    return items, np.concatenate(origins), np.concatenate(dirs), np.concatenate(tfar), skipped
-
-
-def _shade(gp, items, blocked) -> list:
-    """A batch's sums once its rays are traced (worker thread): [(gi, [(b, 3) float64 per lobe])],
-    Σ_j A_ij over each part's lights, lobe by lobe as ``matrix.shade_sum_tasks`` adds them."""
-    out, at = [], 0
-    for gi, lights, g, seg, idx in items:
+        g, seg = matrix.geometry_term(gp.position[gi], gp.normal[gi], lights)
+        blocks.append((gi, lights, g, seg, np.flatnonzero(g.reshape(-1) > 0)))
+    k = sum(len(idx) for *_, idx in blocks)
+    origin, direction, tfar = np.empty((k, 3), np.float32), np.empty((k, 3), np.float32), np.empty(k, np.float32)
+    at = 0
+    for gi, lights, g, seg, idx in blocks:  # shadow_rays' arrays are this thread's scratch: copied out at once
+        o, d, t = matrix.shadow_rays(gp.position[gi], gp.offset_normal[gi], seg, idx, delta)
+        origin[at:at + len(idx)], direction[at:at + len(idx)], tfar[at:at + len(idx)] = o, d, t
+        at += len(idx)
+    blocked = tracer.occluded_here(origin, direction, tfar)
+    out, at, skipped = [], 0, 0
+    for gi, lights, g, seg, idx in blocks:
         g.reshape(-1)[idx[blocked[at:at + len(idx)]]] = 0.0
         at += len(idx)
+        skipped += g.size - len(idx)
         out.append((gi, [colour * (weight.astype(np.float64) @ lights.intensity)
                          for weight, colour in matrix.lobes(gp, gi, g, seg)]))
-    return out
+    return k, skipped, out
 
 
 def shade_slices(gp, tasks, tracer, delta: float, stats=None, progress=None) -> np.ndarray:
     """Σ_j A_ij per gather point over each task's lights: (m, 3) float64 radiance [W/(m²·sr)], the
-    same sums as ``matrix.shade_sum_tasks`` (each element through ``matrix.geometry_term`` and
-    ``matrix.lobes``, its shadow ray as ``matrix.submit_shadow_rays`` builds it; bit-identical),
-    for many small tasks (a slice × its cut). tasks: [(gather (b,) int64 without repeats,
-    LightSet)]; the elements of consecutive tasks are handled in batches of at least
-    BATCH_ELEMENTS (``_plan_batches``).
+    same sums as ``matrix.shade_sum_tasks`` (each element through ``matrix.geometry_term``, its
+    shadow ray as ``matrix.shadow_rays`` builds it, ``matrix.lobes``; bit-identical), for many
+    small tasks (a slice × its cut). tasks: [(gather (b,) int64 without repeats, LightSet)]; the
+    elements of consecutive tasks go to Embree together, in batches of at least BATCH_ELEMENTS
+    (``_plan_batches``).
 
-    Every batch's numpy work runs on the tracer's own thread pool beside its ray queries: its
-    geometry and rays (``_prepare``, up to PREPARE_AHEAD batches ahead), its Embree query, then its
-    BRDF sums (``_shade``); the main thread only submits and adds each batch's sums into the
-    radiance in batch order, so the image does not depend on the thread count.
+    Each batch — geometry, rays, one Embree call, BRDF sums (``_shade_batch``) — is one unit of
+    ``tracer.map_ordered``: the batches run on the ray threads and on this one, and their sums are
+    added into the radiance here in batch order, so the image does not depend on the thread count.
     progress(fraction) after each batch."""
     total = np.zeros((len(gp), 3))
     batches = _plan_batches(tasks)
-    pool = tracer.pool
     n_tasks = max(len(tasks), 1)
-    prepared, traced, shaded = [], [], []  # futures and handles in batch order
-    nxt = 0
-
-    def prepare_ahead():
-        nonlocal nxt
-        while nxt < len(batches) and len(prepared) < PREPARE_AHEAD:
-            prepared.append((batches[nxt][0], pool.submit(_prepare, gp, batches[nxt][1], delta)))
-            nxt += 1
-
-    def add(item):
-        k, future = item
-        for gi, terms in future.result():
+    results = tracer.map_ordered(lambda parts: _shade_batch(gp, tracer, delta, parts), [p for _, p in batches])
+    for (k, _), (cast, skipped, sums) in zip(batches, results):
+        if tracer.stats is not None:
+            tracer.stats.rays_cast += cast
+        if stats is not None:
+            stats.rays_skipped += skipped
+        for gi, terms in sums:
             for term in terms:
                 total[gi] += term
         if progress is not None:
             progress((k + 1) / n_tasks)
-
-    prepare_ahead()
-    while prepared or traced or shaded:
-        if prepared:
-            k, future = prepared.pop(0)
-            items, o, d, t, skipped = future.result()
-            if stats is not None:
-                stats.rays_skipped += skipped
-            traced.append((k, items, tracer.submit_occluded(o, d, t)))
-            prepare_ahead()
-        if traced and (len(traced) > matrix.PIPELINE_DEPTH or not prepared):
-            k, items, handle = traced.pop(0)
-            shaded.append((k, pool.submit(_shade, gp, items, handle.result())))
-        while shaded and (shaded[0][1].done() or len(shaded) > PREPARE_AHEAD or not (prepared or traced)):
-            add(shaded.pop(0))
     if progress is not None:
         progress(1.0)
     return total

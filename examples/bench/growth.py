@@ -177,6 +177,7 @@ def plot(rows, sweep_name, axis, xlabel, path, note):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
 
     fig, (ax_t, ax_e) = plt.subplots(1, 2, figsize=(11, 4.4), dpi=100)
     colours = {s: f"C{i}" for i, s in enumerate(SOLVERS + ("BRUTE_FORCE",))}
@@ -202,6 +203,7 @@ def plot(rows, sweep_name, axis, xlabel, path, note):
     for ax, ylabel in ((ax_t, "seconds (solid: CPU, dotted: wall)"), (ax_e, "relative L2 error")):
         ax.set_xscale("log")
         ax.set_yscale("log")
+        ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())  # decades only: no crowded labels
         ax.set_xlabel(xlabel)
         ax.set_ylabel(ylabel)
         ax.grid(True, which="both", alpha=0.3)

@@ -285,6 +285,7 @@ def render(scene: Scene, settings: RenderSettings | None = None, progress=None, 
     with stats.phase("lights"):
         lights = build_light_set(scene, settings.light_budget, streams.lights, settings.environment_lights)
         stats.lights = len(lights)
+        stats.light_budget, stats.budgets = int(settings.light_budget), tuple(lights.budgets)
         if not len(lights):
             lit = len(emissive_triangles(scene)) > 0
             warnings.append("The scene has no light sources (no lights with power, no emissive "

@@ -45,6 +45,9 @@ class RenderStats:
         estimate_rays: the shadow rays of its held-out pixels (not in ``rays_cast``)
     auto: what AUTO chose, for the stats line ('' for other solvers); stopped: why a render ended
         before its target ('' when it did not: Esc, the time limit)
+    light_budget: the ``light_budget`` setting (samples per emitter; 0 automatic)
+    budgets: ((emitter, K), …) the samples each emitter got from the automatic light budget
+        (``core.lights.auto_budgets``; empty with a fixed budget)
     """
     solver: str = ""
     structure: str = ""
@@ -76,6 +79,8 @@ class RenderStats:
     estimate_rays: int = 0
     auto: str = ""
     stopped: str = ""
+    light_budget: int = 0
+    budgets: tuple = ()
     skips: list = field(default_factory=list)
     _t0: float = field(default_factory=time.perf_counter, repr=False)
     _open: list = field(default_factory=list, repr=False)
@@ -146,6 +151,11 @@ class RenderStats:
                          + (" per pass" if self.passes > 1 else ""))
         if self.pixel_samples > 1:
             parts.append(f"{self.pixel_samples} samples")
+        if self.budgets:
+            ks = [int(k) for _, k in self.budgets]
+            parts.append(f"K auto {min(ks)}" + (f"–{max(ks)}" if max(ks) > min(ks) else ""))
+        elif self.light_budget > 0:
+            parts.append(f"K {self.light_budget}")
         if self.shading_evaluations:
             parts.append(f"{self.shading_evaluations / 1e6:.1f} M shading terms")
         if self.bound_evaluations:
@@ -170,6 +180,7 @@ class RenderStats:
             lines.append(f"  {self.pixel_samples} samples per pixel in {self.passes} passes, a solve each")
         if self.estimate_rays:
             lines.append(f"  error estimate: {self.estimate_rays / 1e6:.2f} M rays (held-out pixels)")
+        lines += self._budget_lines()
         if self.vpl_paths:
             lines.append(f"  {self.vpl_paths} light paths, {self.path_rays} path rays, {self.vpls} VPLs")
         if self.compensation_rays:
@@ -181,6 +192,27 @@ class RenderStats:
         if self.nonfinite_values:
             lines.append(f"  {self.nonfinite_values} non-finite values were set to 0")
         return "\n".join(lines)
+
+    def _budget_lines(self) -> list:
+        """The samples per emitter: each emitter and its K, or per kind (its count and K's range)
+        when a kind has more than BUDGET_LINES emitters."""
+        if not self.budgets:
+            return [f"  light budget: {self.light_budget} samples per emitter"] if self.light_budget > 0 else []
+        kinds: dict = {}
+        for label, k in self.budgets:
+            kinds.setdefault(str(label).split(" ")[0], []).append((str(label), int(k)))
+        items = []
+        for kind, entries in kinds.items():
+            if len(entries) > BUDGET_LINES:
+                ks = [k for _, k in entries]
+                items.append(f"{len(entries)} {kind} {min(ks)}–{max(ks)}" if max(ks) > min(ks)
+                             else f"{len(entries)} {kind} {ks[0]}")
+            else:
+                items += [f"{label} {k}" for label, k in entries]
+        return ["  light budget automatic, samples per emitter: " + ", ".join(items)]
+
+
+BUDGET_LINES = 4  # emitters of one kind listed one by one in the report; more are summarised
 
 
 def phase(stats: "RenderStats | None", name: str):

@@ -55,3 +55,27 @@ def test_the_automatic_budget_resolves_the_penumbra_better_than_the_default():
         errs[budget] = float(np.linalg.norm(img - ref) / np.linalg.norm(ref))
     # measured: 0.87 % with the 218 samples chosen for the 0.4 m light, 4.2 % with 64
     assert errs[0] < 0.5 * errs[64], errs
+
+
+def test_the_stats_list_each_emitters_samples():
+    s = two_area_lights()
+    s.world_color = np.float32([0.2, 0.2, 0.2])
+    k = dict(lights.auto_budgets(s)["labels"])
+    out = render(s, RenderSettings(solver="BRUTE_FORCE", light_budget=0))
+    assert dict(out.stats.budgets) == k
+    report = out.stats.report()
+    for label, v in k.items():
+        assert f"{label} {v}" in report
+    ks = sorted(k.values())
+    assert f"K auto {ks[0]}–{ks[-1]}" in out.stats.summary()
+    fixed = render(s, RenderSettings(solver="BRUTE_FORCE", light_budget=32)).stats
+    assert fixed.budgets == () and "K 32" in fixed.summary() and "32 samples per emitter" in fixed.report()
+
+
+def test_many_emitters_of_a_kind_are_summarised_by_their_range():
+    from core.stats import BUDGET_LINES, RenderStats
+    st = RenderStats(light_budget=0, budgets=tuple((f"mesh {i}", 4 + i) for i in range(BUDGET_LINES + 2))
+                     + (("world", 1024),))
+    line = [x for x in st.report().splitlines() if "light budget" in x][0]
+    assert f"{BUDGET_LINES + 2} mesh 4–{4 + BUDGET_LINES + 1}" in line and "world 1024" in line
+    assert "K auto 4–1024" in st.summary()

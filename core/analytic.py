@@ -55,8 +55,9 @@ receiver's horizon [sr], by emitter kind:
   nodes of a table over the sphere of normals, bilinear between them, plus the brightest cells
   (a sun) as exact terms, and used only where it reproduces the convolution to ``ENV_TOLERANCE``
   of its maximum at test normals between the nodes (otherwise the map stays sample-only). The
-  factor is a luminance ratio, so the colour of a map's light remains the samples' estimate
-  while its brightness is exact.
+  factor is a luminance ratio, so a map is three ENVIRONMENT emitters, one per colour channel
+  (``core.lights.environment_channels``), each with its own samples and table: its colour is
+  exact as well as its brightness.
 
 A receiver within 1e-5 of an emitter's size of its plane (on the emitter itself) gets P = 0, as
 its samples do (their cosines vanish there); a receiver behind a one-sided emitter gets 0.

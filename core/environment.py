@@ -83,14 +83,24 @@ def background(scene, directions: np.ndarray) -> np.ndarray:
     return texture_radiance(scene, d @ _rotation(scene).T)
 
 
-def texel_weights(scene) -> np.ndarray:
-    """(h, w) float64 unnormalised sampling density over texels: filtered luminance × the row's
-    mean sin θ. Zero only where the bilinear lookup is zero everywhere in the texel."""
+def channel_weights(scene, channel: int | None = None) -> np.ndarray:
+    """(3,) float64 weights of a texel's RGB in its luminance: LUMINANCE × the world strength, or
+    only channel ``channel``'s (0 R, 1 G, 2 B) share of it."""
+    weights = LUMINANCE * np.maximum(_strength(scene), 0.0)
+    if channel is not None:
+        weights = np.where(np.arange(3) == int(channel), weights, 0.0)
+    return weights
+
+
+def texel_weights(scene, channel: int | None = None) -> np.ndarray:
+    """(h, w) float64 unnormalised sampling density over texels: filtered luminance (of channel
+    ``channel`` alone, when given) × the row's mean sin θ. Zero only where the bilinear lookup is
+    zero everywhere in the texel."""
     t = int(scene.world_texture)
     img = scene.textures.images[t]
     if scene.textures.srgb[t]:
         img = srgb_to_linear(img)
-    weights = (LUMINANCE * np.maximum(_strength(scene), 0.0)).astype(np.float32)
+    weights = channel_weights(scene, channel).astype(np.float32)
     lum = np.maximum(img, np.float32(0)) @ weights  # float32: a 4K map is 8 M texels
     lum[~np.isfinite(lum)] = 0
     lum = lum.astype(np.float64)
@@ -105,11 +115,14 @@ def texel_weights(scene) -> np.ndarray:
     return lum * mean_sin[:, None]
 
 
-def sample(scene, k: int, rng: np.random.Generator, importance: bool = True):
+def sample(scene, k: int, rng: np.random.Generator, importance: bool = True, channel: int | None = None):
     """K directional lights for the environment: (directions (n, 3) float64 unit, world space,
     toward the light; irradiance E (n, 3) float64 [W/m²]) with n ≤ k (lights with E = 0 left out).
 
-    importance=False samples directions uniformly over the sphere (E = L · 4π/K), for comparison."""
+    importance=False samples directions uniformly over the sphere (E = L · 4π/K), for comparison.
+    channel (0 R, 1 G, 2 B): directions drawn by that channel's radiance alone, and E that channel's
+    (the others 0): one colour's share of the map, whose lights estimate that channel exactly as
+    the map's estimate the whole."""
     k = max(1, int(k))
     if not has_environment(scene):
         return np.zeros((0, 3)), np.zeros((0, 3))
@@ -120,7 +133,7 @@ def sample(scene, k: int, rng: np.random.Generator, importance: bool = True):
         e = background(scene, d) * (4 * np.pi / k)
         keep = np.any(e > 0, axis=1) & np.all(np.isfinite(e), axis=1)
         return d[keep], e[keep]
-    q = texel_weights(scene)
+    q = texel_weights(scene, channel)
     h, w = q.shape
     cdf = np.cumsum(q.reshape(-1))
     total = float(cdf[-1])
@@ -145,6 +158,8 @@ def sample(scene, k: int, rng: np.random.Generator, importance: bool = True):
     b = equirect_direction(uv)
     sin_theta = np.sqrt(np.maximum(0.0, 1.0 - b[:, 2] ** 2))
     L = texture_radiance(scene, b)
+    if channel is not None:
+        L = np.where(np.arange(3)[None] == int(channel), L, 0.0)
     e = L * (2 * np.pi ** 2 * sin_theta / (k * p_uv))[:, None]
     d = b @ rot  # world = Rᵀ b
     d /= np.linalg.norm(d, axis=1, keepdims=True)

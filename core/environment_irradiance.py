@@ -6,7 +6,9 @@ per render: the exact cosine convolution of the map's cells (``map_cells``) at t
 over the sphere of normals, bilinear between them (``lookup_table``), plus the map's brightest
 cells (a sun, whose terminator no table resolves) as exact terms. ``environment_irradiance``
 returns it only where it reproduces the convolution to ``ENV_TOLERANCE`` of its maximum at test
-normals between the nodes; otherwise None and the map stays sample-only.
+normals between the nodes; otherwise None and the map stays sample-only. The light set builds one
+table per colour channel (``channel``: that channel's share of the luminance alone), so that the
+map's light is exact in colour too (``core.lights.environment_channels``).
 """
 from __future__ import annotations
 
@@ -19,6 +21,7 @@ from .analytic import LUMINANCE, luminance
 ENV_TOLERANCE = 1e-3  # an environment's irradiance table must be this close to the convolution
 ENV_ROWS = 128  # rows of the cells an environment map is integrated over (``map_cells``)
 ENV_TABLES = (32, 64, 128)  # rows of the irradiance table over θ ∈ [0, π] tried, coarse first
+CONVOLVE_PART = 4096  # directions per float32 partial sum of the cosine convolution
 ENV_PEAKS = 256  # a map's brightest cells kept as exact terms beside the table, at most
 
 
@@ -43,12 +46,21 @@ def lookup_table(table, n):
             + fy * ((1 - fx) * table[i0 + 1, j0] + fx * table[i0 + 1, j0 + 1]))
 
 
-def _convolve(normals, directions, weights, chunk=1 << 22):
-    """Σ_t w_t max(0, n·d_t) for normals (g, 3) over directions (t, 3) with weights (t,)."""
+def _convolve(normals, directions, weights, chunk=1 << 22, part=CONVOLVE_PART):
+    """Σ_t w_t max(0, n·d_t) (g,) float64 for normals (g, 3) over directions (t, 3) with weights (t,).
+
+    The cosines and the sums over ``part`` directions are float32 (a float32 cosine is within 6e-8
+    of the float64 one, a part's sum within ~1e-6 relative, far below ``ENV_TOLERANCE``; this halves
+    the table's build), the parts' sums float64."""
     out = np.zeros(len(normals))
+    d32 = np.asarray(directions, np.float32)
+    w32 = np.asarray(weights, np.float32)
     step = max(1, chunk // max(len(directions), 1))
     for a in range(0, len(normals), step):
-        out[a:a + step] = np.maximum(normals[a:a + step] @ directions.T, 0.0) @ weights
+        cos = np.asarray(normals[a:a + step], np.float32) @ d32.T
+        np.maximum(cos, np.float32(0), out=cos)
+        for b in range(0, len(d32), part):
+            out[a:a + step] += cos[:, b:b + part] @ w32[b:b + part]
     return out
 
 
@@ -57,9 +69,10 @@ def _row_solid_angles(rows, cols):
     return (np.cos(edges[1:]) - np.cos(edges[:-1])) * (2 * np.pi / cols)
 
 
-def map_cells(scene):
+def map_cells(scene, channel: int | None = None):
     """The environment map as weighted directions, so that E(n) = Σ_c w_c max(0, n·d_c): (d (c, 3)
-    world unit vectors, w (c,) [W/m², luminance]). A map of at most ``ENV_ROWS`` rows: its lookup
+    world unit vectors, w (c,) [W/m², luminance]; with ``channel`` (0 R, 1 G, 2 B) that channel's
+    share of the luminance alone, LUMINANCE[channel] × its irradiance). A map of at most ``ENV_ROWS`` rows: its lookup
     (rotation, strength, interpolation, sRGB) at the centres of ≥ ENV_ROWS × 2 ENV_ROWS cells,
     each weighted by its exact solid angle. A larger map: its texels' means (the bilinear lookup's
     mean over a texel is the (⅛, ¾, ⅛)-filtered texel) summed into ENV_ROWS-row blocks as the
@@ -77,12 +90,17 @@ def map_cells(scene):
         rows, cols = h * sub, w * sub
         uu, vv = np.meshgrid((np.arange(cols) + 0.5) / cols, (np.arange(rows) + 0.5) / rows)
         b = environment.equirect_direction(np.stack([uu.ravel(), vv.ravel()], 1))
-        weight = luminance(environment.texture_radiance(scene, b)) * np.repeat(_row_solid_angles(rows, cols), cols)
+        rgb = environment.texture_radiance(scene, b)
+        if channel is not None:
+            rgb = np.where(np.arange(3)[None] == int(channel), rgb, 0.0)
+        weight = luminance(rgb) * np.repeat(_row_solid_angles(rows, cols), cols)
         return b @ rot, weight  # world = Rᵀ b
     strength = getattr(scene, "world_strength", None)
     strength = np.ones(3) if strength is None else np.asarray(strength, np.float64).reshape(3)
-    lum = np.asarray(srgb_to_linear(img) if scene.textures.srgb[t] else img, np.float32) @ (
-        LUMINANCE * strength).astype(np.float32)
+    weights = LUMINANCE * strength
+    if channel is not None:
+        weights = np.where(np.arange(3) == int(channel), weights, 0.0)
+    lum = np.asarray(srgb_to_linear(img) if scene.textures.srgb[t] else img, np.float32) @ weights.astype(np.float32)
     lum = np.where(np.isfinite(lum), np.maximum(lum, 0), 0).astype(np.float64)
     if not scene.textures.closest[t]:
         lum = 0.125 * np.roll(lum, 1, 0) + 0.75 * lum + 0.125 * np.roll(lum, -1, 0)
@@ -122,8 +140,9 @@ class EnvironmentIrradiance:
         return out
 
 
-def environment_irradiance(scene) -> EnvironmentIrradiance | None:
-    """The irradiance of ``scene``'s environment map, or None when it cannot be reproduced to
+def environment_irradiance(scene, channel: int | None = None) -> EnvironmentIrradiance | None:
+    """The irradiance of ``scene``'s environment map (its luminance, or with ``channel`` (0 R, 1 G,
+    2 B) LUMINANCE[channel] × that channel's), or None when it cannot be reproduced to
     ``ENV_TOLERANCE`` of its maximum (checked at 1024 normals of a Fibonacci sphere, which fall
     between the table's nodes).
 
@@ -135,7 +154,7 @@ def environment_irradiance(scene) -> EnvironmentIrradiance | None:
     from . import environment
     if not environment.has_environment(scene):
         return None
-    d, w = map_cells(scene)
+    d, w = map_cells(scene, channel)
     keep = w > 0
     if not np.any(keep):
         return None

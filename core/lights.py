@@ -12,7 +12,8 @@ Three kinds of point-like light (docs/architecture.md §4):
 
 Units follow Cycles (docs/architecture.md §3); K, the light budget, is the number of samples per area light,
 sphere light, sun disc, emissive material and uniform world; an environment map becomes
-``environment_lights`` importance-sampled directional lights (``core.environment``).
+``environment_lights`` importance-sampled directional lights (``core.environment``), split over
+its three colour channels where its irradiance is exact (``environment_channels``).
 
 Analytic emitters (issue 11, ``core.analytic``): the samples of an area light, a sphere light, a
 sun with an angle, an untextured emissive material of at most ``analytic.MAX_TRIANGLES`` triangles
@@ -350,18 +351,17 @@ def _mesh_lights(scene: Scene, k, rng) -> list[LightSet]:
 
 
 def _world_lights(scene: Scene, k: int, rng, environment_lights: int = environment.DEFAULT_LIGHTS,
-                  exact: bool = True) -> list[LightSet]:
+                  exact: bool = True, cache: dict | None = None) -> list[LightSet]:
     if environment.has_environment(scene):
-        # E_k = L(ω_k) / (K p(ω_k)), directions importance-sampled from the map; exact: its
-        # irradiance table, where one reproduces the map's irradiance (environment_irradiance.environment_irradiance)
+        # E_k = L(ω_k) / (K p(ω_k)), directions importance-sampled from the map; exact: one emitter
+        # per colour channel with that channel's irradiance table, so colour is exact too
+        # (environment_channels), where the tables reproduce the map's irradiance
+        if exact:
+            channels = environment_channels(scene, environment_lights, rng, cache)
+            if channels is not None:
+                return channels
         dirs, e = environment.sample(scene, environment_lights, rng)
-        if not len(dirs):
-            return []
-        samples = LightSet.make(DIRECTIONAL, dirs, e)
-        table = environment_irradiance.environment_irradiance(scene) if exact else None
-        if table is None:
-            return [samples]
-        return [_with_emitters(samples, [len(dirs)], analytic.ENVIRONMENT, 1.0, table=table)]
+        return [LightSet.make(DIRECTIONAL, dirs, e)] if len(dirs) else []
     L = scene.world_color.astype(np.float64)
     if not np.any(L > 0):
         return []
@@ -369,6 +369,52 @@ def _world_lights(scene: Scene, k: int, rng, environment_lights: int = environme
     # each direction stands for 4π/k sr of a uniform sky: E = L · 4π / k; exact: π L on any receiver
     return [_with_emitters(LightSet.make(DIRECTIONAL, dirs, np.repeat(L[None] * (4 * np.pi / k), k, 0)), [k],
                            analytic.SKY, analytic.luminance(L))]
+
+
+ENV_CHANNEL_SHARE = 0.125  # the fewest of an environment map's directions a lit colour channel gets
+
+
+def environment_channels(scene: Scene, k: int, rng, cache: dict | None = None) -> list[LightSet] | None:
+    """An environment map as three analytic ENVIRONMENT emitters, one per colour channel c (R, G, B):
+    K_c directions importance-sampled by channel c's radiance alone, carrying only channel c's
+    irradiance, and channel c's irradiance table (``environment_irradiance``) as the exact
+    unshadowed value. The ratio estimator's factor c_e = U_e/D_e is one number per receiver and
+    emitter, a luminance ratio; an emitter of one colour has its colour fixed, so each channel is
+    exact unshadowed and the map's light is exact in colour, not only in brightness (issue 11).
+    Each channel's samples estimate that channel's shadows.
+
+    K_c ∝ max(P_c/ΣP, ENV_CHANNEL_SHARE) (P_c the channel's mean radiance), rounded so that they
+    sum to K, at least 1 for a lit channel. None when a lit channel's table cannot reproduce its irradiance
+    (the map then stays sample-only). cache: the tables, kept across one render's light sets."""
+    power = np.maximum(environment.mean_radiance(scene), 0.0) if cache is None or "env_power" not in cache \
+        else cache["env_power"]
+    if cache is not None:
+        cache["env_power"] = power
+    lit = np.flatnonzero(power > 0)
+    if not len(lit) or not np.isfinite(power.sum()):
+        return None
+    tables = []
+    for c in lit:
+        key = f"environment {c}"
+        if cache is not None and key in cache:
+            table = cache[key]
+        else:
+            table = environment_irradiance.environment_irradiance(scene, int(c))
+            if cache is not None:
+                cache[key] = table
+        if table is None:
+            return None
+        tables.append(table)
+    share = np.maximum(power[lit] / power[lit].sum(), ENV_CHANNEL_SHARE)
+    edges = np.round(np.concatenate([[0.0], np.cumsum(share / share.sum())]) * int(k))
+    counts = np.maximum(1, np.diff(edges)).astype(np.int64)  # K in all (each lit channel at least 1)
+    out = []
+    for c, kc, table in zip(lit, counts, tables):
+        dirs, e = environment.sample(scene, int(kc), rng, channel=int(c))
+        if len(dirs):
+            out.append(_with_emitters(LightSet.make(DIRECTIONAL, dirs, e), [len(dirs)], analytic.ENVIRONMENT, 1.0,
+                                      table=table))
+    return out
 
 
 AUTO_FULL = 1024  # automatic budget: the samples of an emitter filling the hemisphere (a sky)
@@ -455,15 +501,27 @@ def auto_budgets(scene: Scene) -> dict:
     return budget
 
 
+def has_sampled_emitters(scene: Scene) -> bool:
+    """True when ``build_light_set`` draws random samples for ``scene``: a sphere light, a sun with
+    an angle, an area light, an emissive material or a lit world (else every light stands for itself
+    and each draw gives the same light set)."""
+    return bool(np.any(scene.point_lights.radius > 0) or np.any(scene.sun_lights.angle > 0)
+                or len(scene.area_lights) or len(emissive_triangles(scene))
+                or environment.has_environment(scene) or np.any(scene.world_color > 0))
+
+
 def build_light_set(scene: Scene, light_budget: int, rng: np.random.Generator,
-                    environment_lights: int = environment.DEFAULT_LIGHTS, exact: bool | None = None) -> LightSet:
+                    environment_lights: int = environment.DEFAULT_LIGHTS, exact: bool | None = None,
+                    cache: dict | None = None) -> LightSet:
     """All emitters of ``scene`` as one LightSet (order: point/spot, sun, area, mesh, world).
 
     rng: the light samples' generator (a render's ``lights`` stream, ``core.streams``);
     environment_lights: directional lights for an environment map; exact: the analytic emitters'
     table (None: ``ANALYTIC``), else every sample stands for itself (the light set before issue 11).
     Lights with zero or non-finite intensity are dropped. light_budget ≤ 0: each emitter's own
-    budget (``auto_budgets``), listed in the result's ``budgets``."""
+    budget (``auto_budgets``), listed in the result's ``budgets``. cache: a dict kept across the
+    draws of one render (its passes), holding what does not depend on rng (an environment map's
+    irradiance table)."""
     exact = ANALYTIC if exact is None else bool(exact)
     if int(light_budget) > 0:
         k = int(light_budget)
@@ -472,7 +530,7 @@ def build_light_set(scene: Scene, light_budget: int, rng: np.random.Generator,
         ks = auto_budgets(scene)
     parts = (_point_lights(scene, ks["point"], rng) + _sun_lights(scene, ks["sun"], rng)
              + _area_lights(scene, ks["area"], rng) + _mesh_lights(scene, ks["mesh"], rng)
-             + _world_lights(scene, int(ks["world"]), rng, max(1, int(environment_lights)), exact))
+             + _world_lights(scene, int(ks["world"]), rng, max(1, int(environment_lights)), exact, cache))
     ls = LightSet.concatenate(parts)
     ls.budgets = tuple(ks["labels"])
     if not exact:

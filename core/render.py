@@ -14,14 +14,14 @@ from . import geometry, vpl, vpl_compensation
 from .error_estimate import ErrorEstimate
 from .errors import RenderCancelled, SceneError
 from .gather import PixelPattern, gather, render_window
-from .lights import LightSet, build_light_set, emissive_triangles
+from .lights import LightSet, build_light_set, emissive_triangles, has_sampled_emitters
 from .matrix import PREVIEW_SECONDS
 from .scene import Scene
 from .settings import RenderSettings
 from .solve_context import SolveContext
 from .solvers import REFERENCE_SOLVER, SOLVERS
 from .stats import RenderStats
-from .streams import Streams, compensation_rng
+from .streams import Streams, compensation_rng, light_pass_rng
 from .visibility import RayTracer
 
 __all__ = ["render", "RenderOutput", "RenderCancelled", "SceneError", "ray_offset", "clean_geometry"]
@@ -105,6 +105,16 @@ def _with_vpls(scene: Scene, settings: RenderSettings, lights: LightSet, tracer,
     if v.dropped:
         warnings.append(f"{v.dropped} virtual point lights with non-finite values were left out")
     return LightSet.concatenate([lights, v.lights]), v
+
+
+def pass_light_set(scene: Scene, settings: RenderSettings, first_sample: int, cache: dict) -> LightSet:
+    """The direct light set of the pass whose first pixel sample is ``first_sample``: its own draw of
+    every sampled emitter (``streams.light_pass_rng``), so that the discretisation of area, mesh,
+    sphere, sun-disc and world samples changes from pass to pass and averages out over the pixel
+    samples as noise instead of steps (issue 11, part 4); the first pass's is the render's own.
+    cache: ``build_light_set``'s, shared by the passes of one render."""
+    return build_light_set(scene, settings.light_budget, light_pass_rng(settings.seed, first_sample),
+                           settings.environment_lights, cache=cache)
 
 
 CATCHER_LAYERS = 14  # compose's layers with shadow catchers: matte RGB, alpha, catcher share, full, free, behind
@@ -283,7 +293,9 @@ def render(scene: Scene, settings: RenderSettings | None = None, progress=None, 
         shadow_tris = tris[scene.casts_shadow[keep]]
         cam_sel = keep[scene.camera_visible[keep]]
     with stats.phase("lights"):
-        lights = build_light_set(scene, settings.light_budget, streams.lights, settings.environment_lights)
+        light_cache: dict = {}  # what the passes' light sets share (an environment's irradiance tables)
+        lights = build_light_set(scene, settings.light_budget, streams.lights, settings.environment_lights,
+                                 cache=light_cache)
         stats.lights = len(lights)
         stats.light_budget, stats.budgets = int(settings.light_budget), tuple(lights.budgets)
         if not len(lights):
@@ -311,6 +323,7 @@ def render(scene: Scene, settings: RenderSettings | None = None, progress=None, 
             scene, direct_lights, vpls, settings.indirect_bounces, settings.clamp_compensation, settings.clamp,
             diagonal, shadow, keep[scene.casts_shadow[keep]], delta, stats)
         stats.lights = len(lights)
+        redraw = has_sampled_emitters(scene)  # else every pass's draw would be the same light set
         n = settings.pixel_samples
         passes_only = None if passes is None else set(passes)
         passes = sample_passes(n)
@@ -327,6 +340,11 @@ def render(scene: Scene, settings: RenderSettings | None = None, progress=None, 
                 continue
             if k:
                 shadow.check_cancel()  # Esc between passes, before the next camera rays
+            pass_lights, pass_direct = lights, direct_lights
+            if redraw and samples[0] > 0:
+                with stats.phase("lights"):
+                    pass_direct = pass_light_set(scene, settings, samples[0], light_cache)
+                    pass_lights = LightSet.concatenate([pass_direct, vpls.lights]) if len(vpls.lights) else pass_direct
             label = "" if len(passes) == 1 else f"Sample {samples[-1] + 1}/{n}: "
             lo, hi = k / len(passes), (k + 1) / len(passes)  # this pass's share of the progress
             say(lo, label + "Camera rays")
@@ -348,21 +366,21 @@ def render(scene: Scene, settings: RenderSettings | None = None, progress=None, 
                     show(np.zeros((len(gp), 3)))  # the background as soon as the camera rays are traced
             progress_k = lambda f, m, lo=lo, hi=hi, label=label: say(lo + (hi - lo) * (0.05 + 0.95 * f),  # noqa: E731
                                                                      label + m)
-            radiance, solved, new_warnings, res = _solve_pass(gp, film, lights, shadow, delta, diagonal, settings,
+            radiance, solved, new_warnings, res = _solve_pass(gp, film, pass_lights, shadow, delta, diagonal, settings,
                                                               streams, stats, progress_k, show,
                                                               None if solve is None else lambda ctx, k=k: solve(ctx, k))
             solver = solved or solver
             pass_warnings += [w for w in new_warnings if k == 0 or w not in pass_warnings]
             stopped = getattr(res, "stopped", "")  # AUTO ended early (Esc): its last complete refinement
             if solved is not None:
-                estimate.add_pass(gp, radiance, lights, shadow, delta, stats,
+                estimate.add_pass(gp, radiance, pass_lights, shadow, delta, stats,
                                   exact=solved == REFERENCE_SOLVER or getattr(res, "exact", False),
                                   own=getattr(res, "held_out", None))
             if compensation is not None and len(gp) and not stopped:  # after the estimate: not the solver's error
                 with stats.phase("compensation"):
                     radiance = radiance + compensation.radiance(gp, compensation_rng(settings.seed, k + 1),
                                                                   lambda f, m, p=progress_k: p(1.0, m))
-            unshadowed = None if stopped else _unshadowed(gp, film, direct_lights, catcher_tracer, delta, diagonal,
+            unshadowed = None if stopped else _unshadowed(gp, film, pass_direct, catcher_tracer, delta, diagonal,
                                                           settings, stats)
             with stats.phase("film"):
                 combined, bad = compose(film, gp, radiance, unshadowed)

@@ -13,6 +13,13 @@ consumer it always was; no child's spawn key is empty, so it is none of them), a
 from ``SeedSequence([seed, VPL_STREAM])``. (Within the light set, an environment map's directions
 are drawn after the other emitters' samples, so the light budget moves them; the rows do not move.)
 
+A render of several pixel-sample passes draws a light set of its own for each pass that holds
+sampled emitters (``core.render``), so that the samples' discretisation averages out over the passes
+as fine noise instead of the same steps in every pass (issue 11, part 4): the pass whose first
+sample is s draws from ``light_pass_rng(seed, s)``, the ``lights`` stream itself for s = 0 (a render
+of one pass keeps its image) and ``SeedSequence(seed, spawn_key=(LIGHT_PASS_KEY, s))`` beyond
+(a spawn key of two words, so no phase's child and no other pass's).
+
 Every draw happens on the main thread in a fixed order, so the same seed gives the same image at any
 thread count.
 """
@@ -30,6 +37,7 @@ PHASE_KEYS = {
     "representatives": 3,  # each cluster's representative light
     "estimate": 4,         # the error estimate's held-out pixels (core/error_estimate.py, AUTO's too)
 }
+LIGHT_PASS_KEY = 4  # the first word of the light sets' spawn keys for passes after the first (not a phase)
 VPL_STREAM = 0x56504C  # "VPL": the light paths' entropy word next to the render seed (not a spawn key)
 COMPENSATION_STREAM = 0x564243  # "VBC": the VPL clamp compensation's word, next to the seed and the pass
 
@@ -38,6 +46,15 @@ def lights_rng(seed: int) -> np.random.Generator:
     """A fresh generator for the light set of render seed ``seed`` (≥ 0): sphere, sun-disc, area,
     mesh and world samples and an environment map's directions, in ``build_light_set``'s order."""
     return np.random.default_rng(np.random.SeedSequence(int(seed)))
+
+
+def light_pass_rng(seed: int, first_sample: int) -> np.random.Generator:
+    """A fresh generator for the light set of the pass whose first pixel sample is ``first_sample``
+    (≥ 0) in a render of seed ``seed``: ``lights_rng(seed)`` for the first pass, a stream of its own
+    for each later one."""
+    if int(first_sample) <= 0:
+        return lights_rng(seed)
+    return np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(LIGHT_PASS_KEY, int(first_sample))))
 
 
 def phase_rng(seed: int, phase: str) -> np.random.Generator:

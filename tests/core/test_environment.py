@@ -214,3 +214,33 @@ def test_no_environment_means_no_samples_and_the_uniform_world():
     s.textures, s.world_texture = Textures([np.ones((2, 2, 3))]), 3  # out of range: uniform world
     assert not environment.has_environment(s)
     np.testing.assert_allclose(environment.mean_radiance(s), 0.1, rtol=1e-6)
+
+
+def two_hemispheres(tilt_deg=60.0, top=(1.0, 0.3, 0.05), bottom=(0.05, 0.3, 1.0), res=4):
+    """A plane under a map of two uniform hemispheres of different colours (nearest lookup, so the
+    boundary is sharp), the map tilted by ``tilt_deg`` about x: the plane's normal is that far from
+    the top hemisphere's pole, and E = π (L_top (1 + cos θ) + L_bottom (1 − cos θ)) / 2 per channel."""
+    h, w = 32, 64
+    img = np.empty((h, w, 3), np.float32)
+    img[h // 2:], img[:h // 2] = top, bottom
+    t = np.radians(tilt_deg)
+    rot = np.array([[1, 0, 0], [0, np.cos(t), -np.sin(t)], [0, np.sin(t), np.cos(t)]])
+    s = env_scene(img, rotation=rot, closest=True, res=res)
+    E = np.pi * (np.asarray(top) * (1 + np.cos(t)) + np.asarray(bottom) * (1 - np.cos(t))) / 2
+    return s, ALBEDO / np.pi * E
+
+
+def test_an_environments_colour_is_exact_unshadowed():
+    # one analytic emitter per colour channel (lights.environment_channels): each channel's light is
+    # its irradiance table's, so the colour is exact, not only the brightness (measured: within
+    # 7e-5 in every channel; a luminance ratio over 1024 shared samples left the colour to their
+    # estimate, and the samples alone are 0.5–3 % off per channel)
+    s, ref = two_hemispheres()
+    ls = build_light_set(s, 64, np.random.default_rng(0))
+    assert len(ls.emitters) == 3 and len(ls) == environment.DEFAULT_LIGHTS
+    for c in range(3):  # each emitter's samples carry one channel only
+        on = ls.emitter == c
+        assert np.all(ls.intensity[on][:, np.arange(3) != c] == 0) and np.all(ls.intensity[on][:, c] > 0)
+    for seed in (0, 1):
+        out = render(s, RenderSettings(solver="BRUTE_FORCE", seed=seed)).combined[..., :3]
+        np.testing.assert_allclose(out, np.broadcast_to(ref, out.shape), rtol=1e-3)

@@ -17,8 +17,8 @@ A render of several pixel-sample passes draws a light set of its own for each pa
 sampled emitters (``core.render``), so that the samples' discretisation averages out over the passes
 as fine noise instead of the same steps in every pass (issue 11, part 4): the pass whose first
 sample is s draws from ``light_pass_rng(seed, s)``, the ``lights`` stream itself for s = 0 (a render
-of one pass keeps its image) and ``SeedSequence(seed, spawn_key=(LIGHT_PASS_KEY, s))`` beyond
-(a spawn key of two words, so no phase's child and no other pass's).
+of one pass keeps its image) and ``SeedSequence([seed, LIGHT_PASS_STREAM, s])`` beyond (entropy
+words of their own, as the light paths' and the clamp compensation's, so no phase's child).
 
 Every draw happens on the main thread in a fixed order, so the same seed gives the same image at any
 thread count.
@@ -37,7 +37,7 @@ PHASE_KEYS = {
     "representatives": 3,  # each cluster's representative light
     "estimate": 4,         # the error estimate's held-out pixels (core/error_estimate.py, AUTO's too)
 }
-LIGHT_PASS_KEY = 4  # the first word of the light sets' spawn keys for passes after the first (not a phase)
+LIGHT_PASS_STREAM = 0x4C5053  # "LPS": the later passes' light sets' word, next to the seed and the first sample
 VPL_STREAM = 0x56504C  # "VPL": the light paths' entropy word next to the render seed (not a spawn key)
 COMPENSATION_STREAM = 0x564243  # "VBC": the VPL clamp compensation's word, next to the seed and the pass
 
@@ -54,7 +54,7 @@ def light_pass_rng(seed: int, first_sample: int) -> np.random.Generator:
     for each later one."""
     if int(first_sample) <= 0:
         return lights_rng(seed)
-    return np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(LIGHT_PASS_KEY, int(first_sample))))
+    return np.random.default_rng(np.random.SeedSequence([int(seed), LIGHT_PASS_STREAM, int(first_sample)]))
 
 
 def phase_rng(seed: int, phase: str) -> np.random.Generator:

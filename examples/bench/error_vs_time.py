@@ -1,6 +1,6 @@
 """Error against wall time, RowCol against brute force and Cycles, on the example scenes.
 
-    .venv/bin/python examples/bench/error_vs_time.py [--scenes cornell,hall,temple,trees] [--quick]
+    .venv/bin/python examples/bench/error_vs_time.py [--scenes cornell,hall,temple,trees,hdri] [--quick]
         [--threads 2]
 
 Every scene is a ``.blend`` file built from nothing by a script (``examples/scenes/``; cached in
@@ -23,7 +23,10 @@ against time, log–log, one curve per method) and out/bench/evt_summary.md: the
 the MRCS / visibility-clustering time to reach 2 % and 1 % error, and RowCol's error against
 Cycles' at equal wall time (of every scene's last run: ``--scenes hall`` re-renders the hall and
 keeps the others' results). ``--quick`` renders small versions of the scenes with short sweeps
-(a few minutes in all).
+(a few minutes in all). ``--budgets 64,0`` also renders brute force and the headline MRCS at each
+of those light budgets (0 = automatic), to compare them against converged Cycles. Every RowCol and
+Cycles point logs its CPU time (the process's, all threads) and the load average beside the wall
+time, since wall time moves with other processes' load.
 """
 from __future__ import annotations
 
@@ -80,6 +83,7 @@ def scenes(quick: bool) -> dict:
     temple = build_blends.scene_module("temple.py").SETTINGS  # sky lights, one bounce, light paths
     temple_settings = dict(temple, **(dict(environment_lights=4000, vpl_count=12000) if q else {}))
     trees_settings = build_blends.scene_module("trees.py").SETTINGS  # 4096 sky lights, sun samples
+    hdri_settings = build_blends.scene_module("hdri.py").SETTINGS  # the default 1024 directions
     return {
         "cornell": Spec(
             "Cornell box, 250×250, mesh light + one bounce (VPLs)" if not q else "Cornell box 60×60 (quick)",
@@ -105,6 +109,12 @@ def scenes(quick: bool) -> dict:
             trees_settings, 0,
             [_mrcs(100, 300), _mrcs(300, 900)] if q else [_mrcs(100, 300), _mrcs(300, 900), _mrcs(600, 1800),
                                                           _vc(300, 900)],
+            (4, 16) if q else (4, 16, 64, 256), 256 if q else 1024),
+        "hdri": Spec(
+            "HDRI (bpy's courtyard.exr) over four objects, 320×240, direct light" if not q
+            else "HDRI 80×60 (quick)",
+            hdri_settings, 0,
+            [_mrcs(100, 300), _mrcs(300, 900)] if q else [_mrcs(100, 300), _mrcs(300, 900), _vc(300, 900)],
             (4, 16) if q else (4, 16, 64, 256), 256 if q else 1024),
     }
 
@@ -148,20 +158,30 @@ def _loadavg() -> float:
         return float("nan")
 
 
+CPU = {"last": 0.0}  # CPU seconds of the process (all its threads) during the last render
+
+
+def _timed_still(scene):
+    cpu = time.process_time()
+    img, sec = blend.render_still(scene)
+    CPU["last"] = time.process_time() - cpu
+    return img, sec
+
+
 def render_rowcol(scene, solver, settings: dict, threads: int):
-    """(image, seconds, stats line) of an F12 render with RowCol."""
+    """(image, seconds, stats line) of an F12 render with RowCol (its CPU time in CPU["last"])."""
     from rowcol.addon import engine
     scene.render.engine = 'ROWCOL'
     props = scene.rowcol
     for k, v in {"solver": solver, "threads": threads, "seed": 0, **settings}.items():
         setattr(props, k, v)
-    img, sec = blend.render_still(scene)
+    img, sec = _timed_still(scene)
     return img, sec, engine.last_stats(scene.name)
 
 
 def render_cycles(scene, spp, seed, bounces, threads):
     blend.configure_cycles(scene, spp, seed, bounces, threads)
-    return blend.render_still(scene)
+    return _timed_still(scene)
 
 
 def cached(path, make):
@@ -190,7 +210,7 @@ def time_to(points, target):
 
 
 # -- one scene --------------------------------------------------------------------------------------
-def run_scene(name, spec, quick, threads, log):
+def run_scene(name, spec, quick, threads, log, budgets=()):
     log(f"\n== {name}: {spec.title}")
     path = blend_file(name, quick)
     scene = open_scene(path)
@@ -208,7 +228,7 @@ def run_scene(name, spec, quick, threads, log):
     def make_ref():
         log("  brute force (cached afterwards) ...")
         img, sec, stats = render_rowcol(scene, "BRUTE_FORCE", spec.rowcol, threads)
-        return dict(image=img, seconds=sec, stats=np.array(stats), load=_loadavg())
+        return dict(image=img, seconds=sec, stats=np.array(stats), load=_loadavg(), cpu=CPU["last"])
     ref = cached(os.path.join(CACHE, f"evt_{tag}_bf_{setting_key}_t{threads}.npz"), make_ref)
     ref_img, ref_sec = ref["image"], float(ref["seconds"])
     log(f"  brute force: {ref_sec:.1f} s ({ref['stats']}; load {float(ref['load']):.1f} when measured)")
@@ -230,11 +250,13 @@ def run_scene(name, spec, quick, threads, log):
         f"{bf_vs_cyc:.4f} (mean ratio {ref_img.mean() / cyc.mean():.4f})")
 
     rows = [dict(scene=name, method="brute force", setting="", seconds=round(ref_sec, 2), rel_l2_vs_brute=0.0,
-                 rel_l2_vs_cycles=round(bf_vs_cyc, 5), cycles_sigma=round(sigma, 5), stats=str(ref["stats"]))]
+                 rel_l2_vs_cycles=round(bf_vs_cyc, 5), cycles_sigma=round(sigma, 5), stats=str(ref["stats"]),
+                 cpu_seconds=round(float(ref["cpu"]), 2) if "cpu" in ref else "", load=round(float(ref["load"]), 1))]
     rows.append(dict(scene=name, method="Cycles converged", setting=f"{spec.converged_spp} spp × 2",
                      seconds=round(float(conv[0]["seconds"]) + float(conv[1]["seconds"]), 2),
                      rel_l2_vs_brute=round(rel_l2(cyc, ref_img), 5), rel_l2_vs_cycles=round(sigma, 5),
-                     cycles_sigma=round(sigma, 5), stats="error vs Cycles = its own noise σ"))
+                     cycles_sigma=round(sigma, 5), stats="error vs Cycles = its own noise σ", cpu_seconds="",
+                     load=""))
     from core.png import write_png
     os.makedirs(OUT, exist_ok=True)
     prefix = os.path.join(OUT, f"evt_{name}{'_quick' if quick else ''}")
@@ -248,11 +270,28 @@ def run_scene(name, spec, quick, threads, log):
         bad = int(np.count_nonzero(~np.isfinite(img)))
         rows.append(dict(scene=name, method="MRCS" if solver == "MRCS" else "visibility clustering",
                          setting=label, seconds=round(sec, 2), rel_l2_vs_brute=round(e_bf, 5),
-                         rel_l2_vs_cycles=round(e_cy, 5), cycles_sigma=round(sigma, 5), stats=stats))
-        log(f"  {label:<28} {sec:7.1f} s  vs brute force {e_bf:.4f}  vs Cycles {e_cy:.4f}"
+                         rel_l2_vs_cycles=round(e_cy, 5), cycles_sigma=round(sigma, 5), stats=stats,
+                         cpu_seconds=round(CPU["last"], 2), load=round(_loadavg(), 1)))
+        log(f"  {label:<28} {sec:7.1f} s ({CPU['last']:.1f} s CPU, load {_loadavg():.1f})  vs brute force {e_bf:.4f}"
+            f"  vs Cycles {e_cy:.4f}"
             f"{f'  {bad} non-finite pixels!' if bad else ''}")
         write_png(prefix + "_" + label.split()[0].lower() + "_" + "x".join(
             str(v) for v in settings.values()) + ".png", img)
+
+    # 3b. the light budget (issue 11): brute force and the headline MRCS at each light_budget asked
+    #     for (0 = automatic), against converged Cycles (brute force: the light set's own error)
+    for budget in budgets:
+        for method, solver, settings in (("brute force", "BRUTE_FORCE", {}), (HEADLINE, "MRCS", dict(rows=300,
+                                                                                                   columns=900))):
+            img, sec, stats = render_rowcol(scene, solver, {**spec.rowcol, **settings, "light_budget": budget},
+                                            threads)
+            e_bf, e_cy = rel_l2(img, ref_img), rel_l2(img, cyc)
+            rows.append(dict(scene=name, method=f"{method} K={budget or 'auto'}", setting=f"light_budget={budget}",
+                             seconds=round(sec, 2), rel_l2_vs_brute=round(e_bf, 5), rel_l2_vs_cycles=round(e_cy, 5),
+                             cycles_sigma=round(sigma, 5), stats=stats, cpu_seconds=round(CPU["last"], 2),
+                             load=round(_loadavg(), 1)))
+            log(f"  {method + ' K=' + str(budget or 'auto'):<28} {sec:7.1f} s ({CPU['last']:.1f} s CPU, load "
+                f"{_loadavg():.1f})  vs brute force {e_bf:.4f}  vs Cycles {e_cy:.4f}  [{stats}]")
 
     # 4. Cycles sweep: the listed sample counts, then doubling until Cycles has taken longer than
     #    the slowest RowCol point (so every RowCol time has a Cycles error to compare with)
@@ -266,8 +305,10 @@ def run_scene(name, spec, quick, threads, log):
         e_bf, e_cy = rel_l2(img, ref_img), rel_l2(img, cyc)
         rows.append(dict(scene=name, method="Cycles", setting=f"{spp} spp", seconds=round(sec, 2),
                          rel_l2_vs_brute=round(e_bf, 5), rel_l2_vs_cycles=round(e_cy, 5),
-                         cycles_sigma=round(sigma, 5), stats=""))
-        log(f"  Cycles {spp:5d} spp{'':<16} {sec:7.1f} s  vs brute force {e_bf:.4f}  vs Cycles {e_cy:.4f}")
+                         cycles_sigma=round(sigma, 5), stats="", cpu_seconds=round(CPU["last"], 2),
+                         load=round(_loadavg(), 1)))
+        log(f"  Cycles {spp:5d} spp{'':<16} {sec:7.1f} s ({CPU['last']:.1f} s CPU, load {_loadavg():.1f})"
+            f"  vs brute force {e_bf:.4f}  vs Cycles {e_cy:.4f}")
         if not listed and sec > 1.2 * slowest:
             break
     write_png(prefix + f"_cycles_{spp}spp.png", img)
@@ -374,9 +415,12 @@ def write_summary(path, summaries, quick):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--scenes", default="cornell,hall,temple,trees")
+    ap.add_argument("--scenes", default="cornell,hall,temple,trees,hdri")
     ap.add_argument("--threads", type=int, default=2, help="threads for RowCol and Cycles alike")
     ap.add_argument("--quick", action="store_true", help="small scenes, short sweeps (a few minutes)")
+    ap.add_argument("--budgets", type=lambda v: [int(x) for x in v.split(",") if x.strip()], default=[],
+                    help="light_budget values (0 = automatic) at which to render brute force and the headline "
+                         "MRCS as well, against converged Cycles (e.g. 64,0)")
     ap.add_argument("--summary-only", action="store_true",
                     help="render nothing: rebuild the summary from the scenes' CSVs in out/bench/")
     a = ap.parse_args(argv)
@@ -398,7 +442,7 @@ def main(argv=None):
         f"{bpy.app.version_string}, {os.cpu_count()} CPUs")
     t0 = time.perf_counter()
     for n in names if not a.summary_only else ():
-        run_scene(n, specs[n], a.quick, a.threads, log)
+        run_scene(n, specs[n], a.quick, a.threads, log, a.budgets)
     # the summary and the combined CSV hold every scene's last run (this one's and earlier ones')
     summaries, all_rows = [], []
     for n in specs:

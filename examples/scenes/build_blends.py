@@ -1,6 +1,6 @@
 """Build the example scenes as .blend files from nothing (no binary file is kept in the repository).
 
-    .venv/bin/python examples/scenes/build_blends.py [cornell hall temple trees] [--quick] [--out out/scenes]
+    .venv/bin/python examples/scenes/build_blends.py [cornell hall temple trees hdri] [--quick] [--out out/scenes]
 
 | scene | what | resolution | light |
 | --- | --- | --- | --- |
@@ -8,6 +8,7 @@
 | hall | ``hall.py``: stone blocks with 20 000 small point lights in the gaps | 320×240 | direct |
 | temple | ``temple.py``: a peristyle temple under sun and a gradient sky | 320×240 | one diffuse bounce |
 | trees | ``trees.py``: a grove of procedural trees, ≥ 200 k triangles, sun and sky | 320×240 | direct |
+| hdri | ``hdri.py``: four objects on a ground under bpy's own ``courtyard.exr`` | 320×240 | direct |
 
 ``--quick`` writes the small versions the quick benchmark renders (60×60 or 80×60; the hall with
 5000 lights). Every file has its camera, resolution and a 0.01 px pixel filter (see
@@ -32,6 +33,7 @@ CORE_SCENES = {
     "hall": ("hall.py", dict(n_lights=20000, width=320, height=240), dict(n_lights=5000, width=80, height=60)),
     "temple": ("temple.py", dict(width=320, height=240), dict(width=80, height=60)),
     "trees": ("trees.py", dict(width=320, height=240), dict(width=80, height=60)),
+    "hdri": ("hdri.py", dict(width=320, height=240), dict(width=80, height=60)),
 }
 SCENES = ("cornell",) + tuple(CORE_SCENES)
 CORNELL, CORNELL_QUICK = (250, 250), (60, 60)

@@ -1,6 +1,7 @@
 """Local lights (issue 12): Lightcuts against MRCS, visibility clustering and LightSlice, error against time.
 
-    .venv/bin/python examples/bench/local_lights.py [--scenes hall street] [--quick] [--seed 0]
+    .venv/bin/python examples/bench/local_lights.py [--scenes hall street] [--quick] [--seed 0] [--solvers ...]
+        [--cycles]
 
 Scenes: the hall (20,000 point lights between stone blocks, 320×240) and the street (60,000 small
 lights under balconies, at windows and on festoons, 160×120: its brute force at 320×240 would take
@@ -182,6 +183,7 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--quick", action="store_true", help="small scenes, two settings per solver")
     ap.add_argument("--cycles", action="store_true", help="only the hall through the add-on against Cycles (bpy)")
+    ap.add_argument("--solvers", nargs="+", choices=list(QUICK), help="only these solvers' sweeps")
     a = ap.parse_args(argv)
     scenes = QUICK_SCENES if a.quick else SCENES
     os.makedirs(OUT, exist_ok=True)
@@ -189,7 +191,7 @@ def main(argv=None):
         cycles_comparison(SWEEPS["hall"]["LIGHTCUTS"][:4])
         return
     for name in a.scenes:
-        sweeps = QUICK if a.quick else SWEEPS[name]
+        sweeps = {k: v for k, v in (QUICK if a.quick else SWEEPS[name]).items() if not a.solvers or k in a.solvers}
         build, n, w, h = scenes[name]
         scene = build(n, w, h)
         key = f"{name}_{n}_{w}x{h}"

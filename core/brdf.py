@@ -413,21 +413,50 @@ def lobe_terms(g, w, d2, normal, view, diffuse, f0, alpha):
     return terms
 
 
-def split_coat(f0):
-    """A block's lobe descriptors f0 (b, LOBE_WIDTH) (or (b, 3) Schlick colours) as (base (b, ·):
-    the same without the coat, coat (b, LOBE_WIDTH) or None: the coat alone (None when no receiver
-    has one), coat α (b,) (0 without a coat), has_base (b,) bool: a base GGX lobe)."""
+def lobe_term_names(f0):
+    """The names of the terms ``lobe_terms`` returns for descriptors f0 (b, LOBE_WIDTH) (or (b, 3)
+    Schlick colours), in its order: "lambert", then of the base lobe "d" (D·Vis), "schlick"
+    ((1 − c)⁵), "f82" (c(1 − c)⁶), "real" (s(c; η)), then "coat"."""
+    f0 = np.asarray(f0, np.float64)
+    names = ["lambert"]
+    rows = np.any(f0 > 0, axis=1)
+    if not np.any(rows):
+        return names
+    if f0.shape[1] == 3:  # _schlick_lobe: C1, and C5 where F0 < 1
+        return names + ["d"] + (["schlick"] if np.any(f0[rows] < 1) else [])
+    lobe = f0[rows]
+    if np.any(lobe[:, :_ETA] != 0):
+        names.append("d")
+        if np.any(lobe[:, _C5] != 0):
+            names.append("schlick")
+        if np.any(lobe[:, _C82] != 0):
+            names.append("f82")
+        if np.any(lobe[:, _CS] != 0):
+            names.append("real")
+    if np.any(lobe[:, _COAT_W] > 0):
+        names.append("coat")
+    return names
+
+
+def specular_eta(f0):
+    """η (b,) of the dielectric specular of descriptors f0 (b, LOBE_WIDTH) (0: none)."""
+    return np.asarray(f0, np.float64)[:, _ETA]
+
+
+def lobe_rows(f0):
+    """(has_base (b,) bool: a base GGX lobe, coat α (b,): 0 without a coat) of a block's lobe
+    descriptors f0 (b, LOBE_WIDTH) (or (b, 3) Schlick colours, which have no coat)."""
     f0 = np.asarray(f0, np.float64)
     if f0.shape[1] == 3:
-        return f0, None, np.zeros(len(f0)), np.any(f0 > 0, axis=1)
-    has_base = np.any(f0[:, :_ETA] != 0, axis=1)
-    coated = f0[:, _COAT_W] > 0
-    if not np.any(coated):
-        return f0, None, np.zeros(len(f0)), has_base
-    base, coat = f0.copy(), np.zeros_like(f0)
-    base[:, _COAT_W:] = 0
-    coat[:, _COAT_W:] = f0[:, _COAT_W:]
-    return base, coat, np.where(coated, f0[:, _COAT_ALPHA], 0.0), has_base
+        return np.any(f0 > 0, axis=1), np.zeros(len(f0))
+    return np.any(f0[:, :_ETA] != 0, axis=1), np.where(f0[:, _COAT_W] > 0, f0[:, _COAT_ALPHA], 0.0)
+
+
+def fresnel_s(c, eta):
+    """s(c; η) = (F_d(c; η) − F0)/(1 − F0) clipped to [0, 1] (``lobe_terms``'s specular factor)."""
+    eta = np.maximum(eta, 1)
+    f0r = f0_from_ior(eta)
+    return np.clip((fresnel_dielectric(c, eta) - f0r) / np.maximum(1 - f0r, 1e-6), 0, 1)
 
 
 # -- single-lobe helpers (Schlick F0) ----------------------------------------------------------------

@@ -269,10 +269,10 @@ def _suns(em, index, p, minv, frame):
     return _cones(axis, tan, minv, frame)
 
 
-def lobe_values(w, d2, normal, view, alpha) -> np.ndarray:
+def lobe_values(w, d2, normal, view, alpha, with_cosine=False):
     """D(h) Vis (b, l) float32 [1/sr] of the GGX lobe of receivers (normal, view (b, 3) unit, α
     (b,)) toward lights at vectors w (three (b, l) components, squared lengths d2 (b, l)), as
-    ``brdf.lobe_terms`` evaluates it (0 below the horizon)."""
+    ``brdf.lobe_terms`` evaluates it (0 below the horizon); with_cosine: and c = h·ω_o (b, l)."""
     n = np.asarray(normal, np.float32)
     v = np.asarray(view, np.float32)
     inv_d = 1 / np.sqrt(np.maximum(d2, np.float32(1e-30)))
@@ -289,4 +289,6 @@ def lobe_values(w, d2, normal, view, alpha) -> np.ndarray:
     a = np.asarray(alpha, np.float32)[:, None]
     out = ggx_d(n_dot_h, a, sin2_h) * smith_vis(n_dot_l, n_dot_v, a)
     out[~np.isfinite(out)] = 0
-    return out.astype(np.float32)
+    if not with_cosine:
+        return out.astype(np.float32)
+    return out.astype(np.float32), np.clip(hx * v[:, 0:1] + hy * v[:, 1:2] + hz * v[:, 2:3], 0, 1)

@@ -32,7 +32,16 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from . import ltc
-from .brdf import lobe_terms, split_coat
+from .brdf import (
+    albedo,
+    directional_albedo,
+    fresnel_mean,
+    fresnel_s,
+    lobe_rows,
+    lobe_term_names,
+    lobe_terms,
+    specular_eta,
+)
 from .gather import GatherPoints
 from .lights import DIRECTIONAL, NO_SPOT, ORIENTED, LightSet
 from .stats import phase, sub_progress
@@ -389,40 +398,58 @@ def lobes(gp: GatherPoints, gi, gv, seg: Segments):
 
     gv's analytic columns carry the Lambert ratio c_d = U_d/D_d (``geometry_term``); the glossy
     lobes of those columns get their own, c_s = U_s/D_s (``glossy_factor``): their weights are
-    multiplied by c_s/c_d, the base GGX lobe and a coat each with its own α. Emitters without a
-    glossy form (an environment map) keep c_d for them."""
+    multiplied by c_s/c_d, the base GGX lobe and a coat each with its own α, and the base lobe's
+    (1 − c)⁵ and s(c; η) terms by their Fresnel factors' correction (``glossy_factor``). Emitters
+    without a glossy form (an environment map) keep c_d for them."""
     normal, view = gp.normal[gi], gp.view[gi]
     diffuse, f0, alpha = gp.albedo[gi].astype(np.float64), gp.f0[gi].astype(np.float64), gp.alpha[gi]
-    if seg.exact is None or not ltc.ENABLED:
-        return lobe_terms(gv, seg.w, seg.d2, normal, view, diffuse, f0, alpha)
-    base, coat, coat_alpha, has_base = split_coat(f0)
-    terms = [(gv, diffuse / np.pi)]
-    none = np.zeros_like(diffuse)
-    for lobe, a, rows in ((base, alpha, has_base), (coat, coat_alpha, coat_alpha > 0)):
-        if lobe is not None and np.any(rows):
-            ratio = _glossy_ratio(seg.exact, view, a, rows, gv.shape)
-            terms += lobe_terms(gv * ratio, seg.w, seg.d2, normal, view, none, lobe, alpha)[1:]
+    terms = lobe_terms(gv, seg.w, seg.d2, normal, view, diffuse, f0, alpha)
+    if seg.exact is None or not ltc.ENABLED or len(terms) == 1:
+        return terms
+    names = lobe_term_names(f0)
+    has_base, coat_alpha = lobe_rows(f0)
+    if np.any(has_base):
+        real = "real" in names
+        eta = specular_eta(f0) if real else None
+        plain, schlick, fresnel = _glossy_ratios(seg.exact, view, alpha, has_base, gv.shape, "schlick" in names, eta)
+        scale = {"d": plain, "f82": plain, "schlick": schlick, "real": fresnel}
+        for (weight, _), name in zip(terms, names):
+            if name in scale:
+                weight *= scale[name]
+    if "coat" in names:
+        weight = terms[names.index("coat")][0]
+        weight *= _glossy_ratios(seg.exact, view, coat_alpha, coat_alpha > 0, gv.shape)[0]
     return terms
 
 
-def _glossy_ratio(exact, view, alpha, rows, shape) -> np.ndarray:
-    """c_s/c_d (b, l) float32 for the receivers ``rows`` (b,) bool of a block (1 in the other rows
-    and in columns of no analytic emitter; c_d where the emitter has no glossy form)."""
+def _glossy_ratios(exact, view, alpha, rows, shape, schlick=False, eta=None):
+    """(c_s/c_d, c_s/c_d · φ₅, c_s/c_d · φ_s), each (b, l) float32 (or None where not asked for),
+    for the receivers ``rows`` (b,) bool of a block: 1 in the other rows and in columns of no
+    analytic emitter; c_d where the emitter has no glossy form. φ₅, φ_s: ``glossy_factor``'s
+    Fresnel corrections of the (1 − c)⁵ term (schlick) and of the s(c; η) term (eta (b,))."""
     position, normal, emitters, present, analytic, column, c_d = exact
-    ratio = np.ones(shape, np.float32)
     r = np.flatnonzero(rows)
-    c_s = glossy_factor(position[r], normal[r], view[r], np.asarray(alpha, np.float64)[r], emitters, present)
+    c_s, phi5, phis = glossy_factor(position[r], normal[r], view[r], np.asarray(alpha, np.float64)[r], emitters,
+                                    present, schlick, None if eta is None else eta[r])
     with np.errstate(divide="ignore", invalid="ignore"):
         q = np.where(c_d[r] > 0, c_s / c_d[r], 0.0)
     q = np.where(np.isnan(c_s), 1.0, np.clip(np.nan_to_num(q), 0.0, 1e30))
-    ratio[np.ix_(r, analytic)] = q[:, column]
-    return ratio
+    out = []
+    for phi in (None, phi5, phis):
+        if phi is None and out:
+            out.append(None)
+            continue
+        ratio = np.ones(shape, np.float32)
+        ratio[np.ix_(r, analytic)] = (q if phi is None else q * phi)[:, column]
+        out.append(ratio)
+    return out
 
 
-def glossy_factor(position, normal, view, alpha, emitters, index) -> np.ndarray:
-    """c_s = U_s / D_s (b, k) float64 of the GGX lobe (α (b,)) for analytic emitters ``index`` (k,)
-    at b receivers (position, normal, view (b, 3)); 0 where D_s = 0, NaN for emitters without a
-    glossy form (their glossy terms keep c_d).
+def glossy_factor(position, normal, view, alpha, emitters, index, schlick=False, eta=None):
+    """(c_s, φ₅, φ_s) for the GGX lobe (α (b,)) and analytic emitters ``index`` (k,) at b receivers
+    (position, normal, view (b, 3)): c_s = U_s / D_s (b, k) float64, 0 where D_s = 0, NaN for
+    emitters without a glossy form (their glossy terms keep c_d); φ₅ (with schlick) and φ_s (with
+    eta, the receivers' specular η (b,)) (b, k) the Fresnel terms' corrections, else None.
 
     D_s = Σ_{j∈e} D_ij Vis_ij G_ij ℓ_j, the samples' own sum of the lobe without Fresnel (G and ℓ_j
     as in ``exact_factor``). U_s is the unshadowed ∫_e D Vis cos θ_i L_e dω by the LTC (``core.ltc``)
@@ -430,21 +457,26 @@ def glossy_factor(position, normal, view, alpha, emitters, index) -> np.ndarray:
 
         U_s = max(0, U_ltc + w (D_s − S)),   S = Σ_{j∈e} (E/N_o) D_o,ij / cos θ_ij · G_ij ℓ_j,
 
-    S the samples' own sum of the LTC, and w = clip(1 − |S/U_ltc − 1|/ltc.CONTROL_WIDTH, 0, 1) how well
-    they resolve it: where they integrate the fitted lobe right, they integrate the real one as well
-    and their residual D_s − S corrects the fit (which is off by up to a third at grazing views);
-    where they miss it (a sharp lobe, the near field), the LTC stands alone. w = 0 for a uniform
-    sky, whose U_ltc = L_e E is exact.
+    S the samples' own sum of the LTC, and w = clip(1 − |S/U_ltc − 1|/ltc.CONTROL_WIDTH, 0, 1) how
+    well they resolve it: where they integrate the fitted lobe right, they integrate the real one as
+    well and their residual D_s − S corrects the fit (which is off by up to a third at grazing
+    views); where they miss it (a sharp lobe, the near field), the LTC stands alone. w = 0 for a
+    uniform sky, whose U_ltc = L_e E is exact.
 
-    Unoccluded, the samples' glossy terms then sum to U_s times their D·Vis·G-weighted mean of the
-    Fresnel factor, and occluded to that times their glossy-weighted visibility: the ratio
-    estimator of the glossy lobe, as c_d is the Lambert term's. Each emitter's sums run over its
-    samples in one piece and in their order, so c_s does not depend on the block."""
+    Unoccluded, the samples' glossy terms then sum to U_s times their D·Vis·G-weighted mean m of
+    each Fresnel factor F (1, (1 − c)⁵, s(c; η), c(1 − c)⁶), and occluded to that times their
+    glossy-weighted visibility: the ratio estimator of the glossy lobe, as c_d is the Lambert
+    term's. Where the samples miss the lobe, m is a mean over its tail; so the (1 − c)⁵ and s(c; η)
+    terms are scaled by φ = w + (1 − w) F̄/m, F̄ the factor's mean over the whole lobe (B/E of
+    ``brdf.directional_albedo`` and ``brdf.fresnel_mean``, Cycles' tables). Each emitter's sums run
+    over its samples in one piece and in their order, so none of it depends on the block."""
     index = np.asarray(index, np.int64)
     fit = ltc.Lobes.fit(normal, view, alpha)
     U = ltc.glossy_irradiance(emitters, index, position, fit)
-    D = np.zeros(U.shape)
-    S = np.zeros(U.shape)
+    D, S = np.zeros(U.shape), np.zeros(U.shape)
+    M5 = np.zeros(U.shape) if schlick else None
+    Ms = np.zeros(U.shape) if eta is not None else None
+    eta32 = None if eta is None else np.maximum(eta, 1).astype(np.float32)[:, None]
     start, size = emitters.start[index], emitters.start[index + 1] - emitters.start[index]
     todo = (size > 0) & ~np.isnan(U[0]) if len(U) else np.zeros(len(index), bool)
     group = (np.cumsum(size) - size) // max(1, BLOCK_ELEMENTS // max(len(position), 1))
@@ -453,9 +485,18 @@ def glossy_factor(position, normal, view, alpha, emitters, index) -> np.ndarray:
         first = np.cumsum(size[cols]) - size[cols]
         rows = _ranges(start[cols], size[cols])
         g, seg = geometry_term(position, normal, emitters.samples.subset(rows), exact=False, spot=False)
-        g = g.astype(np.float64) * emitters.weight[rows][None, :]
-        D[:, cols] = np.add.reduceat(g * ltc.lobe_values(seg.w, seg.d2, normal, view, alpha), first, axis=1)
-        S[:, cols] = np.add.reduceat(g * fit.density(seg.w, seg.d2), first, axis=1)
+        g *= emitters.weight[rows].astype(np.float32)[None, :]  # float32 products, float64 sums
+        S[:, cols] = np.add.reduceat(g * fit.density(seg.w, seg.d2), first, axis=1, dtype=np.float64)
+        dv, c = ltc.lobe_values(seg.w, seg.d2, normal, view, alpha, with_cosine=True)
+        g *= dv
+        D[:, cols] = np.add.reduceat(g, first, axis=1, dtype=np.float64)
+        if Ms is not None:
+            Ms[:, cols] = np.add.reduceat(g * fresnel_s(c, eta32), first, axis=1, dtype=np.float64)
+        if M5 is not None:
+            c = 1 - c
+            c2 = c * c
+            g *= c2 * c2 * c
+            M5[:, cols] = np.add.reduceat(g, first, axis=1, dtype=np.float64)
     with np.errstate(divide="ignore", invalid="ignore"):
         w = np.clip(1 - np.abs(S / U - 1) / ltc.CONTROL_WIDTH, 0, 1)
         w[~np.isfinite(w)] = 0
@@ -464,7 +505,20 @@ def glossy_factor(position, normal, view, alpha, emitters, index) -> np.ndarray:
         c = np.where(D > 0, u / D, 0.0)
     c[~np.isfinite(c)] = 0.0
     c[:, np.isnan(U[0]) if len(U) else []] = np.nan
-    return c
+    if M5 is None and Ms is None:
+        return c, None, None
+    r = np.sqrt(np.asarray(alpha, np.float64))
+    mu = np.clip(np.sum(np.asarray(view, np.float64) * normal, 1), 1e-4, 1)
+
+    def correction(m, whole):
+        with np.errstate(divide="ignore", invalid="ignore"):
+            phi = w + (1 - w) * whole[:, None] * D / m
+        return np.where((m > 0) & np.isfinite(phi), phi, 1.0)
+
+    e = np.maximum(albedo(r, mu), 1e-12)
+    phi5 = None if M5 is None else correction(M5, directional_albedo(mu, alpha, np.zeros((len(mu), 3)))[:, 0] / e)
+    phis = None if Ms is None else correction(Ms, fresnel_mean(r, mu, np.maximum(eta, 1)))
+    return c, phi5, phis
 
 
 def shade_sum_tasks(gp: GatherPoints, tasks, tracer, delta: float, stats=None, progress=None, preview=None):

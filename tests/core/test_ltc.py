@@ -39,9 +39,10 @@ def _lambda(a, cos):
     return 0.5 * (np.sqrt(1 + a * a * (1 / (cos * cos) - 1)) - 1)
 
 
-def lobe_quadrature(view, alpha, q=Q):
+def lobe_quadrature(view, alpha, q=Q, with_cosine=False):
     """(directions (q², 3), weights (q²,)) in the receiver's frame (z = normal): ∫ f cos θ_i over a
-    set ≈ Σ of the weights of its directions (the weights sum to the albedo)."""
+    set ≈ Σ of the weights of its directions (the weights sum to the albedo); with_cosine: and
+    c = h·ω_o (q²,) of each."""
     wo = np.asarray(view, np.float64)
     u = (np.arange(q) + 0.5) / q
     u1, u2 = (x.reshape(-1) for x in np.meshgrid(u, u, indexing="ij"))
@@ -64,6 +65,8 @@ def lobe_quadrature(view, alpha, q=Q):
     f = brdf.ggx_d(h[:, 2], alpha, h[:, 0] ** 2 + h[:, 1] ** 2) * brdf.smith_vis(
         np.maximum(wi[:, 2], 0), wo[2], alpha) * wi[:, 2]
     w = np.where((wi[:, 2] > 0) & (pdf > 0), f / np.maximum(pdf, 1e-300), 0) / len(wi)
+    if with_cosine:
+        return wi, w, c
     return wi, w
 
 
@@ -82,12 +85,15 @@ def hits_parallelogram(x, d, centre, eu, ev, disk):
     return (t > 0) & inside
 
 
-def reference(x, normal, view, alpha, hit, q=Q):
-    """∫ f cos θ_i over the directions hit(world directions (k, 3)) → bool (k,) from x."""
+def reference(x, normal, view, alpha, hit, q=Q, fresnel=None):
+    """∫ f F(c) cos θ_i over the directions hit(world directions (k, 3)) → bool (k,) from x
+    (fresnel: F of c = h·ω_o, None: 1)."""
     n = np.asarray(normal, np.float64)
     frame = ltc.frames(n[None], np.asarray(view, np.float64)[None])[0]  # rows t1, t2, n
     local_view = frame @ view
-    wi, w = lobe_quadrature(local_view, alpha, q)
+    wi, w, c = lobe_quadrature(local_view, alpha, q, with_cosine=True)
+    if fresnel is not None:
+        w = w * fresnel(c)
     return float(np.sum(w[hit(wi @ frame)]))
 
 
@@ -268,39 +274,49 @@ def test_unoccluded_glossy_equals_its_exact_light(r):
     np.testing.assert_allclose(s.reference[:, 0], expected, rtol=2e-4, atol=1e-6 * expected.max())
 
 
-# (roughness, light centre, rotation, light size, camera eye, tolerance on every gather point lit)
+# (roughness, light centre, rotation, light size, camera eye, tolerance on the lit gather points'
+# relative L2); "dielectric" cases: a black Principled dielectric (F0 0.04) instead of white metal
 LIT = {
     "r=0.1 5 cm under": (0.1, (0, 0, 0.05), np.eye(3), 1.0, (0, -2.2, 2.2), 0.005),
     "r=0.3 5 cm under": (0.3, (0, 0, 0.05), np.eye(3), 1.0, (0, -2.2, 2.2), 0.02),
     "r=0.3 1 cm under": (0.3, (0, 0, 0.01), np.eye(3), 1.0, (0, -2.2, 2.2), 0.01),
     "r=0.3 grazing view": (0.3, (0, 1.0, 0.3), tilt(-60), 0.5, (0, -2.5, 0.25), 0.07),
     "r=0.5 grazing view": (0.5, (0, 1.0, 0.3), tilt(-60), 0.5, (0, -2.5, 0.25), 0.035),
+    "dielectric r=0.3 5 cm under": (0.3, (0, 0, 0.05), np.eye(3), 1.0, (0, -2.2, 2.2), 0.06),
+    "dielectric r=0.5 grazing view": (0.5, (0, 1.0, 0.3), tilt(-60), 0.5, (0, -2.5, 0.25), 0.035),
 }
 
 
 @pytest.mark.parametrize("case", list(LIT))
 def test_glossy_light_matches_quadrature(case):
-    """A white metal plane lit by a square light, brute force over its 64 samples against the
-    quadrature at every gather point it lights (relative L2 within the case's tolerance). Measured:
+    """A white metal (or black dielectric) plane lit by a square light, brute force over its 64
+    samples against the quadrature of the lobe with its Fresnel factors at every gather point it
+    lights (relative L2 within the case's tolerance). Measured:
     near the light (5 cm and 1 cm under a 1 m light) 0.05 %, 1.2 % and 0.2 %, where the glossy lobe
     under the Lambert ratio was 97 %, 160 % and 83 % off; at grazing view, where the LTC alone is
     up to 36 % off, the samples (which resolve the lobe there) correct it: 5.7 % and 2.5 %, against
-    7.0 % and 2.5 % before."""
+    7.0 % and 2.5 % before. A dielectric's Fresnel factor is the whole lobe's mean where the samples
+    miss the lobe, which is not the mean over the part of it a light holds: 5 cm under the light
+    5.4 % (152 % with one ratio for both lobes), at grazing view 2.5 % (2.5 %)."""
     from core import matrix
 
     from scenes import Prepared
     r, centre, rot, size, eye, tol = LIT[case]
     power = 40.0
-    scene = glossy_plane(square_light(centre[2], size, power, rot, centre[:2]), r, res=12)
+    light = square_light(centre[2], size, power, rot, centre[:2])
+    dielectric = case.startswith("dielectric")
+    scene = glossy_plane(light, r, res=12, **(dict(metallic=0.0, base=0.0, f0=0.04) if dielectric else {}))
     scene.camera = type(scene.camera).look_at(eye, [0, 0, 0], fov_y=0.7)
     s = Prepared(scene, budget=64)
     gp = s.gp
     centre = np.asarray(centre, np.float64)
     eu, ev, _ = rectangle(centre, rot, size, size)
     L = light_radiance(power, size)
-    refs = np.array([gp.f0[i, 0] * L * reference(
+    # the descriptor's colours: D·Vis (f0[:, 0]) and D·Vis·s(c; η) (f0[:, 6], η = f0[:, 12])
+    refs = np.array([L * reference(
         gp.position[i].astype(np.float64), [0, 0, 1.0], gp.view[i].astype(np.float64), float(gp.alpha[i]),
-        lambda d, x=gp.position[i].astype(np.float64): hits_parallelogram(x, d, centre, eu, ev, False), 256)
+        lambda d, x=gp.position[i].astype(np.float64): hits_parallelogram(x, d, centre, eu, ev, False), 256,
+        lambda c, i=i: gp.f0[i, 0] + gp.f0[i, 6] * brdf.fresnel_s(c, max(float(gp.f0[i, 12]), 1.0)))
         for i in range(len(gp))])
     lit = np.flatnonzero(refs > 1e-3 * refs.max())
     assert len(lit) >= 10

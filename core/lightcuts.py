@@ -50,6 +50,8 @@ SLICE_POINTS = 64  # gather points per slice (at most): one cut per slice
 PILOT_SIZE = 32  # nodes of the pilot cut per slice: shadow rays per gather point spent on the threshold
 IMPORTANCE = True  # representatives drawn ∝ light_tree.node_importance (False: ∝ luminance alone)
 CHUNK_ENTRIES = 1 << 19  # (slice, node) entries of the cuts handled at once (memory bound)
+CUT_CHUNKS = 8  # at least this many chunks of slices (of CUT_CHUNK_SLICES or more): the next one's cut
+CUT_CHUNK_SLICES = 64  # and draws overlap this one's shading
 BATCH_ELEMENTS = 1 << 17  # (gather point, representative) elements per Embree call: ≥ 2¹⁶ rays mostly
 
 
@@ -220,19 +222,35 @@ def _cut_pass(ctx: SolveContext, tree, sb, order, first, threshold, max_size: in
               message: str, preview=None):
     """Cut every slice at ``threshold`` (S,) with at most max_size nodes, draw one representative
     per node from ``rng`` and shade each slice's gather points with its representatives.
-    Returns (radiance (m, 3) float64, cut sizes (S,), bound evaluations)."""
+    Returns (radiance (m, 3) float64, cut sizes (S,), bound evaluations).
+
+    The slices go in chunks (at most CHUNK_ENTRIES entries, and CUT_CHUNKS chunks where there are
+    enough slices): the next chunk's cut and draws run on the tracer's pool while this chunk is
+    shaded. A slice's cut does not depend on the others of its chunk, the draws are taken from
+    ``rng`` chunk after chunk (one chunk's job starts when the previous one has returned), and
+    every gather point is in one slice, so the image does not depend on the chunks or threads."""
     S = len(sb)
     total = np.zeros((len(ctx.gp), 3))
     sizes = np.zeros(S, np.int64)
     evaluations = 0
-    step = max(1, CHUNK_ENTRIES // max(max_size, 1))
-    for a in range(0, S, step):
+    step = max(1, min(CHUNK_ENTRIES // max(max_size, 1), max(CUT_CHUNK_SLICES, -(-S // CUT_CHUNKS))))
+    starts = list(range(0, S, step))
+
+    def cut_and_draw(a):
         b = min(a + step, S)
-        cut = light_tree.select_cut(tree, sb.subset(slice(a, b)), threshold[a:b], max_size, ctx.tracer.check_cancel)
+        part = sb.subset(slice(a, b))
+        cut = light_tree.select_cut(tree, part, threshold[a:b], max_size, ctx.tracer.check_cancel)
+        light, weight = (light_tree.draw_representatives(tree, cut.node, rng, part, cut.slice_)
+                         if IMPORTANCE else light_tree.draw_representatives(tree, cut.node, rng))
+        return cut, light, weight
+
+    pending = ctx.tracer.pool.submit(cut_and_draw, starts[0]) if starts else None
+    for i, a in enumerate(starts):
+        b = min(a + step, S)
+        cut, light, weight = pending.result()
+        pending = ctx.tracer.pool.submit(cut_and_draw, starts[i + 1]) if i + 1 < len(starts) else None
         evaluations += cut.evaluations
         sizes[a:b] = cut.size
-        light, weight = (light_tree.draw_representatives(tree, cut.node, rng, sb.subset(slice(a, b)), cut.slice_)
-                         if IMPORTANCE else light_tree.draw_representatives(tree, cut.node, rng))
         bounds = np.r_[0, np.cumsum(cut.size)]
         reps = ctx.lights.scaled(light, weight)
         tasks = [(order[first[a + k]:first[a + k + 1]], reps.subset(slice(bounds[k], bounds[k + 1])))

@@ -349,3 +349,15 @@ def test_column_locality_separates_the_hall_from_an_open_room():
                       camera=Camera.look_at((0, -12, 8), (0, 0, 0), fov_y=0.9), resolution=(48, 36))
     local, spread = locality(hall.build(2000, 48, 36)), locality(open_room)
     assert local < 0.1 and spread > 0.8, (local, spread)
+
+
+def test_the_image_does_not_depend_on_the_chunks_of_slices(occluded, monkeypatch):
+    # the next chunk's cut and draws overlap this chunk's shading; the draws come from the stream
+    # chunk after chunk, so one chunk or one slice per chunk gives the same image bit for bit
+    monkeypatch.setattr(lightcuts, "CUT_CHUNKS", 1)
+    whole = solve(occluded, 3, cut_size=40, cut_error=0.02)
+    monkeypatch.setattr(lightcuts, "CUT_CHUNKS", 10_000)
+    monkeypatch.setattr(lightcuts, "CUT_CHUNK_SLICES", 1)
+    sliced = solve(occluded, 3, cut_size=40, cut_error=0.02)
+    assert len(whole.cut_size) > 1 and np.array_equal(whole.cut_size, sliced.cut_size)
+    assert np.array_equal(whole.radiance, sliced.radiance)

@@ -298,14 +298,18 @@ def split_in_rounds(rho: np.ndarray, norms: np.ndarray, labels: np.ndarray, n_cl
         order = np.lexsort((proj, labels))
         lab = labels[order]
         cw = np.cumsum(norms[order])
-        cr = r64[order]
-        prefix_sums(cr)
+        sl = r64[order]
+        prefix_sums(sl)
         wl = cw - np.r_[0.0, cw][start][lab]
-        sl = cr - np.vstack([np.zeros((1, cr.shape[1])), cr])[start][lab]
+        before = np.zeros((k, sl.shape[1]))  # each segment's prefix sum just before it
+        inner = start > 0
+        before[inner] = sl[start[inner] - 1]
+        sl -= before[lab]  # Σρ of each segment's first columns
         S = np.zeros((k, r64.shape[1]))  # Σρ per cluster, in index order (as np.add.at sums, 10× faster)
         filled = sizes > 0
         S[filled] = np.add.reduceat(r64[by_label], start[filled], axis=0)
-        sr = S[lab] - sl
+        sr = S[lab]
+        sr -= sl
         W = tot[lab]
         cost_l = np.maximum(0.0, 2.0 * (wl * wl - np.einsum("ij,ij->i", sl, sl)))
         cost_r = np.maximum(0.0, 2.0 * ((W - wl) ** 2 - np.einsum("ij,ij->i", sr, sr)))

@@ -168,12 +168,14 @@ SETTINGS: tuple[Setting, ...] = (
         min=0, panel=PERFORMANCE, order=1),
     Setting(
         "threads", int, 0, "Threads",
-        "Worker threads for the ray queries (0 = all cores); fewer threads leave cores free "
-        "for other work at the cost of a slower render, the image does not change",
+        "Worker threads for the ray queries and the shading around them, beside the render's own "
+        "thread (0 = all cores); fewer threads leave cores free for other work at the cost of a "
+        "slower render, the image does not change",
         min=0, max=1024, panel=PERFORMANCE, order=0),
     Setting(
         "chunk_rays", int, 1 << 18, "Chunk Rays",
-        "Rays per Embree call; at least 65536 keeps the per-call overhead small",
+        "Rays per Embree call for camera rays and Lightcuts' batches (the matrix's blocks trace "
+        "their rays in one call each); at least 65536 keeps the per-call overhead small",
         min=1024, max=1 << 26, exposed=False),
     Setting(
         "indirect_bounces", int, 0, "Indirect Bounces",

@@ -94,3 +94,40 @@ def test_glossy_plane_near_an_area_light(tmp_path, case):
     print(f"{case}: before (one ratio for both lobes) rel L2 {np.linalg.norm(before - c) / np.linalg.norm(c):.4f}, "
           f"mean ratio {before.mean() / c.mean():.4f}")
     au.assert_close_to_cycles(rowcol_image(scene), c1, c2, MODEL)
+
+
+def test_cornell_box_with_glossy_objects(tmp_path):
+    """The imported Cornell box (its lamp quad 1 cm under the ceiling, two-sided) with a gold metal
+    tall block (roughness 0.3) and a glossy dielectric floor (roughness 0.2), direct light only,
+    brute force with the default 64 lamp samples and 64 gather points per pixel (the box's test in
+    test_cycles_units.py says why: the ceiling's bright strip is a sliver of a pixel) against
+    Cycles' 1.5 px Blackman–Harris filter. MODEL as above."""
+    import bpy
+    scene = au.import_cornell_box(32, 32)
+    gold = principled_material("Gold", (0.95, 0.7, 0.4), 0.3, 1.0)
+    glossy_floor = principled_material("GlossyFloor", (0.7, 0.7, 0.7), 0.2, 0.0)
+    for name, mat in (("tallBox", gold), ("floor", glossy_floor)):
+        ob = bpy.data.objects[name]
+        for slot in range(len(ob.data.materials)):
+            ob.data.materials[slot] = mat
+    c1 = au.cycles_render(scene, tmp_path / "c1.exr", CYCLES_SAMPLES, 1)
+    c2 = au.cycles_render(scene, tmp_path / "c2.exr", CYCLES_SAMPLES, 2)
+    c = 0.5 * (c1 + c2)
+    images = {}
+    for glossy in (False, True):
+        from rowcol.core import ltc
+        from rowcol.core.render import render
+        from rowcol.core.settings import RenderSettings
+        scene.render.engine = 'ROWCOL'
+        ex = au.export_current(scene)
+        old = ltc.ENABLED
+        ltc.ENABLED = glossy
+        try:
+            out = render(ex.scene, RenderSettings(solver="BRUTE_FORCE", light_budget=64, pixel_samples=64))
+        finally:
+            ltc.ENABLED = old
+        images[glossy] = out.combined[..., :3].astype(np.float64)
+    before = images[False]
+    print(f"cornell: before (one ratio for both lobes) rel L2 {np.linalg.norm(before - c) / np.linalg.norm(c):.4f}, "
+          f"mean ratio {before.mean() / c.mean():.4f}")
+    au.assert_close_to_cycles(images[True], c1, c2, MODEL)

@@ -407,6 +407,8 @@ def lobes(gp: GatherPoints, gi, gv, seg: Segments):
     if seg.exact is None or not ltc.ENABLED or len(terms) == 1:
         return terms
     names = lobe_term_names(f0)
+    if len(names) != len(terms):  # brdf.lobe_term_names must follow brdf.lobe_terms
+        raise AssertionError(f"lobe terms {len(terms)} ≠ names {names}")
     has_base, coat_alpha = lobe_rows(f0)
     if np.any(has_base):
         real = "real" in names

@@ -379,3 +379,24 @@ def test_mrcs_stays_unbiased_with_glossy_ratios(glossy_occluded):
     mean, se = totals.mean(0), totals.std(0, ddof=1) / np.sqrt(seeds)
     assert np.all(se > 0)
     assert np.all(np.abs(mean - ref) < 4 * se + 1e-9 * ref), (mean / ref, se / ref)
+
+
+def test_term_names_follow_the_terms():
+    """matrix.lobes scales brdf.lobe_terms's terms by name: brdf.lobe_term_names must list them."""
+    rng = np.random.default_rng(3)
+    k, n = 6, 5
+    w = tuple(rng.normal(size=(k, n)).astype(np.float32) for _ in range(3))
+    d2 = sum(c * c for c in w)
+    g = rng.random((k, n)).astype(np.float32)
+    normal = np.tile([0, 0, 1.0], (k, 1)).astype(np.float32)
+    view = np.tile([0.3, 0, 0.95], (k, 1)).astype(np.float32)
+    base = rng.random((k, 3))
+    for metallic, f0, coat, tint in ((0, 0, 0, 1), (0, 0.04, 0, 1), (1, 0, 0, 1), (1, 0, 0, (1, 0.5, 0.2)),
+                                     (0.5, 0.04, 1, 1), (0, 0.04, 0.5, 1), (0, 0, 1, 1)):
+        diffuse, lobe, alpha = brdf.receiver_parameters(base, metallic, 0.4, f0, np.full(k, 0.95),
+                                                        specular_tint=tint, coat_weight=coat)
+        terms = brdf.lobe_terms(g, w, d2, normal, view, diffuse, lobe, alpha)
+        assert len(brdf.lobe_term_names(lobe)) == len(terms)
+    for schlick in (np.zeros((k, 3)), np.full((k, 3), 0.5), np.ones((k, 3))):
+        terms = brdf.lobe_terms(g, w, d2, normal, view, base, schlick, np.full(k, 0.2))
+        assert len(brdf.lobe_term_names(schlick)) == len(terms)

@@ -51,16 +51,22 @@ def _convolve(normals, directions, weights, chunk=1 << 22, part=CONVOLVE_PART):
 
     The cosines and the sums over ``part`` directions are float32 (a float32 cosine is within 6e-8
     of the float64 one, a part's sum within ~1e-6 relative, far below ``ENV_TOLERANCE``; this halves
-    the table's build), the parts' sums float64."""
+    the table's build), the parts' sums float64. No BLAS call: numpy's own loops, on the calling
+    thread (a threaded BLAS spins its threads on a busy machine: 8× the CPU time measured under load).
+    """
     out = np.zeros(len(normals))
     d32 = np.asarray(directions, np.float32)
+    dx, dy, dz = (np.ascontiguousarray(d32[:, i]) for i in range(3))
     w32 = np.asarray(weights, np.float32)
     step = max(1, chunk // max(len(directions), 1))
     for a in range(0, len(normals), step):
-        cos = np.asarray(normals[a:a + step], np.float32) @ d32.T
+        n32 = np.asarray(normals[a:a + step], np.float32)
+        cos = n32[:, 0:1] * dx
+        cos += n32[:, 1:2] * dy
+        cos += n32[:, 2:3] * dz
         np.maximum(cos, np.float32(0), out=cos)
         for b in range(0, len(d32), part):
-            out[a:a + step] += cos[:, b:b + part] @ w32[b:b + part]
+            out[a:a + step] += np.einsum("ij,j->i", cos[:, b:b + part], w32[b:b + part])
     return out
 
 

@@ -311,3 +311,36 @@ def test_environment_lights_property():
     s = props.to_render_settings()
     assert s.environment_lights == 300 and s.validate() == []
     props.environment_lights = 1024
+
+
+def studio_world(name):
+    """One of bpy's own studio-light worlds (``datafiles/studiolights/world/``), loaded as an image."""
+    import os
+
+    import bpy
+    path = os.path.join(bpy.utils.system_resource('DATAFILES', path=os.path.join("studiolights", "world")), name)
+    if not os.path.isfile(path):
+        pytest.skip(f"this bpy has no studiolights/world/{name}")
+    return bpy.data.images.load(path, check_existing=True)
+
+
+@pytest.mark.parametrize("name", ["courtyard.exr", "sunset.exr"])
+def test_a_real_hdri_matches_cycles_in_every_colour_channel(tmp_path, name):
+    """A grey floor and a white box under a real captured sky from bpy's own files: the map's light
+    is exact unshadowed per colour channel (one analytic emitter per channel) and its samples
+    estimate the box's shadow. Each channel is held to 3σ of Cycles' noise (two seeds at 256 spp)
+    plus a model term of 1 % in relative L2 (the box's silhouette aliasing with 16 sub-pixel points,
+    about 1.1 % in the bright-spot case above, and the shadow's sampling noise with ~340 directions
+    a channel) and 0.3 % in the mean (the unshadowed light is exact, the shadow's estimate
+    unbiased). Measured, R/G/B: courtyard 1.58/1.42/1.60 % with Cycles' noise 1.37/1.21/1.36 %,
+    means 0.9992/0.9998/1.0003; sunset 1.44/0.90/0.80 % (noise 0.96/0.59/0.55 %), means
+    1.0003/0.9999/1.0000: RowCol's own share, √(e² − σ²), is 0.6–0.8 %."""
+    scene = au.reset_scene(*RES)
+    au.add_plane(40.0, material=au.diffuse_material("Floor", (0.5, 0.5, 0.5)))
+    au.add_cube("Box", 0.8, material=au.diffuse_material("BoxMat", (0.8, 0.8, 0.8)), location=(0.3, 0.6, 0.4))
+    au.add_camera((0.0, -3.0, 4.0), (0.0, 0.5, 0.0))
+    environment_world(studio_world(name))
+    c1, c2 = cycles_image(scene, tmp_path, 1), cycles_image(scene, tmp_path, 2)
+    r = rowcol_image(scene, pixel_samples=16)
+    for ch in range(3):
+        au.assert_close_to_cycles(r[..., ch], c1[..., ch], c2[..., ch], model=0.01, mean_model=0.003)

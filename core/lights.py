@@ -418,7 +418,7 @@ def environment_channels(scene: Scene, k: int, rng, cache: dict | None = None) -
 
 
 AUTO_FULL = 1024  # automatic budget: the samples of an emitter filling the hemisphere (a sky)
-AUTO_BASE = 64  # automatic budget: the fewest samples of the brightest emitter (the fixed default)
+AUTO_BASE = 64  # automatic budget: the fewest samples of the brightest emitter (the former fixed default)
 AUTO_MIN = 4  # automatic budget: the fewest samples of an emitter
 
 
@@ -432,7 +432,7 @@ def auto_budgets(scene: Scene) -> dict:
 
     With the exact unshadowed light (``core.analytic``), an emitter's samples only estimate its
     shadows' visibility: the penumbra they resolve widens with the emitter's angular size (√Ω),
-    a dim emitter's shadows matter less, and the brightest emitter keeps at least the fixed
+    a dim emitter's shadows matter less, and the brightest emitter keeps at least the former fixed
     default's AUTO_BASE samples (a small sun's penumbrae under far occluders such as leaves are
     wide: 4 samples for the trees' 0.53° sun were 4.8 % from Cycles where 44 were 4.3 %). So a
     sky gets AUTO_FULL directions, the Cornell box's lamp 175 samples, a bright 0.5° sun 64.

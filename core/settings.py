@@ -139,11 +139,12 @@ SETTINGS: tuple[Setting, ...] = (
         "one; smaller = less noise and no hot spots, cost more shadow rays per pixel (up to Cut Size)",
         min=0.0, max=1.0, soft_max=0.1, step=0.1, precision=3, subtype='FACTOR', panel=SAMPLING),
     Setting(
-        "light_budget", int, 64, "Light Budget",
+        "light_budget", int, 0, "Light Budget",
         "Point samples per area light, sphere light, sun disc, emissive mesh and uniform world "
         "colour, which estimate their shadows (their unshadowed light is exact); more samples = "
-        "smoother soft shadows, cost more lights (matrix columns). 0 = automatic: each emitter's "
-        "own count from its solid angle and brightness",
+        "smoother soft shadows, cost more lights (matrix columns). 0 (the default) = automatic: "
+        "each emitter's own count (4 to 1024) from its solid angle and brightness. Files from "
+        "before 2026-12-15 rendered with 64: set 64 to keep their look",
         min=0, max=1_000_000, soft_max=1024, panel=LIGHTS, order=0),
     Setting(
         "environment_lights", int, 1024, "Environment Lights",

@@ -56,7 +56,7 @@ def test_engine_and_properties_are_registered():
     scene.render.engine = 'ROWCOL'  # an unknown engine would raise TypeError
     props = scene.rowcol
     assert (props.solver, props.rows, props.columns, props.light_budget, props.pixel_samples,
-            props.seed, props.threads) == ('AUTO', 300, 900, 64, 1, 0, 0)  # AUTO: issue 13 (was MRCS)
+            props.seed, props.threads) == ('AUTO', 300, 900, 0, 1, 0, 0)  # AUTO: issue 13 (was MRCS); 0: issue 11
     rna = props.bl_rna.properties
     for name in ("solver", "rows", "columns", "light_budget", "pixel_samples", "seed", "threads", "target_error",
                  "time_limit"):

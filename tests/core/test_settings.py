@@ -9,12 +9,13 @@ from core import settings as S
 from core.settings import SETTING, SETTINGS, RenderSettings
 from core.solvers import DEFAULT_SOLVER, SOLVERS
 
-# scene.rowcol is a stable interface for batch scripts: these names, types and defaults do not change.
+# scene.rowcol is a stable interface for batch scripts: these names, types and defaults do not change
+# (one sanctioned change: light_budget's default went from 64 to 0, automatic, on 2026-12-15, issue 11).
 # The one sanctioned change: issue 13 made the default solver AUTO (it was "MRCS"; README, migration).
 STABLE = {
     "solver": (str, "AUTO"), "rows": (int, 300), "columns": (int, 900), "visibility_clusters": (int, 300),
     "slices": (int, 300), "slice_neighbors": (int, 8), "global_clusters": (int, 300),
-    "slice_columns": (int, 900), "light_budget": (int, 64), "environment_lights": (int, 1024),
+    "slice_columns": (int, 900), "light_budget": (int, 0), "environment_lights": (int, 1024),
     "pixel_samples": (int, 1), "seed": (int, 0), "threads": (int, 0), "indirect_bounces": (int, 0),
     "vpl_count": (int, 10000), "clamp": (float, 0.01), "temporal": (str, "PER_FRAME"), "frame_chunk": (int, 8),
 }

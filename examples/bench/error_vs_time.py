@@ -286,7 +286,8 @@ def run_scene(name, spec, quick, threads, log, budgets=()):
             img, sec, stats = render_rowcol(scene, solver, {**spec.rowcol, **settings, "light_budget": budget},
                                             threads)
             e_bf, e_cy = rel_l2(img, ref_img), rel_l2(img, cyc)
-            rows.append(dict(scene=name, method=f"{method} K={budget or 'auto'}", setting=f"light_budget={budget}",
+            rows.append(dict(scene=name, method=f"{method} K={budget or 'auto'}",
+                             setting=f"{method}, light_budget={budget}",
                              seconds=round(sec, 2), rel_l2_vs_brute=round(e_bf, 5), rel_l2_vs_cycles=round(e_cy, 5),
                              cycles_sigma=round(sigma, 5), stats=stats, cpu_seconds=round(CPU["last"], 2),
                              load=round(_loadavg(), 1)))
@@ -343,8 +344,8 @@ def summarise(name, rows, ref_sec, sigma, bf_vs_cyc, log) -> dict:
     # Cycles' first image is compared with that image (Cycles shows nothing sooner): "≥".
     points = []
     for r in rows[2:]:
-        if r["method"] == "Cycles" or t_first is None:
-            continue
+        if r["method"] == "Cycles" or r["method"].startswith("brute force") or t_first is None:
+            continue  # (brute force at another light budget is a reference, not a contender)
         early = r["seconds"] < t_first
         tt = max(r["seconds"], t_first)
         c_bf, c_cy = error_at_time(cyc_pts["bf"], tt), error_at_time(cyc_pts["cy"], tt)

@@ -66,8 +66,7 @@ class Refinement:
     """One refinement: the solver and budget it ran with, its shadow rays, wall and CPU seconds
     (the process's), its squared error estimated on the held-out pixels (absolute, Σ over pixels
     of ‖ΔI‖²) and relative (``relative``: its image's own estimated relative error), and its work
-    (``work``: rays and bounds, what AUTO's choices compare, deterministic); halves: its squared
-    error on each half of the held-out draws (the cross-fitted estimate of the combination)."""
+    (``work``: rays and bounds, what AUTO's choices compare, deterministic)."""
     solver: str
     budget: dict
     rays: int
@@ -76,7 +75,6 @@ class Refinement:
     cpu: float = 0.0
     work: float = 0.0
     relative: float = float("inf")
-    halves: tuple = (0.0, 0.0)
 
 
 @dataclass
@@ -213,22 +211,39 @@ def solve(ctx: SolveContext) -> AutoResult:
     exact = False
 
     def combine():
-        """Images weighted by 1/e_k² (an exact one alone), and the combination's relative error,
-        cross-fitted: weights fitted on one half of the held-out draws are judged on the other
-        (weights fitted and judged on the same pixels would find the error smaller than it is)."""
-        radiance = sum(w * im for w, im in zip(_weights([r.error2 for r in done]), images))
+        """Images weighted by 1/ê_k², their errors over the whole image (``image_errors``), and the
+        combination's relative error: the larger of the held-out pixels' estimate of it (which sees
+        a bias the images share) and Σ λ_k² ê_k² (which sees hot spots the held-out draws missed)."""
+        errors = image_errors()
+        lam = _weights(errors)
+        radiance = sum(w * im for w, im in zip(lam, images))
         img = _image(ctx, radiance)
-        if len(images) == 1:
-            diff = (held.exact - radiance[held.index]) * gp.weight
-            return radiance, error_estimate.relative_error(img, held.pixel, diff, held.weight)
-        w_a, w_b = held.half_weights()
-        at = [im[held.index] for im in images]
-        judged = []
-        for fit, judge, key in ((w_a, w_b, 0), (w_b, w_a, 1)):
-            fitted = sum(w * im for w, im in zip(_weights([r.halves[key] for r in done]), at))
-            diff = (held.exact - fitted) * gp.weight
-            judged.append(error_estimate.relative_error(img, held.pixel, diff, judge))
-        return radiance, float(np.sqrt(np.mean(np.square(judged))))
+        diff = (held.exact - radiance[held.index]) * gp.weight
+        held_est = error_estimate.relative_error(img, held.pixel, diff, held.weight)
+        ref2 = error_estimate.reference_norm2(img, held.pixel, diff, held.weight)
+        model2 = float(np.sum(lam ** 2 * errors)) * float(gp.weight) ** 2
+        return radiance, float(np.sqrt(max(held_est ** 2, model2 / ref2 if ref2 > 0 else 0.0)))
+
+    def image_errors() -> np.ndarray:
+        """Each refinement's squared error over the whole image, ê_k² (radiance units): from the
+        pairwise disagreements of the refinements, E‖I_a − I_b‖² = e_a² + e_b² for independent
+        unbiased images (least squares over every pair; two images split their disagreement as
+        the held-out pixels split their errors), never below the held-out pixels' own estimate."""
+        held_e2 = np.array([r.error2 for r in done])
+        k = len(images)
+        if k == 1:
+            return held_e2
+        pairs = [(a, b) for a in range(k) for b in range(a + 1, k)]
+        seen = np.array([float(np.sum((images[a] - images[b]) ** 2)) for a, b in pairs])
+        if k == 2:
+            total = held_e2.sum()
+            split = held_e2 / total if total > 0 else np.full(2, 0.5)
+            return np.maximum(held_e2, seen[0] * split)
+        design = np.zeros((len(pairs), k))
+        for row, (a, b) in enumerate(pairs):
+            design[row, a] = design[row, b] = 1.0
+        fit = np.linalg.lstsq(design, seen, rcond=None)[0]
+        return np.maximum(held_e2, fit)
 
     try:
         plan = list(first)
@@ -262,13 +277,12 @@ def solve(ctx: SolveContext) -> AutoResult:
                     brute_work = held.rays * m / max(len(held.index), 1)
             diff = held.exact - image[held.index]
             error2 = float(np.sum(held.weight * np.sum(diff * diff, 1)))
-            halves = tuple(float(np.sum(w * np.sum(diff * diff, 1))) for w in held.half_weights())
             if images:
                 disagreement = np.sum((image - images[-1]) ** 2, 1)
             images.append(image)
             relative = error_estimate.relative_error(_image(ctx, image), held.pixel, diff * gp.weight, held.weight)
             done.append(Refinement(solver, budget, _rays(stats) - r0, time.perf_counter() - t, error2, cpu,
-                                   _work(stats) - w0, relative, halves))
+                                   _work(stats) - w0, relative))
             combined, estimate = combine()
             if len(done) == len(first):  # the first refinements measured both solvers
                 kept = _more_efficient(done)
@@ -277,7 +291,7 @@ def solve(ctx: SolveContext) -> AutoResult:
             if error2 == 0.0 and solver == "MRCS" and budget["columns"] >= n:
                 exact = True  # a column per light: MRCS is brute force
                 break
-            if estimate <= target:
+            if estimate <= target and len(done) >= min(len(first), 2):  # both measured: calibrated
                 break
     except RenderCancelled:
         if combined is None:
@@ -288,7 +302,7 @@ def solve(ctx: SolveContext) -> AutoResult:
     if stats is not None:
         stats.auto = _summary(done, kept, exact)
     if held is not None and not exact:
-        held = dataclasses.replace(held, estimate=estimate)  # the render reports the cross-fitted one
+        held = dataclasses.replace(held, estimate=estimate)  # the render reports AUTO's own (combine())
     return AutoResult(combined, None if exact else held, 0.0 if exact else estimate, exact,
                       "BRUTE_FORCE" if exact and done[-1].solver == "BRUTE_FORCE" else kept, done, stopped)
 

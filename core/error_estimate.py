@@ -63,10 +63,9 @@ class HeldOut:
     index: (k,) int64 distinct gather point indices; pixel: (k,) their window pixels; count: (k,)
     int64 times each was drawn of ``draws``; q: (k,) float64 the probability of drawing it in one
     draw; exact: (k, 3) float64 brute-force radiance [W/(m²·sr)]; rays: shadow rays that cost;
-    half: (k,) int64 of count, the draws at even positions (half A; the odd ones are half B: two
-    independent-ish systematic samples, for estimates of something fitted on the other half);
-    estimate: the solver's own estimate of its pass image's relative error when it fitted its image
-    to these pixels (AUTO's cross-fitted one), which the render then reports for a single pass."""
+    estimate: the solver's own estimate of its pass image's relative error when it has a better one
+    than these pixels alone give (AUTO's, which also counts its refinements' disagreement over the
+    whole image), which the render then reports for a single pass."""
     index: np.ndarray
     pixel: np.ndarray
     count: np.ndarray
@@ -74,7 +73,6 @@ class HeldOut:
     draws: int
     exact: np.ndarray
     rays: int = 0
-    half: np.ndarray | None = None
     estimate: float | None = None
 
     @property
@@ -82,11 +80,6 @@ class HeldOut:
         """(k,) float64 Horvitz–Thompson weights count / (draws · q)."""
         return self.count / (self.draws * self.q)
 
-    def half_weights(self) -> tuple[np.ndarray, np.ndarray]:
-        """(weights of half A, weights of half B), each (k,) float64, each half's own estimate."""
-        a = self.half if self.half is not None else self.count
-        n_a, n_b = (self.draws + 1) // 2, self.draws // 2
-        return a / (n_a * self.q), (self.count - a) / (max(n_b, 1) * self.q)
 
 
 def draw(gp, radiance: np.ndarray, width: int, rng: np.random.Generator, draws: int = HELD_OUT):
@@ -142,10 +135,17 @@ def held_out(gp, radiance, width, lights, tracer, delta, rng, stats=None, draws:
     """Draw held-out gather points (``picks``) and shade them exactly (``exact_radiance``)."""
     pick, q, n_draws = picks(gp, radiance, width, rng, draws)
     index, count = np.unique(pick, return_counts=True)
-    half = np.bincount(np.searchsorted(index, pick[0::2]), minlength=len(index))
     exact, rays = exact_radiance(gp.subset(index), lights, tracer, delta, stats)
-    return HeldOut(index.astype(np.int64), gp.pixel[index], count.astype(np.int64), q[index], n_draws, exact, rays,
-                   half.astype(np.int64))
+    return HeldOut(index.astype(np.int64), gp.pixel[index], count.astype(np.int64), q[index], n_draws, exact, rays)
+
+
+def reference_norm2(image_rgb: np.ndarray, pixel: np.ndarray, diff: np.ndarray, weight: np.ndarray) -> float:
+    """‖I_ref‖² estimated from the image (P, 3) and the held-out differences (``relative_error``'s
+    denominator), floored at a quarter of ‖I‖²."""
+    img = np.asarray(image_rgb, np.float64).reshape(-1, 3)
+    diff = np.nan_to_num(np.asarray(diff, np.float64))
+    own = float(np.sum(img * img))
+    return max(own + float(np.sum(weight * np.sum(2 * img[pixel] * diff + diff * diff, 1))), 0.25 * own)
 
 
 def relative_error(image_rgb: np.ndarray, pixel: np.ndarray, diff: np.ndarray, weight: np.ndarray) -> float:

@@ -60,13 +60,28 @@ def test_the_refinements_of_a_tighter_target_extend_those_of_a_looser_one(monkey
     assert len(tight) > len(loose) >= 1 and tight[:len(loose)] == loose
 
 
-def test_the_first_refinement_picks_lightcuts_for_local_lights_and_mrcs_for_the_sky():
-    hall, hall_set = refining("local lights")
-    out = _auto(hall, hall_set, target_error=0.05)
-    assert out.stats.auto.startswith("AUTO: LIGHTCUTS"), out.stats.auto
-    scene, light_set = refining("area light + bounce")
-    out = _auto(scene, light_set, target_error=0.05)
-    assert out.stats.auto.startswith("AUTO: MRCS"), out.stats.auto
+def test_the_first_two_refinements_measure_which_solver_to_keep(monkeypatch):
+    """MRCS and Lightcuts each refine once; the one that bought more precision per work, 1/(e² ·
+    work) on the held-out pixels, is kept: Lightcuts on local lights (the hall)."""
+    results = []
+    original = auto.solve
+
+    def spy(ctx):
+        res = original(ctx)
+        results.append(res)
+        return res
+
+    monkeypatch.setitem(SOLVERS, "AUTO", dataclasses.replace(SOLVERS["AUTO"], solve=spy))
+    for name in ("local lights", "sky"):
+        scene, light_set = refining(name)
+        out = _auto(scene, light_set, target_error=0.01)
+        first = results[-1].refinements[:2]
+        assert [r.solver for r in first] == ["MRCS", "LIGHTCUTS"]
+        best = max(first, key=lambda r: 1.0 / (r.error2 * r.work))
+        assert out.stats.auto.startswith(f"AUTO: {best.solver}"), (name, out.stats.auto)
+        assert all(r.solver in (best.solver, "BRUTE_FORCE") for r in results[-1].refinements[2:])
+        if name == "local lights":
+            assert best.solver == "LIGHTCUTS"
 
 
 def test_brute_force_where_it_is_cheaper_than_refining():

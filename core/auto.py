@@ -344,17 +344,20 @@ def convergence(own: list) -> float:
 def _brute_force_is_cheaper(done, kept, target, brute_work) -> bool:
     """Whether brute force of the pass (``brute_work``, from the held-out pixels' exact rows) costs
     no more than the refinements the kept solver is predicted to need to reach the target, or than
-    its next refinement alone (twice its last). Prediction: one refinement of work W reaches the
-    target at W_t = W_last · (e_last/target)^(2/α) (``convergence``), and the doubling schedule
-    spends about 2 W_t − W_last to get there."""
+    its next refinement alone (twice its last). Prediction, once two of its refinements measured
+    its convergence: one refinement of work W reaches the target at W_t = W_last ·
+    (e_last/target)^(2/α) (``convergence``), and the doubling schedule spends about 2 W_t − W_last
+    to get there."""
     own = [r for r in done if r.solver == kept and np.isfinite(r.relative)]
     if not own or not np.isfinite(brute_work):
         return False
     last = own[-1]
     if last.relative <= 0:
         return False
-    if target <= 0:
+    if target <= 0 or brute_work <= GROWTH * last.work:
         return True
+    if len(own) < 2:  # its convergence not measured yet: one more refinement first
+        return False
     w_t = last.work * (last.relative / target) ** (2.0 / convergence(own))
     return brute_work <= max(GROWTH * last.work, 2.0 * w_t - last.work)
 

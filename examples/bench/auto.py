@@ -14,7 +14,7 @@ same light set (cached in .cache/bench/).
    visibility clustering 300 rows × 300 clusters; Lightcuts cut size 100, 300, 1000), the
    estimated error beside the true relative L2 error and their ratio (the aim: within 2×).
 2. **AUTO at each target**: wall time, CPU time (the process's), true error, estimated error, what
-   AUTO chose, and brute force's time beside it.
+   AUTO chose, and brute force's time beside it (its CPU time too with --brute-force-cpu).
 
 Writes out/bench/auto_estimate.csv, auto_targets.csv and auto_estimate.png (estimate against
 truth, log–log, with the 2× band), and prints both tables with the load average.
@@ -90,6 +90,7 @@ def main(argv=None):
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--no-sweep", action="store_true", help="AUTO only")
+    ap.add_argument("--brute-force-cpu", action="store_true", help="time brute force afresh (CPU) beside AUTO")
     a = ap.parse_args(argv)
     os.makedirs(OUT, exist_ok=True)
     est_rows, auto_rows = [], []
@@ -97,7 +98,11 @@ def main(argv=None):
         scene, light_set = SCENES[name]()
         base = RenderSettings(threads=a.threads, seed=a.seed, **light_set)
         ref, ref_sec, _, _ = reference(scene, f"auto_{name}", a.threads, base)
-        print(f"\n== {name}: brute force {ref_sec:.1f} s (cached), load {os.getloadavg()[0]:.1f}", flush=True)
+        bf_cpu = float("nan")
+        if a.brute_force_cpu:  # brute force timed afresh in this run, beside AUTO (the cache's time had another load)
+            _, ref_sec, bf_cpu = _timed(scene, RenderSettings(**{**base.__dict__, "solver": "BRUTE_FORCE"}))
+        print(f"\n== {name}: brute force {ref_sec:.1f} s wall, {bf_cpu:.1f} s CPU, load {os.getloadavg()[0]:.1f}",
+              flush=True)
         for solver, kw in ([] if a.no_sweep else SWEEP):
             out, sec, cpu = _timed(scene, RenderSettings(**{**base.__dict__, "solver": solver, **kw}))
             true = rel_l2(out.combined, ref)
@@ -115,7 +120,7 @@ def main(argv=None):
             true = rel_l2(out.combined, ref)
             row = dict(scene=name, target=target, seconds=round(sec, 2), cpu=round(cpu, 2), true=true,
                        estimate=out.stats.error_estimate, auto=out.stats.auto, brute_force_seconds=round(ref_sec, 2),
-                       load=os.getloadavg()[0])
+                       brute_force_cpu=round(bf_cpu, 2), load=os.getloadavg()[0])
             auto_rows.append(row)
             print(f"  AUTO {100 * target:4.1f} %: {sec:6.1f} s wall, {cpu:6.1f} s CPU, true {100 * true:6.2f} %, "
                   f"est {100 * row['estimate']:6.2f} %  ({out.stats.auto}; load {row['load']:.1f})", flush=True)

@@ -230,20 +230,26 @@ def solve(ctx: SolveContext) -> AutoResult:
         unbiased images (least squares over every pair; two images split their disagreement as
         the held-out pixels split their errors), never below the held-out pixels' own estimate."""
         held_e2 = np.array([r.error2 for r in done])
-        k = len(images)
-        if k == 1:
+        # the kept solver's refinements among themselves once it has two (the other solver's one
+        # refinement may err far more, and its pairs would only blur the fit), else all of them
+        own = [i for i, r in enumerate(done) if r.solver == kept]
+        group = own if len(own) >= 2 else list(range(len(done)))
+        if len(group) < 2:
             return held_e2
-        pairs = [(a, b) for a in range(k) for b in range(a + 1, k)]
+        pairs = [(a, b) for i, a in enumerate(group) for b in group[i + 1:]]
         seen = np.array([float(np.sum((images[a] - images[b]) ** 2)) for a, b in pairs])
-        if k == 2:
-            total = held_e2.sum()
-            split = held_e2 / total if total > 0 else np.full(2, 0.5)
-            return np.maximum(held_e2, seen[0] * split)
-        design = np.zeros((len(pairs), k))
+        out = held_e2.copy()
+        if len(group) == 2:
+            total = held_e2[group].sum()
+            split = held_e2[group] / total if total > 0 else np.full(2, 0.5)
+            out[group] = np.maximum(held_e2[group], seen[0] * split)
+            return out
+        design = np.zeros((len(pairs), len(group)))
         for row, (a, b) in enumerate(pairs):
-            design[row, a] = design[row, b] = 1.0
+            design[row, group.index(a)] = design[row, group.index(b)] = 1.0
         fit = np.linalg.lstsq(design, seen, rcond=None)[0]
-        return np.maximum(held_e2, fit)
+        out[group] = np.maximum(held_e2[group], fit)
+        return out
 
     try:
         plan = list(first)

@@ -8,7 +8,7 @@ Builds the hall (examples/scenes/hall.py: point lights between stone blocks, so 
 only a small part of the image), renders it once with MRCS and prints, and writes to
 out/bench/scale.csv (out/bench/scale_quick.csv with --quick, a PNG of the image beside it):
 
-- wall time per phase (RenderStats phases: setup, gather, rows, cluster, columns, film), the
+- wall time per phase (RenderStats phases: setup, lights, gather, rows, cluster, columns, film), the
   scene build before them, and the time inside Embree queries;
 - occlusion rays cast and skipped (zero unoccluded term), camera rays;
 - peak memory two ways: tracemalloc's peak (numpy's arrays are traced; per phase as well,

@@ -441,8 +441,15 @@ def _glossy_ratios(exact, view, alpha, rows, shape, schlick=False, eta=None):
         if phi is None and out:
             out.append(None)
             continue
+        value = (q if phi is None else q * phi)[:, column]
+        if len(r) == shape[0] and len(analytic) == shape[1]:  # every receiver glossy, every column analytic
+            out.append(value.astype(np.float32))
+            continue
         ratio = np.ones(shape, np.float32)
-        ratio[np.ix_(r, analytic)] = (q if phi is None else q * phi)[:, column]
+        if len(r) == shape[0]:
+            ratio[:, analytic] = value
+        else:
+            ratio[np.ix_(r, analytic)] = value
         out.append(ratio)
     return out
 

@@ -4,7 +4,8 @@
 Each dist/rowcol-<version>-<platform>.zip must hold only the add-on package
 (``__init__.py``, ``addon/``, ``core/``), ``blender_manifest.toml`` and
 ``wheels/`` -- and among the wheels exactly those of its own platform, for both
-cp313 and cp311. No tests, examples, tools, caches or dot-files.
+cp313 and cp311. No tests, examples, tools, caches or dot-files. Every file of the
+checkout's ``addon/`` and ``core/`` (data such as ``core/ltc_ggx.npy`` too) must be in it.
 
 Usage: python3 tools/check_zip.py dist/rowcol-0.1.0-linux_x64.zip [...]
 """
@@ -26,6 +27,13 @@ PLATFORM_WHEEL_TAG = {
 PROJECTS = ("embreex", "openexr")
 PYTHONS = ("cp313", "cp311")
 FORBIDDEN_PARTS = {"__pycache__", "tests", "examples", "tools"}
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def package_files() -> set[str]:
+    """The checkout's add-on package files (``addon/``, ``core/``) as zip names, caches left out."""
+    return {p.relative_to(ROOT).as_posix() for top in ("addon", "core") for p in (ROOT / top).rglob("*")
+            if p.is_file() and "__pycache__" not in p.parts and p.suffix != ".pyc"}
 
 
 def check(path: Path) -> list[str]:
@@ -41,6 +49,8 @@ def check(path: Path) -> list[str]:
         problems.append(f"{path.name}: unexpected top-level entry {extra!r}")
     for missing in sorted(REQUIRED - top):
         problems.append(f"{path.name}: missing {missing!r}")
+    for missing in sorted(package_files() - set(names)):
+        problems.append(f"{path.name}: missing the package file {missing!r}")
     for name in names:
         parts = name.split("/")
         if FORBIDDEN_PARTS & set(parts[:-1]) or any(p.startswith(".") for p in parts) \

@@ -9,9 +9,9 @@ from core import settings as S
 from core.settings import SETTING, SETTINGS, RenderSettings
 from core.solvers import DEFAULT_SOLVER, SOLVERS
 
-# scene.rowcol is a stable interface for batch scripts: these names, types and defaults do not change
-# (one sanctioned change: light_budget's default went from 64 to 0, automatic, on 2026-12-15, issue 11).
-# The one sanctioned change: issue 13 made the default solver AUTO (it was "MRCS"; README, migration).
+# scene.rowcol is a stable interface for batch scripts: these names, types and defaults do not change.
+# Two sanctioned changes, both on 2026-12-15 (README, migration notes): light_budget's default went
+# from 64 to 0, automatic (issue 11), and the default solver became AUTO, was "MRCS" (issue 13).
 STABLE = {
     "solver": (str, "AUTO"), "rows": (int, 300), "columns": (int, 900), "visibility_clusters": (int, 300),
     "slices": (int, 300), "slice_neighbors": (int, 8), "global_clusters": (int, 300),

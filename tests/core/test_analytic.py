@@ -505,9 +505,9 @@ def map_irradiance(scene, normal, rows=512):
     return out
 
 
-def box_faces_match_the_map(scene, lights=1024, rgb=1e-2):
-    """Each face of the box its map's irradiance: luminance to RTOL, colour (the samples' estimate)
-    to rgb."""
+def box_faces_match_the_map(scene, lights=1024):
+    """Each face of the box its map's irradiance, every colour channel to RTOL (an environment map is
+    an exact emitter per channel)."""
     out = render(scene, RenderSettings(solver="BRUTE_FORCE", environment_lights=lights))
     img = out.combined[..., :3].astype(np.float64).reshape(-1, 3)
     faces = np.round(out.normal.reshape(-1, 3)).astype(int)
@@ -517,15 +517,15 @@ def box_faces_match_the_map(scene, lights=1024, rgb=1e-2):
         on = np.all(faces == face, 1)
         ref = ALBEDO / np.pi * map_irradiance(scene, face.astype(np.float64))
         np.testing.assert_allclose(img[on] @ lum, ref @ lum, rtol=RTOL)
-        np.testing.assert_allclose(img[on], np.broadcast_to(ref, img[on].shape), rtol=rgb)
+        np.testing.assert_allclose(img[on], np.broadcast_to(ref, img[on].shape), rtol=RTOL)
         seen += 1
     assert seen == 3
 
 
 def test_environment_map_is_exact_on_a_convex_box():
     """The temple's gradient sky, rotated: each face of the box gets the map's irradiance, its
-    luminance to 1e-3 (measured 9e-5; 1.5 % with the 1024 samples alone) and its colour, the
-    samples' estimate, to 1 % (measured 0.3 %)."""
+    luminance and each colour channel to 1e-3 (measured 9e-5 per channel; 1.5 % with the 1024
+    samples alone)."""
     import os
     import sys
     sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "..", "examples", "scenes"))

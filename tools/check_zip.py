@@ -31,9 +31,11 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def package_files() -> set[str]:
-    """The checkout's add-on package files (``addon/``, ``core/``) as zip names, caches left out."""
-    return {p.relative_to(ROOT).as_posix() for top in ("addon", "core") for p in (ROOT / top).rglob("*")
-            if p.is_file() and "__pycache__" not in p.parts and p.suffix != ".pyc"}
+    """The checkout's add-on package files (``addon/``, ``core/``) as zip names; caches and dot-files
+    (which the zip must not hold) left out."""
+    files = (p.relative_to(ROOT) for top in ("addon", "core") for p in (ROOT / top).rglob("*") if p.is_file())
+    return {f.as_posix() for f in files
+            if "__pycache__" not in f.parts and f.suffix != ".pyc" and not any(x.startswith(".") for x in f.parts)}
 
 
 def check(path: Path) -> list[str]:

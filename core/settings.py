@@ -37,7 +37,8 @@ class Setting:
     exposed: False for a core-only setting (no ``scene.rowcol`` property; renders from Blender
     use its default).
     panel: the panel that draws it (None: none); order: its place there. A setting some solver
-    reads is drawn by the Sampling panel while that solver is chosen, in the solver's order.
+    reads is drawn by the Sampling panel while that solver is chosen, in the solver's order; there,
+    settings no solver reads come before the solver's (order ≤ 0) or after them (order > 0).
     active_when: the name of a setting that must be non-zero for this one to matter (the panel
     greys it out otherwise).
     """
@@ -161,7 +162,7 @@ SETTINGS: tuple[Setting, ...] = (
         "samples anti-alias edges and average out the solver's error, cost samples × one pass's "
         "time and no more memory. Older RowCol read a value N as N × N gather points: type N² "
         "to keep an old file's anti-aliasing",
-        min=1, max=1 << 24, soft_max=256, panel=LIGHTS, order=2),
+        min=1, max=1 << 24, soft_max=256, panel=SAMPLING, order=1),
     Setting(
         "seed", int, 0, "Seed",
         "Seed for the row, cluster and light samples; the same seed gives the same image at "
@@ -254,23 +255,29 @@ def panel_groups(panel: str, values) -> list[tuple[bool, tuple[str, ...]]]:
     Settings no solver reads come by their ``order``; consecutive ones with the same
     ``active_when`` share a column. The Sampling panel then shows the chosen solver's settings in
     the solver's order; a solver that reads none shows the default solver's, greyed out."""
-    groups: list[tuple[bool, tuple[str, ...]]] = []
     fixed = sorted((s for s in SETTINGS if s.panel == panel and s.name not in _SOLVER_READS),
                    key=lambda s: s.order)
+    if panel != SAMPLING:
+        return _fixed_groups(fixed, values)
+    solver = getattr(values, _SOLVER.name)
+    info = SOLVERS[solver] if isinstance(solver, str) and solver in SOLVERS else SOLVERS[_SOLVER.default]
+    names = tuple(n for n in (info.settings or SOLVERS[_SOLVER.default].settings)
+                  if SETTING[n].panel == SAMPLING)
+    own = [(bool(info.settings), names)] if names else []
+    return (_fixed_groups([s for s in fixed if s.order <= 0], values) + own
+            + _fixed_groups([s for s in fixed if s.order > 0], values))
+
+
+def _fixed_groups(fixed, values) -> list[tuple[bool, tuple[str, ...]]]:
+    """``panel_groups``' columns of settings no solver reads (``fixed``, in their order):
+    consecutive ones with the same ``active_when`` share a column."""
+    groups: list[tuple[bool, tuple[str, ...]]] = []
     for s in fixed:
         active = s.active_when is None or bool(getattr(values, s.active_when))
         if groups and s.active_when == SETTING[groups[-1][1][-1]].active_when:
             groups[-1] = (groups[-1][0], groups[-1][1] + (s.name,))
         else:
             groups.append((active, (s.name,)))
-    if panel == SAMPLING:
-        solver = getattr(values, _SOLVER.name)
-        info = SOLVERS[solver] if isinstance(solver, str) and solver in SOLVERS else SOLVERS[_SOLVER.default]
-        active = bool(info.settings)
-        names = tuple(n for n in (info.settings or SOLVERS[_SOLVER.default].settings)
-                      if SETTING[n].panel == SAMPLING)
-        if names:
-            groups.append((active, names))
     return groups
 
 

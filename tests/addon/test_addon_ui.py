@@ -81,18 +81,20 @@ def test_sampling_panel_greys_out_the_default_solver_s_settings_for_brute_force(
     props = bpy.context.scene.rowcol
     props.solver = 'MRCS'
     log = _draw(ui.ROWCOL_PT_sampling)
-    assert [e[1] for e in log] == ["solver", "rows", "columns"]
+    assert [e[1] for e in log] == ["solver", "rows", "columns", "pixel_samples"]
     assert all(active for _, _, active in log)
     props.solver = 'BRUTE_FORCE'
     log = _draw(ui.ROWCOL_PT_sampling)
     active = {name: a for _, name, a in log}
     # brute force reads nothing: the default solver's (AUTO's) settings, greyed out
-    assert active == {"solver": True, "target_error": False, "time_limit": False}
+    assert active == {"solver": True, "target_error": False, "time_limit": False, "pixel_samples": True}
+    # Pixel Samples, as Cycles' samples, sits in Sampling, after the solver's own settings
+    assert [e[1] for e in log][-1] == "pixel_samples"
 
 
 def test_other_panels_draw():
     from rowcol.addon import ui
-    assert [e[1] for e in _draw(ui.ROWCOL_PT_lights)] == ["light_budget", "environment_lights", "pixel_samples"]
+    assert [e[1] for e in _draw(ui.ROWCOL_PT_lights)] == ["light_budget", "environment_lights"]
     assert [e[1] for e in _draw(ui.ROWCOL_PT_performance)] == ["threads", "seed"]
     assert [e[1] for e in _draw(ui.ROWCOL_PT_passes)] == ["use_pass_combined", "use_pass_z", "use_pass_normal"]
     assert [e[1] for e in _draw(ui.ROWCOL_PT_film)] == ["film_transparent"]
@@ -194,7 +196,8 @@ def test_each_solver_draws_its_settings(solver):
     log = [e for e in _draw(ui.ROWCOL_PT_sampling) if e[0] == "prop"]
     own = SOLVERS[solver].settings
     shown = own or SOLVERS[DEFAULT_SOLVER].settings
-    assert log == [("prop", "solver", True)] + [("prop", name, bool(own)) for name in shown]
+    assert log == [("prop", "solver", True)] + [("prop", name, bool(own)) for name in shown] + \
+        [("prop", "pixel_samples", True)]
 
 
 def test_auto_shows_its_target_and_limit_first_and_after_a_render_what_it_chose(tmp_path):

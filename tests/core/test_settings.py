@@ -95,9 +95,9 @@ def test_every_solver_reads_declared_sampling_settings(solver):
         assert s.exposed and s.panel == S.SAMPLING and s.type is not str, name
 
 
-def test_every_sampling_setting_is_drawn_by_some_solver_or_is_the_solver():
+def test_every_sampling_setting_is_drawn_by_some_solver_or_is_common_to_all():
     sampling = {s.name for s in SETTINGS if s.panel == S.SAMPLING}
-    assert sampling == S._SOLVER_READS | {"solver"}
+    assert sampling == S._SOLVER_READS | {"solver", "pixel_samples"}
 
 
 def test_defaults_and_bounds_are_accepted():
@@ -169,27 +169,27 @@ def _names(groups):
 
 
 @pytest.mark.parametrize("solver", list(SOLVERS))
-def test_sampling_shows_the_solver_then_its_settings(solver):
+def test_sampling_shows_the_solver_then_its_settings_then_pixel_samples(solver):
     groups = S.panel_groups(S.SAMPLING, RenderSettings(solver=solver))
     info = SOLVERS[solver]
     assert groups[0] == (True, ("solver",))
+    assert groups[-1] == (True, ("pixel_samples",))  # as Cycles' samples, in Sampling, for every solver
     if info.settings:
-        assert groups[1:] == [(True, info.settings)]
+        assert groups[1:-1] == [(True, info.settings)]
     else:  # nothing of its own: the default solver's settings, greyed out
-        assert groups[1:] == [(False, SOLVERS[DEFAULT_SOLVER].settings)]
+        assert groups[1:-1] == [(False, SOLVERS[DEFAULT_SOLVER].settings)]
 
 
 def test_sampling_copes_with_an_unknown_solver():
     groups = S.panel_groups(S.SAMPLING, RenderSettings(solver="NOPE"))
-    assert groups == [(True, ("solver",)), (True, SOLVERS[DEFAULT_SOLVER].settings)]
+    assert groups == [(True, ("solver",)), (True, SOLVERS[DEFAULT_SOLVER].settings), (True, ("pixel_samples",))]
 
 
 def test_other_panels_show_their_settings_in_declared_order():
     for panel in (S.LIGHTS, S.INDIRECT, S.PERFORMANCE):
         declared = sorted((s for s in SETTINGS if s.panel == panel), key=lambda s: s.order)
         assert _names(S.panel_groups(panel, RenderSettings())) == [s.name for s in declared]
-    assert _names(S.panel_groups(S.LIGHTS, RenderSettings())) == ["light_budget", "environment_lights",
-                                                                  "pixel_samples"]
+    assert _names(S.panel_groups(S.LIGHTS, RenderSettings())) == ["light_budget", "environment_lights"]
     assert _names(S.panel_groups(S.PERFORMANCE, RenderSettings())) == ["threads", "seed"]
 
 

@@ -271,7 +271,9 @@ def render(scene: Scene, settings: RenderSettings | None = None, progress=None, 
     each pass a full solve of its own gather points through the pixel filter into the image, so
     memory is one pass's whatever N; cancelled() is also polled between passes.
     solve(ctx, pass_index) → SolveResult replaces the chosen solver in every pass it would solve (not
-    where brute force is no dearer): a tensor chunk's shared clustering (``core.tensor``). passes: the
+    where brute force is no dearer): a tensor chunk's shared clustering (``core.tensor``); a result
+    whose ``rows_only`` is True (the chunk's rows, no image) gets no error estimate, clamp
+    compensation or shadow catchers' light. passes: the
     pass indices to trace (None: all); the image then holds only their share (``core.tensor`` samples
     a chunk's rows one pass at a time).
     Raises SceneError with a user-facing message for unrenderable input."""
@@ -372,16 +374,18 @@ def render(scene: Scene, settings: RenderSettings | None = None, progress=None, 
             solver = solved or solver
             pass_warnings += [w for w in new_warnings if k == 0 or w not in pass_warnings]
             stopped = getattr(res, "stopped", "")  # AUTO ended early (Esc): its last complete refinement
-            if solved is not None:
+            rows_only = getattr(res, "rows_only", False)  # a tensor chunk's rows (core.tensor): no image
+            if solved is not None and not rows_only:
                 estimate.add_pass(gp, radiance, pass_lights, shadow, delta, stats,
                                   exact=solved == REFERENCE_SOLVER or getattr(res, "exact", False),
                                   own=getattr(res, "held_out", None))
-            if compensation is not None and len(gp) and not stopped:  # after the estimate: not the solver's error
+            finish = not stopped and not rows_only  # the pass's image is wanted
+            if compensation is not None and len(gp) and finish:  # after the estimate: not the solver's error
                 with stats.phase("compensation"):
                     radiance = radiance + compensation.radiance(gp, compensation_rng(settings.seed, k + 1),
                                                                   lambda f, m, p=progress_k: p(1.0, m))
-            unshadowed = None if stopped else _unshadowed(gp, film, pass_direct, catcher_tracer, delta, diagonal,
-                                                          settings, stats)
+            unshadowed = None if not finish else _unshadowed(gp, film, pass_direct, catcher_tracer, delta, diagonal,
+                                                             settings, stats)
             with stats.phase("film"):
                 combined, bad = compose(film, gp, radiance, unshadowed)
                 stats.nonfinite_values += bad

@@ -75,7 +75,7 @@ from .render import RenderOutput, render
 from .settings import RenderSettings
 from .stats import phase, sub_progress
 from .streams import PHASE_KEYS, Streams
-from .tensor_clustering import frame_norms2, tensor_clustering, tensor_representatives
+from .tensor_clustering import frame_norms2, slot_uniforms, tensor_clustering, tensor_representatives
 
 PER_FRAME, TENSOR = "PER_FRAME", "TENSOR"
 TENSOR_SOLVER = "MRCS"  # the solver tensor clustering extends; other solvers render each frame on its own
@@ -152,6 +152,14 @@ def tile_rows(gp, window, n_rows: int, key: np.ndarray) -> np.ndarray:
     return np.sort(order[first])
 
 
+def representative_salt(seed: int, pass_index: int) -> int:
+    """The 64-bit word of pass ``pass_index``'s representative draws (``tensor_clustering
+    .slot_uniforms``), from the representatives stream's child ``SeedSequence(seed, spawn_key=
+    (representatives key, k))``: the same for every chunk, so a slot's draw carries over chunks."""
+    ss = np.random.SeedSequence(int(seed), spawn_key=(PHASE_KEYS["representatives"], int(pass_index)))
+    return int(ss.generate_state(1, np.uint64)[0])
+
+
 # -- chunks -----------------------------------------------------------------------------------
 
 @dataclass
@@ -224,8 +232,11 @@ class _Rows:
 
 @dataclass
 class _Radiance:
+    """The rows hook's result: no light (radiance zeros), and ``rows_only`` tells ``core.render`` to
+    spend nothing on the image (no error estimate, clamp compensation or shadow catchers' light)."""
     radiance: np.ndarray
     warnings: list = field(default_factory=list)
+    rows_only: bool = True
 
 
 def _stack(parts: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -258,9 +269,9 @@ def plan_chunk(scenes: Sequence, settings: RenderSettings, frames: Sequence | No
     T = len(scenes)
     frames = tuple(range(T)) if frames is None else tuple(frames)
     passes = int(settings.pixel_samples)
-    streams = Streams.from_seed(settings.seed)  # clustering and representatives: the chunk's own
+    streams = Streams.from_seed(settings.seed)  # the clustering's draws: the chunk's own
     # The frames' renders only gather rows: a budget of 2 lights keeps brute force out of them (the
-    # frames' own renders still apply it), and shadow catchers' unshadowed solve is MRCS's cheapest.
+    # frames' own renders still apply it); the hook's rows_only spares them the image's work.
     gather_settings = dataclasses.replace(settings, rows=1, columns=1)
     plan = ChunkPlan(frames, [], [], settings)
     t0 = time.perf_counter()
@@ -294,7 +305,8 @@ def plan_chunk(scenes: Sequence, settings: RenderSettings, frames: Sequence | No
                 raise RenderCancelled()
         tc = tensor_clustering(R, offsets, Q, settings.columns, brightness, streams.clustering, check, in_place=True)
         del R
-        slot, weight = tensor_representatives(tc, Q, streams.representatives)
+        slot, weight = tensor_representatives(tc, Q, slot_uniforms(representative_salt(settings.seed, k),
+                                                                   np.arange(len(Q))))
         plan.passes.append(PassPlan(slot, weight, tc.first, tc.last, np.array(rows), np.array(lights),
                                     float(tc.cost.sum()), tc.light_splits, tc.time_splits, tc.seen))
         plan.seconds["tensor cluster"] = plan.seconds.get("tensor cluster", 0.0) + time.perf_counter() - t1

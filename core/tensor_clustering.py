@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import clustering, mrcs
+from . import clustering
 
 # A time split must lower the cost by more than this fraction of the cluster's W²: the cost
 # differences of a static chunk are float64 rounding (~1e-16 · W²), a real change is far above.
@@ -198,9 +198,33 @@ def tensor_clustering(R: np.ndarray, offsets: np.ndarray, Q: np.ndarray, n_colum
                           light_splits, time_splits, len(seen))
 
 
-def tensor_representatives(tc: TensorClusters, Q: np.ndarray, rng: np.random.Generator):
-    """One slot per cluster, drawn ∝ its norm over the cluster's frames, with weight W/‖ρ_k‖
-    (``mrcs.representatives``; a cluster of an unseen slot has weight 1). Q: (n, T) ``frame_norms2``.
+def slot_uniforms(salt: int, identities: np.ndarray) -> np.ndarray:
+    """(n,) float64 in (0, 1): one uniform per light identity (int64, e.g. ``core.tensor``'s slot
+    identities), a counter-based draw (splitmix64 of the identity mixed with ``salt``, a 64-bit word
+    from the representatives stream): the same identity gets the same number in every chunk and
+    whatever else the chunk holds, independent numbers for distinct identities."""
+    with np.errstate(over="ignore"):
+        x = np.asarray(identities, np.int64).astype(np.uint64) ^ np.uint64(int(salt) & 0xFFFFFFFFFFFFFFFF)
+        for _ in range(2):
+            x = x + np.uint64(0x9E3779B97F4A7C15)
+            z = x
+            z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+            z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+            x = z ^ (z >> np.uint64(31))
+    return ((x >> np.uint64(11)).astype(np.float64) + 0.5) * 2.0 ** -53
+
+
+def tensor_representatives(tc: TensorClusters, Q: np.ndarray, u: np.ndarray):
+    """One slot per cluster, drawn ∝ its norm over the cluster's frames, with weight W/‖ρ_k‖ (a
+    cluster of an unseen slot has weight 1). Q: (n, T) ``frame_norms2``; u: (n,) float64 in (0, 1),
+    one uniform per slot (``slot_uniforms``).
+
+    The draw is an exponential race: cluster C picks the member k that minimises E_k/‖ρ_k‖ with
+    E_k = −log u_k, which picks k with probability ‖ρ_k‖/W exactly; the clusters holding a frame are
+    disjoint, so their draws are independent (unbiased, as ``mrcs.representatives``). A slot keeps
+    its number in every cluster and chunk it falls in, so where the chunk after a boundary clusters
+    a light with much the same neighbours, the same light wins again: the representatives carry
+    over the chunk boundary and the image's error pattern does not jump there (less flicker).
     Returns (slots (k,) int64, weights (k,) float64), in the clusters' order."""
     if not tc.members:
         return np.zeros(0, np.int64), np.zeros(0)
@@ -210,5 +234,11 @@ def tensor_representatives(tc: TensorClusters, Q: np.ndarray, rng: np.random.Gen
     frames = np.arange(Q.shape[1])
     inside = (frames[None, :] >= tc.first[label, None]) & (frames[None, :] <= tc.last[label, None])
     norm = np.sqrt(np.where(inside, Q[slot], 0.0).sum(1))
-    chosen, weight = mrcs.representatives(None, label, norm, rng)
-    return slot[chosen], weight
+    W = np.bincount(label, weights=norm, minlength=len(sizes))
+    with np.errstate(divide="ignore"):
+        score = np.where(norm > 0, -np.log(u[slot]) / np.where(norm > 0, norm, 1.0), np.inf)
+    order = np.lexsort((slot, score, label))  # per cluster the smallest score first (ties: the lower slot)
+    first = order[np.r_[0, np.cumsum(sizes)[:-1]]]
+    k = norm[first]
+    weight = np.where(k > 0, W / np.where(k > 0, k, 1.0), 1.0)
+    return slot[first], weight

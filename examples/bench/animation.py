@@ -114,7 +114,8 @@ def main():
     ap.add_argument("--chunk", type=int, default=8)
     ap.add_argument("--rows", type=int, default=300)
     ap.add_argument("--columns", default="450,900,1800")
-    ap.add_argument("--threads", type=int, default=0)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--refs-only", action="store_true", help="compute (and cache) the references, then stop")
     ap.add_argument("--seeds", default="0", help="comma-separated seeds; every metric is their mean")
     a = ap.parse_args()
     scenes = frames(a.lights, a.width, a.height, a.frames)
@@ -123,10 +124,13 @@ def main():
     base = RenderSettings(rows=a.rows, threads=a.threads, frame_chunk=a.chunk)
     refs, ref_seconds = [], []
     for t, s in enumerate(scenes):
-        img, sec, _, _ = reference(s, f"anim_hall_{a.lights}_{a.width}x{a.height}", a.threads, base)
+        # the light set's settings (the defaults): the reference does not depend on rows, chunks or temporal
+        img, sec, _, _ = reference(s, f"anim_hall_{a.lights}_{a.width}x{a.height}", a.threads, RenderSettings())
         refs.append(img)
         ref_seconds.append(sec)
         print(f"  reference frame {t + 1}/{len(scenes)}: {sec:.1f} s", flush=True)
+    if a.refs_only:
+        return
     seeds = [int(x) for x in a.seeds.split(",")]
     rows = [dict(config="brute force", temporal="PER_FRAME", rows=0, columns=0, seeds=1,
                  seconds_per_frame=round(float(np.mean(ref_seconds)), 3), cpu_seconds_per_frame=None,

@@ -146,11 +146,37 @@ def test_representatives_are_unbiased_at_every_frame():
     mean = np.zeros_like(R, dtype=np.float64)
     n = 4000
     for _ in range(n):
-        slot, weight = tensor_clustering.tensor_representatives(tc, Q, draws)
+        slot, weight = tensor_clustering.tensor_representatives(tc, Q, draws.random(len(Q)))
         for s, w, lo, hi in zip(slot, weight, tc.first, tc.last):
             cols = slice(offsets[lo], offsets[hi + 1])
             mean[0, cols] += w * R[s, cols] / n
     np.testing.assert_allclose(mean[0], R.sum(0, dtype=np.float64), rtol=0.05)
+
+
+def test_a_light_that_wins_a_cluster_wins_every_cluster_of_it_it_falls_in():
+    # the exponential race: the winner of a cluster also wins any other cluster (another chunk's)
+    # that holds it among a subset of the same lights with the same norms, so the representatives
+    # carry over a chunk boundary where the clusters change little
+    rng = np.random.default_rng(11)
+    n = 400
+    Q = (rng.random((n, 2)) ** 4)
+    u = tensor_clustering.slot_uniforms(12345, np.arange(n))
+    whole = tensor_clustering.TensorClusters([np.arange(n)], np.zeros(1, np.int64), np.ones(1, np.int64), np.zeros(1))
+    (winner,), _ = tensor_clustering.tensor_representatives(whole, Q, u)
+    for _ in range(20):
+        sub = np.union1d(rng.choice(n, 50, replace=False), [winner])
+        part = tensor_clustering.TensorClusters([sub, np.setdiff1d(np.arange(n), sub)], np.zeros(2, np.int64),
+                                                np.ones(2, np.int64), np.zeros(2))
+        slots, _ = tensor_clustering.tensor_representatives(part, Q, u)
+        assert slots[0] == winner
+    # the per-identity numbers: the same identity the same number, whatever else is drawn
+    ids = np.array([5, 10**12, 7, 3])
+    np.testing.assert_array_equal(tensor_clustering.slot_uniforms(9, ids)[[0, 2]],
+                                  tensor_clustering.slot_uniforms(9, np.array([5, 7])))
+    many = tensor_clustering.slot_uniforms(9, np.arange(100_000))
+    assert 0 < many.min() and many.max() < 1 and abs(many.mean() - 0.5) < 0.005
+    assert abs(np.corrcoef(many[:-1], many[1:])[0, 1]) < 0.02
+    assert not np.array_equal(many[:100], tensor_clustering.slot_uniforms(10, np.arange(100)))
 
 
 # -- renders -------------------------------------------------------------------------------------

@@ -109,7 +109,12 @@ class LightSet:
             emitters=emitters)
 
     def subset(self, index) -> "LightSet":
-        """The lights at ``index`` (int array or slice), same order (the same ``emitters`` table)."""
+        """The lights at ``index`` (int array or slice), same order (the same ``emitters`` table).
+        An int array is gathered by ``np.take`` (several times faster than fancy indexing of the
+        (n, 3) fields; the same values)."""
+        if isinstance(index, np.ndarray) and index.dtype.kind in "iu":
+            return LightSet(**{f: np.take(getattr(self, f), index, axis=0) for f in LightSet.ARRAYS},
+                            emitters=self.emitters, budgets=self.budgets)
         return LightSet(**{f: getattr(self, f)[index] for f in LightSet.ARRAYS}, emitters=self.emitters,
                         budgets=self.budgets)
 

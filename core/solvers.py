@@ -78,7 +78,8 @@ SOLVERS: dict[str, SolverInfo] = {info.id: info for info in (
         'VISIBILITY_CLUSTERING', "Visibility Clustering",
         "Visibility clustering (Davidovic et al. 2010): every light shades every pixel exactly "
         "(no rays), only visibility is shared within clusters of lights. Cost rows × lights + "
-        "visibility clusters × pixels shadow rays plus pixels × lights shading terms; least error "
+        "visibility clusters × pixels shadow rays plus the shading terms of the visible clusters' "
+        "lights (at most pixels × lights); least error "
         "where shadows are coherent but lights are many",
         ("rows", "visibility_clusters"),
         solve=visibility_clustering.solve, budget=_visibility_clustering_budget,

@@ -6,8 +6,10 @@ visibility of the cluster's representative k,
 
     Â_ij = S_ij · V_ik,    I_i ≈ Σ_C V_{i,k(C)} Σ_{j∈C} S_ij,
 
-which costs one shadow ray per gather point and cluster while every gather point is shaded by
-**all** lights.
+which costs one shadow ray per gather point and cluster. The sum over C's members is needed only
+where V_{i,k(C)} = 1, so the visibility is traced first and only the lights of the clusters a
+tile of nearby gather points sees are shaded (about the visible share of the lights, a quarter on
+the hall), with the image of shading every light.
 
 The clusters come from sampled rows (as in MRCS) by top-down splitting of the expected L2 error
 of the reduced matrix caused by the shared visibility, with the representative drawn ∝ w_k (its
@@ -224,6 +226,72 @@ class VCResult:
 
 
 RAYS_PER_UNIT = 1 << 16  # shadow rays per unit of the shading pass: one Embree call of ≥ 64k rays
+TILE_POINTS = 16  # gather points per shading tile (nearby points: they see mostly the same clusters)
+TILE_ELEMENTS = 1 << 16  # (point, light) pairs per tile at least, where there are few lights
+
+
+def morton_order(position) -> np.ndarray:
+    """(m,) int64 permutation of the points position (m, 3) along a Morton (Z-order) curve of 10
+    bits per axis over their bounding box: consecutive points are near each other."""
+    if not len(position):
+        return np.zeros(0, np.int64)
+    p = np.asarray(position, np.float64)
+    lo, span = p.min(0), float(np.ptp(p, axis=0).max())
+    q = np.zeros(p.shape, np.int64) if not span > 0 else np.clip((p - lo) / span * 1023, 0, 1023).astype(np.int64)
+    code = np.zeros(len(p), np.int64)
+    for bit in range(10):
+        for a in range(3):
+            code |= ((q[:, a] >> bit) & 1) << (3 * bit + a)
+    return np.argsort(code, kind="stable")
+
+
+class ClusterBounds:
+    """Per cluster of lights sorted by cluster (cluster c holds lights start[c]:start[c] + size[c]),
+    the bounding boxes of its positional lights' positions and of its directional lights'
+    directions (float64 (k, 3) centre and half-extent; 0 where it has none) and whether it emits.
+
+    ``maybe_lit`` is a conservative test of Σ_{j∈C} S_ij > 0: G_ij > 0 needs n_i·(p_j − x_i) > 0
+    (n_i·d_j > 0 for a directional light), so a cluster whose box lies below every receiver's
+    tangent plane (within ``margin`` [m], above float32's rounding of that dot product) cannot
+    shade it. The spot cones, orientations and BRDF only remove more."""
+
+    def __init__(self, lights: LightSet, start, size):
+        is_dir = lights.kind == DIRECTIONAL
+        p = lights.position.astype(np.float64)
+        self.has_pos = np.add.reduceat((~is_dir).astype(np.int64), start) > 0
+        self.has_dir = np.add.reduceat(is_dir.astype(np.int64), start) > 0
+        self.boxes = []
+        for mask, has in ((~is_dir, self.has_pos), (is_dir, self.has_dir)):
+            lo = np.minimum.reduceat(np.where(mask[:, None], p, np.inf), start, axis=0)
+            hi = np.maximum.reduceat(np.where(mask[:, None], p, -np.inf), start, axis=0)
+            lo[~has], hi[~has] = 0.0, 0.0
+            self.boxes.append(((lo + hi) / 2, (hi - lo) / 2))  # centre and half-extent
+        self.emits = np.add.reduceat(np.abs(lights.intensity).sum(1), start) > 0
+        scale = float(np.abs(p[~is_dir]).max()) if np.any(~is_dir) else 0.0
+        self.coordinate_scale = scale
+
+    @staticmethod
+    def _support(normal, box):
+        """max over the box of n·p = n·centre + |n|·half-extent, for every receiver normal:
+        (b, k) float64."""
+        centre, half = box
+        n = normal.astype(np.float64)
+        return n @ centre.T + np.abs(n) @ half.T
+
+    def maybe_lit(self, position, normal, margin: float) -> np.ndarray:
+        """(b, k) bool: False where cluster k cannot shade receiver b (position, normal (b, 3))."""
+        margin = margin + 1e-6 * (self.coordinate_scale + float(np.abs(position).max(initial=0)))
+        height = np.einsum("ba,ba->b", position.astype(np.float64), normal.astype(np.float64))
+        lit = (self._support(normal, self.boxes[0]) - height[:, None] > -margin) & self.has_pos[None]
+        lit |= (self._support(normal, self.boxes[1]) > -1e-6) & self.has_dir[None]
+        return lit & self.emits[None]
+
+
+def _cluster_members(start, size, clusters) -> np.ndarray:
+    """The concatenated light indices of ``clusters`` (int64, each cluster's in order)."""
+    s = size[clusters]
+    first = np.cumsum(s) - s
+    return np.repeat(start[clusters] - first, s) + np.arange(int(s.sum()))
 
 
 def shade_with_clustered_visibility(gp: GatherPoints, lights: LightSet, labels, reps, tracer, delta,
@@ -231,58 +299,80 @@ def shade_with_clustered_visibility(gp: GatherPoints, lights: LightSet, labels, 
                                     preview=None):
     """I_i = Σ_C V_{i,k(C)} Σ_{j∈C} S_ij for every gather point: (m, 3) float64 (S includes the BRDF).
 
-    Every light is shaded (unoccluded, vectorised in blocks of ≈ block_elements); one shadow ray
-    per gather point and cluster whose shading sum is non-zero is cast toward the representative.
-    The gather points go in units of about RAYS_PER_UNIT / k points (``RayTracer.map_ordered``:
-    on the ray threads and this one), each unit's rays in one Embree call; every gather point is
-    summed in one unit alone, so the result does not depend on the thread count."""
+    Visibility first: per gather point, one shadow ray toward each cluster's representative that
+    may shade it (``ClusterBounds.maybe_lit``); then only the lights of visible clusters are
+    shaded, unoccluded, in tiles of TILE_POINTS nearby gather points (Morton order): a tile
+    shades the members of every cluster visible from any of its points (about the visible share
+    of the lights, not all of them), in pieces of whole clusters of about block_elements pairs.
+    Each cluster's sum is its members' terms in order (``reduceat``), as when every light was
+    shaded, so the image is the same. The gather points go in units of about RAYS_PER_UNIT / k
+    points (``RayTracer.map_ordered``: on the ray threads and this one), each unit's rays in one
+    Embree call; every gather point is summed in one unit alone, so the result does not depend
+    on the thread count. Returns (radiance, shading terms computed)."""
     m, n = len(gp), len(lights)
-    k = len(reps)
     order = np.argsort(labels, kind="stable")
     sorted_lights = lights.subset(order)
-    bounds = np.r_[0, np.flatnonzero(np.diff(labels[order])) + 1]
-    rep_lights = lights.subset(reps[labels[order][bounds]])
-    intensity = [np.ascontiguousarray(sorted_lights.intensity[:, c]) for c in range(3)]
+    start = np.r_[0, np.flatnonzero(np.diff(labels[order])) + 1] if n else np.zeros(0, np.int64)
+    size = np.diff(np.r_[start, n])
+    k = len(start)
+    rep_lights = lights.subset(reps[labels[order][start]])
+    bound = ClusterBounds(sorted_lights, start, size) if k else None
+    intensity = sorted_lights.intensity
     out = np.zeros((m, 3))
     show = matrix.Throttle(preview)
-    gb = max(1, block_elements // max(n, 1))
-    ub = gb * max(1, -(-RAYS_PER_UNIT // max(k * gb, 1)))  # gather points per unit, whole blocks
-    units = [slice(a, min(a + ub, m)) for a in range(0, m, ub)]
+    tile = max(TILE_POINTS, TILE_ELEMENTS // max(n, 1))
+    ub = tile * max(1, -(-RAYS_PER_UNIT // max(k * tile, 1)))  # gather points per unit, whole tiles
+    points = morton_order(gp.position)
+    units = [points[a:a + ub] for a in range(0, m, ub)] if k else []
 
-    def cluster_sums(a, b):
-        """Unoccluded shading per cluster of gather points a:b: (b − a, k, 3) float64."""
-        pos, nrm = gp.position[a:b], gp.normal[a:b]
-        g, seg = matrix.geometry_term(pos, nrm, sorted_lights)
-        cs = np.zeros((b - a, k, 3))
-        term = np.empty(g.shape)
-        for weight, colour in matrix.lobes(gp, np.arange(a, b), g, seg):
-            for c in range(3):
-                np.multiply(weight, intensity[c][None], out=term)  # float64 products, summed per cluster
-                cs[:, :, c] += colour[:, None, c] * np.add.reduceat(term, bounds, axis=1)
-        return cs
+    def tile_sums(gi, clusters, cs):
+        """Add the unoccluded shading of ``clusters`` at gather points gi into cs (len(gi), k, 3)."""
+        pos, nrm = gp.position[gi], gp.normal[gi]
+        s = size[clusters]
+        piece = (np.cumsum(s) - s) // max(1, block_elements // len(gi))  # whole clusters per piece
+        for p in np.unique(piece):
+            cl = clusters[piece == p]
+            members = _cluster_members(start, size, cl)
+            first = np.cumsum(size[cl]) - size[cl]
+            g, seg = matrix.geometry_term(pos, nrm, sorted_lights.subset(members))
+            term = np.empty(g.shape)
+            light = np.take(intensity, members, axis=0)
+            for weight, colour in matrix.lobes(gp, gi, g, seg):
+                for c in range(3):
+                    np.multiply(weight, light[None, :, c], out=term)  # float64 products, summed per cluster
+                    cs[:, cl, c] += colour[:, None, c] * np.add.reduceat(term, first, axis=1)
+        return len(gi) * int(s.sum())
 
-    def unit(sl):
-        cs = np.concatenate([cluster_sums(a, min(a + gb, sl.stop)) for a in range(sl.start, sl.stop, gb)])
-        pos, nrm, off = gp.position[sl], gp.normal[sl], gp.offset_normal[sl]
+    def unit(gi):
+        pos, nrm, off = gp.position[gi], gp.normal[gi], gp.offset_normal[gi]
         _, seg = matrix.geometry_term(pos, nrm, rep_lights, exact=False)
-        idx = np.flatnonzero(np.any(cs > 0, axis=2).reshape(-1))
+        idx = np.flatnonzero(bound.maybe_lit(pos, nrm, delta).reshape(-1))
         blocked = matrix.occluded_here(tracer, pos, off, seg, idx, delta)
-        vis = np.ones(cs.shape[0] * k, bool)
-        vis[idx[blocked]] = False
-        out[sl] += np.einsum("bkc,bk->bc", cs, vis.reshape(cs.shape[:2]))  # each point in this unit only
-        return len(idx), cs.shape[0] * k - len(idx)
+        vis = np.zeros(len(gi) * k, bool)
+        vis[idx[~blocked]] = True
+        vis = vis.reshape(len(gi), k)
+        cs = np.zeros((len(gi), k, 3))
+        shaded = 0
+        for a in range(0, len(gi), tile):
+            seen = np.flatnonzero(np.any(vis[a:a + tile], axis=0))
+            if len(seen):
+                shaded += tile_sums(gi[a:a + tile], seen, cs[a:a + tile])
+        out[gi] += np.einsum("bkc,bk->bc", cs, vis)  # each point in this unit only
+        return len(idx), len(gi) * k - len(idx), shaded
 
-    for step, (cast, skipped) in enumerate(tracer.map_ordered(unit, units)):
+    shaded = 0
+    for step, (cast, skipped, terms) in enumerate(tracer.map_ordered(unit, units)):
         if tracer.stats is not None:
             tracer.stats.rays_cast += cast
         if stats is not None:
             stats.rays_skipped += skipped
+        shaded += terms
         show(out)
         if progress is not None:
             progress((step + 1) / len(units))
     if progress is not None:
         progress(1.0)
-    return out
+    return out, shaded
 
 
 def rows_split(gp: GatherPoints, lights: LightSet, tracer, delta, stats=None, progress=None):
@@ -323,10 +413,11 @@ def solve(ctx: SolveContext) -> VCResult:
                                     ctx.streams.clustering, tracer.check_cancel)
         reps = pick_representatives(terms, labels, lights, ctx.streams.representatives)
         cost = total_cost(terms, labels)
+    with phase(stats, "shade"):
+        radiance, shaded = shade_with_clustered_visibility(gp, lights, labels, reps, tracer, delta, stats,
+                                                           sub_progress(progress, 0.1, 1.0, "Shading"),
+                                                           preview=ctx.preview)
     if stats is not None:
         stats.clusters = len(reps)
-        stats.shading_evaluations += len(gp) * len(lights)
-    with phase(stats, "shade"):
-        radiance = shade_with_clustered_visibility(gp, lights, labels, reps, tracer, delta, stats,
-                                                   sub_progress(progress, 0.1, 1.0, "Shading"), preview=ctx.preview)
-    return VCResult(radiance, rows, labels, reps, cost, len(gp) * len(lights))
+        stats.shading_evaluations += shaded
+    return VCResult(radiance, rows, labels, reps, cost, shaded)

@@ -2,13 +2,13 @@
 import numpy as np
 import pytest
 
-from core import clustering, lightslice
+from core import clustering, lightslice, matrix
 from core import visibility_clustering as vc
 from core.render import render
-from core.scene import PointLights
+from core.scene import Materials, PointLights
 from core.settings import RenderSettings
 
-from scenes import Prepared, occluded_scene, plane_scene
+from scenes import Prepared, mixed_scene, occluded_scene, plane_scene
 
 
 def rel(a, b):
@@ -67,6 +67,75 @@ def test_split_costs_equal_each_side_cluster_cost(occluded, monkeypatch):
     y = x.copy()
     clustering.prefix_sums(y)
     np.testing.assert_array_equal(y, np.cumsum(x, 0))  # the same sums in the same order
+
+
+def _dense_clustered_shading(gp, lights, labels, reps, tracer, delta):
+    """The definition with every light shaded at every gather point: cluster sums of S by
+    reduceat over the members in cluster order, a ray to the representative where a sum is
+    positive, Σ_C V_{i,k(C)} Σ_{j∈C} S_ij."""
+    order = np.argsort(labels, kind="stable")
+    sl = lights.subset(order)
+    start = np.r_[0, np.flatnonzero(np.diff(labels[order])) + 1]
+    pos, nrm, off = gp.position, gp.normal, gp.offset_normal
+    g, seg = matrix.geometry_term(pos, nrm, sl)
+    cs = np.zeros((len(gp), len(start), 3))
+    for weight, colour in matrix.lobes(gp, np.arange(len(gp)), g, seg):
+        for c in range(3):
+            cs[:, :, c] += colour[:, None, c] * np.add.reduceat(weight * sl.intensity[None, :, c], start, axis=1)
+    _, seg = matrix.geometry_term(pos, nrm, lights.subset(reps[labels[order][start]]), exact=False)
+    idx = np.flatnonzero(np.any(cs > 0, axis=2).reshape(-1))
+    vis = np.ones(cs.shape[0] * cs.shape[1], bool)
+    vis[idx[matrix.occluded_here(tracer, pos, off, seg, idx, delta)]] = False
+    return np.einsum("bkc,bk->bc", cs, vis.reshape(cs.shape[:2])), cs
+
+
+def _glossy_mixed_scene():
+    s = mixed_scene(20)
+    s.materials = Materials([[0.7, 0.6, 0.5]], [[0, 0, 0]], ["m"], roughness=[0.3], metallic=[0.4],
+                            specular_f0=[0.04])
+    return s
+
+
+@pytest.mark.parametrize("make", [lambda: occluded_scene(300, 24), _glossy_mixed_scene])
+def test_clustered_shading_of_the_visible_clusters_equals_shading_every_light(make, monkeypatch):
+    """Shading only the clusters whose representative a tile of gather points sees gives the
+    image of shading every light, bit for bit, with tiles and pieces far smaller than the scene,
+    and shades fewer terms; every cluster sum it leaves out is at a point that cannot see it."""
+    s = Prepared(make(), budget=8)
+    n = len(s.lights)
+    rng = np.random.default_rng(5)
+    terms = vc.RowTerms.from_rows(*vc.rows_split(s.gp.subset(np.arange(0, len(s.gp), 7)), s.lights, s.tracer,
+                                                 s.delta))
+    labels = vc.cluster_visibility(terms, 25, vc.split_features(s.lights, s.scale), rng)
+    reps = vc.pick_representatives(terms, labels, s.lights, rng)
+    ref, cs = _dense_clustered_shading(s.gp, s.lights, labels, reps, s.tracer, s.delta)
+    assert ref.max() > 0
+    for tile, elements in ((vc.TILE_POINTS, matrix.BLOCK_ELEMENTS), (3, 40)):
+        monkeypatch.setattr(vc, "TILE_POINTS", tile)
+        monkeypatch.setattr(vc, "TILE_ELEMENTS", 1)
+        out, shaded = vc.shade_with_clustered_visibility(s.gp, s.lights, labels, reps, s.tracer, s.delta,
+                                                         block_elements=elements)
+        np.testing.assert_array_equal(out, ref)
+        assert 0 < shaded < len(s.gp) * n
+    # the bound never rules out a cluster that shades a point
+    order = np.argsort(labels, kind="stable")
+    start = np.r_[0, np.flatnonzero(np.diff(labels[order])) + 1]
+    bound = vc.ClusterBounds(s.lights.subset(order), start, np.diff(np.r_[start, n]))
+    lit = bound.maybe_lit(s.gp.position, s.gp.normal, s.delta)
+    assert np.all(lit[np.any(cs > 0, axis=2)])
+
+
+def test_cluster_bounds_rule_out_clusters_below_the_tangent_plane():
+    """Lights all under a receiver's plane (or directions below it) cannot shade it; above, or
+    one light of the cluster above, they may."""
+    from core.lights import DIRECTIONAL, LightSet
+    pos = np.float32([[0, 0, -1], [1, 0, -2], [0, 0, -1], [0, 0, 3], [0.6, 0, -0.8], [0, 0.6, 0.8]])
+    kind = np.zeros(6, np.int8)
+    kind[4:] = DIRECTIONAL
+    lights = LightSet.make(kind, pos, np.ones((6, 3)))
+    bound = vc.ClusterBounds(lights, np.array([0, 2, 4, 5]), np.array([2, 2, 1, 1]))
+    lit = bound.maybe_lit(np.float32([[0, 0, 0], [0, 0, -5]]), np.float32([[0, 0, 1], [0, 0, 1]]), 1e-4)
+    np.testing.assert_array_equal(lit, [[False, True, False, True], [True, True, False, True]])
 
 
 def test_visibility_clustering_error_falls_with_clusters(occluded):
@@ -147,7 +216,8 @@ def test_every_solver_agrees_with_brute_force_on_an_occluded_scene(solver, extra
 def test_solvers_report_what_they_did():
     s = occluded_scene(400, 24)
     v = render(s, RenderSettings(solver="VISIBILITY_CLUSTERING", rows=20, visibility_clusters=30)).stats
-    assert v.shading_evaluations == v.gather_points * v.lights and v.clusters == 30
+    # only the lights of the clusters seen from a tile of gather points are shaded
+    assert 0 < v.shading_evaluations <= v.gather_points * v.lights and v.clusters == 30
     assert "shading terms" in v.summary()
     ls = render(s, RenderSettings(solver="LIGHTSLICE", slices=20, global_clusters=10, slice_columns=30)).stats
     assert ls.rows == 20 and 0 < ls.clusters <= 30

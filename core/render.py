@@ -238,17 +238,19 @@ def sample_passes(pixel_samples: int) -> SamplePasses:
     return SamplePasses(pixel_samples, PASS_SAMPLES)
 
 
-def _solve_pass(gp, film, lights, tracer, delta, diagonal, settings, streams, stats, progress, preview, solve=None):
+def _solve_pass(gp, film, lights, tracer, delta, diagonal, settings, streams, stats, progress, preview, solve=None,
+                light_ids=None):
     """One pass's solve: (radiance (m, 3) float64 per gather point, the solver that ran or None when
     there was nothing to solve, its warnings, its result or None). solve(ctx): replaces the chosen
-    solver (not brute force where that is no dearer)."""
+    solver (not brute force where that is no dearer); light_ids: the lights' identities
+    (``vpl.light_identities``) for the solve context."""
     if not len(lights) or not len(gp):
         stats.skip("no lights or no lit surfaces: nothing to solve")
         return np.zeros((len(gp), 3)), None, [], None
     solver = _cheaper_solver(settings.solver, settings, len(lights), stats)
     ctx = SolveContext(gp=gp, window=film.window, lights=lights, tracer=tracer, delta=delta, scale=diagonal,
                        settings=settings, streams=streams, stats=stats, progress=progress, preview=preview,
-                       film=film)
+                       film=film, light_ids=light_ids)
     if solve is not None and solver != REFERENCE_SOLVER:
         res = solve(ctx)
     else:
@@ -370,7 +372,8 @@ def render(scene: Scene, settings: RenderSettings | None = None, progress=None, 
                                                                      label + m)
             radiance, solved, new_warnings, res = _solve_pass(gp, film, pass_lights, shadow, delta, diagonal, settings,
                                                               streams, stats, progress_k, show,
-                                                              None if solve is None else lambda ctx, k=k: solve(ctx, k))
+                                                              None if solve is None else lambda ctx, k=k: solve(ctx, k),
+                                                              vpl.light_identities(len(pass_direct), vpls))
             solver = solved or solver
             pass_warnings += [w for w in new_warnings if k == 0 or w not in pass_warnings]
             stopped = getattr(res, "stopped", "")  # AUTO ended early (Esc): its last complete refinement

@@ -33,7 +33,9 @@ class SolveContext:
     [0, 1], message) or None; preview(partial radiance (m, 3) float64) about once a second during
     the final pass, or None; film: the pass's Film (``core.gather``: its ``radiance`` (P, 3) holds
     the light the camera sees without a solve, the background and visible emitters), or None
-    (AUTO measures its error against the image, film included)."""
+    (AUTO measures its error against the image, film included); light_ids: (n,) int64, each
+    light's identity across frames (``vpl.light_identities``: a direct light's index, a VPL's
+    bounce and light path; ``core.tensor`` matches a chunk's frames by it), or None (the index)."""
     gp: GatherPoints
     window: Window
     lights: LightSet
@@ -46,6 +48,7 @@ class SolveContext:
     progress: Callable[[float, str], None] | None = None
     preview: Callable[[np.ndarray], None] | None = None
     film: object | None = None
+    light_ids: np.ndarray | None = None
 
 
 class SolveResult(Protocol):

@@ -12,9 +12,14 @@ frame, :func:`chunk_frames`), as matrix row-column sampling (``core.mrcs``) exte
    drawn once per pass for the whole chunk: a pixel that does not change is sampled at every frame.
    ``matrix.reduced_matrix`` gives frame t's reduced columns ρ_jt ∈ R^{3 r_t}; the reduced tensor
    R (slots × Σ_t 3 r_t, float32) puts the frames side by side, so light j's row is
-   [ρ_j0 | ρ_j1 | …] and a range of frames is a range of columns. A *slot* is a light index: light
-   j of every frame's light set (emitter samples, environment directions and light paths draw the
-   same random numbers in every frame, so index j follows one light or sample as it moves).
+   [ρ_j0 | ρ_j1 | …] and a range of frames is a range of columns. A *slot* is a light identity
+   (``vpl.light_identities``), one row of R for every identity any frame of the chunk holds: a
+   direct light is its index (emitter samples and environment directions draw the same random
+   numbers in every frame, so index j follows one light or sample as it moves), a VPL is the light
+   path that deposited it and its bounce, so that when a path misses or ends in one frame the
+   other paths' VPLs keep their slots (matched by index, every VPL after the first path that
+   changed would move to another slot and stack unrelated lights in one row of R). A frame that
+   does not hold a slot's light has zeros there.
 2. **Clusters** are rectangles, a set of slots L × a range of frames [a, b]. A cluster's estimate
    at a frame t ∈ [a, b] is the column of one representative slot k, the same at all its frames,
    drawn ∝ ‖ρ_k‖ over [a, b] and scaled by W/‖ρ_k‖ (W = Σ_{j∈L} ‖ρ_j‖ over [a, b]). That is
@@ -166,14 +171,16 @@ def representative_salt(seed: int, pass_index: int) -> int:
 class PassPlan:
     """One pass's clustering of a chunk: representative ``slot`` (k,) int64 with ``weight`` (k,)
     float64 over the frames ``first`` … ``last`` (k,) int64 (indices into the chunk); ``rows``
-    (T,) the sampled rows per frame; ``lights`` (T,) the frames' light counts; plus the
-    clustering's cost, splits and seen slots."""
+    (T,) the sampled rows per frame; ``lights`` (T,) the frames' light counts; ``ids`` (n,) int64
+    each slot's light identity (``vpl.light_identities``); plus the clustering's cost, splits and
+    seen slots."""
     slot: np.ndarray
     weight: np.ndarray
     first: np.ndarray
     last: np.ndarray
     rows: np.ndarray
     lights: np.ndarray
+    ids: np.ndarray
     cost: float = 0.0
     light_splits: int = 0
     time_splits: int = 0
@@ -214,7 +221,7 @@ class _Rows:
 
     def __init__(self, settings: RenderSettings, pass_index: int):
         self.settings, self.pass_index = settings, pass_index
-        self.rho, self.luminance = None, None
+        self.rho, self.luminance, self.ids = None, None, None
         self.n_lights = 0
 
     def __call__(self, ctx, pass_index):
@@ -226,6 +233,7 @@ class _Rows:
             self.rho = matrix.reduced_matrix(ctx.gp.subset(rows), ctx.lights, ctx.tracer, ctx.delta, ctx.stats,
                                              sub_progress(ctx.progress, 0.0, 1.0, "Tensor rows"))
         self.luminance = ctx.lights.power_luminance()
+        self.ids = identities(ctx)
         self.n_lights = len(ctx.lights)
         return _Radiance(np.zeros((len(ctx.gp), 3)))
 
@@ -239,22 +247,33 @@ class _Radiance:
     rows_only: bool = True
 
 
-def _stack(parts: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The reduced tensor of a pass from its frames' (ρ_t (n_t, 3 r_t) or None, luminance_t):
-    (R (n, Σ 3 r_t) float32, offsets (T + 1,), brightness (n,)); each ρ_t is freed once copied."""
-    n = max([len(lum) for _, lum in parts if lum is not None] + [0])
-    widths = [0 if rho is None else rho.shape[1] for rho, _ in parts]
+def identities(ctx) -> np.ndarray:
+    """(n,) int64: the identities of the solve's lights (``vpl.light_identities``; their indices when
+    the context has none)."""
+    ids = getattr(ctx, "light_ids", None)
+    return np.arange(len(ctx.lights), dtype=np.int64) if ids is None else np.asarray(ids, np.int64)
+
+
+def _stack(parts: list) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The reduced tensor of a pass from its frames' (ρ_t (n_t, 3 r_t) or None, luminance_t (n_t,)
+    or None, identities_t (n_t,) or None): (R (n, Σ 3 r_t) float32, offsets (T + 1,), brightness
+    (n,), ids (n,) int64), one slot per light identity that any frame holds (sorted), frame t's
+    light i in the slot of its identity; each ρ_t is freed once copied."""
+    ids = np.unique(np.concatenate([np.zeros(0, np.int64)] + [i for _, _, i in parts if i is not None]))
+    widths = [0 if rho is None else rho.shape[1] for rho, _, _ in parts]
     offsets = np.concatenate([[0], np.cumsum(widths)]).astype(np.int64)
-    R = np.zeros((n, int(offsets[-1])), np.float32)
-    brightness = np.zeros(n)
+    R = np.zeros((len(ids), int(offsets[-1])), np.float32)
+    brightness = np.zeros(len(ids))
     for t in range(len(parts)):
-        rho, lum = parts[t]
-        if rho is not None and rho.size:
-            R[:len(rho), offsets[t]:offsets[t + 1]] = rho
-        if lum is not None:
-            np.maximum(brightness[:len(lum)], lum, out=brightness[:len(lum)])
+        rho, lum, own = parts[t]
+        if own is not None:
+            at = np.searchsorted(ids, own)
+            if rho is not None and rho.size:
+                R[at, offsets[t]:offsets[t + 1]] = rho
+            if lum is not None:
+                brightness[at] = np.maximum(brightness[at], lum)
         parts[t] = None
-    return R, offsets, brightness
+    return R, offsets, brightness, ids
 
 
 def plan_chunk(scenes: Sequence, settings: RenderSettings, frames: Sequence | None = None, progress=None,
@@ -290,7 +309,7 @@ def plan_chunk(scenes: Sequence, settings: RenderSettings, frames: Sequence | No
             plan.rays_skipped += out.stats.rays_skipped
             plan.camera_rays += out.stats.camera_rays
             plan.path_rays += out.stats.path_rays
-            parts.append((hook.rho, hook.luminance))
+            parts.append((hook.rho, hook.luminance, hook.ids))
             rows.append(0 if hook.rho is None else hook.rho.shape[1] // 3)
             lights.append(hook.n_lights)
             hook.rho = None  # parts holds the one reference, freed as the tensor is stacked
@@ -298,16 +317,15 @@ def plan_chunk(scenes: Sequence, settings: RenderSettings, frames: Sequence | No
         t1 = time.perf_counter()
         if progress is not None:
             progress((k + 1) / passes * 0.95, "Tensor: clustering")
-        R, offsets, brightness = _stack(parts)
+        R, offsets, brightness, ids = _stack(parts)
         Q = frame_norms2(R, offsets)
         def check():
             if cancelled is not None and cancelled():
                 raise RenderCancelled()
         tc = tensor_clustering(R, offsets, Q, settings.columns, brightness, streams.clustering, check, in_place=True)
         del R
-        slot, weight = tensor_representatives(tc, Q, slot_uniforms(representative_salt(settings.seed, k),
-                                                                   np.arange(len(Q))))
-        plan.passes.append(PassPlan(slot, weight, tc.first, tc.last, np.array(rows), np.array(lights),
+        slot, weight = tensor_representatives(tc, Q, slot_uniforms(representative_salt(settings.seed, k), ids))
+        plan.passes.append(PassPlan(slot, weight, tc.first, tc.last, np.array(rows), np.array(lights), ids,
                                     float(tc.cost.sum()), tc.light_splits, tc.time_splits, tc.seen))
         plan.seconds["tensor cluster"] = plan.seconds.get("tensor cluster", 0.0) + time.perf_counter() - t1
         t0 = time.perf_counter()
@@ -337,8 +355,11 @@ class FrameColumns:
             raise RuntimeError(f"frame {self.plan.frames[t]} has {len(ctx.lights)} lights, its chunk was "
                                f"clustered with {p.lights[t]}: render it with the scene it was planned from")
         slot, weight = p.at(t)
-        here = slot < len(ctx.lights)  # a slot past this frame's lights holds none here (fewer VPLs)
-        reps = ctx.lights.scaled(slot[here], weight[here])
+        own = identities(ctx)  # the slot's light in this frame: the one of its identity, if any (VPLs)
+        order = np.argsort(own, kind="stable")
+        at = np.minimum(np.searchsorted(own, p.ids[slot], sorter=order), max(len(own) - 1, 0))
+        here = own[order[at]] == p.ids[slot] if len(own) else np.zeros(len(slot), bool)
+        reps = ctx.lights.scaled(order[at[here]], weight[here])
         stats = ctx.stats
         if stats is not None:
             stats.rows, stats.clusters = int(p.rows[t]), len(reps)

@@ -63,6 +63,10 @@ class VPLs:
     flux: (n, 3) float64, Φ [W] arriving with the path at each VPL (intensity = Φ · ρ_d / π)
     paths: light paths started; rays: closest-hit rays traced
     dropped: VPLs left out because a value was not finite
+    path: (n,) int64, the light path (0 … paths − 1, in ``emit``'s order) that deposited each VPL:
+        with ``bounce`` the VPL's identity (:func:`light_identities`), which stays with the path when
+        other paths miss or end (the arrays themselves hold only the VPLs deposited); None when
+        unknown
     """
     lights: LightSet
     bounce: np.ndarray
@@ -70,10 +74,31 @@ class VPLs:
     paths: int = 0
     rays: int = 0
     dropped: int = 0
+    path: np.ndarray | None = None
 
     @staticmethod
     def empty() -> "VPLs":
-        return VPLs(LightSet.empty(), np.zeros(0, np.int16), np.zeros((0, 3)))
+        return VPLs(LightSet.empty(), np.zeros(0, np.int16), np.zeros((0, 3)), path=np.zeros(0, np.int64))
+
+
+# A VPL's identity (light_identities): VPL_IDENTITY + bounce · 2^32 + path, above any direct light's index
+VPL_IDENTITY = 1 << 56
+
+
+def light_identities(n_direct: int, vpls: VPLs) -> np.ndarray:
+    """(n_direct + len(vpls.lights),) int64: an identity for each light of a pass's light set (the
+    direct lights, then ``vpls``' lights, as ``core.render`` concatenates them). A direct light is
+    its index (its emitter sample, drawn from the same random numbers in every frame); a VPL is
+    (bounce, path), so that the VPL of one light path keeps its identity from frame to frame when
+    other paths miss, end or leave no VPL (``core.tensor`` matches lights across frames by it).
+    Increasing along the light set (VPLs are stored by bounce, then path). VPLs of unknown path:
+    numbered on from the direct lights."""
+    n = len(vpls.lights)
+    direct = np.arange(int(n_direct), dtype=np.int64)
+    if vpls.path is None or len(vpls.path) != n:
+        return np.concatenate([direct, int(n_direct) + np.arange(n, dtype=np.int64)])
+    ids = VPL_IDENTITY + (np.asarray(vpls.bounce, np.int64) << 32) + np.asarray(vpls.path, np.int64)
+    return np.concatenate([direct, ids])
 
 
 @dataclass
@@ -411,9 +436,10 @@ def trace(scene: Scene, tracer, triangle_index, n_paths: int, bounces: int, clam
     dropped = int(np.sum(~ok))
     alive = ok & np.any(flux > 0, 1)
     origin, direction, flux = origin[alive], direction[alive], flux[alive]
+    path = np.flatnonzero(alive).astype(np.int64)  # each live path's index among the n_paths started
     flux_ref = flux.max(1)  # Russian roulette keeps a path's flux near what it started with
     verts = scene.vertices.astype(np.float64)
-    out_pos, out_nrm, out_int, out_flux, out_bounce = [], [], [], [], []
+    out_pos, out_nrm, out_int, out_flux, out_bounce, out_path = [], [], [], [], [], []
     rays = 0
     for b in range(1, bounces + 1):
         if not len(origin):
@@ -450,6 +476,7 @@ def trace(scene: Scene, tracer, triangle_index, n_paths: int, bounces: int, clam
         out_int.append(intensity[keep])
         out_flux.append(phi[keep])
         out_bounce.append(np.full(int(keep.sum()), b, np.int16))
+        out_path.append(path[hit][keep])
         if b == bounces:
             break
         # continue: cosine-weighted direction, throughput × ρ_d; Russian roulette after bounce 1
@@ -461,16 +488,18 @@ def trace(scene: Scene, tracer, triangle_index, n_paths: int, bounces: int, clam
         cont = np.flatnonzero(go)
         flux = phi[cont] / q[cont, None]
         flux_ref = flux_ref[hit][cont]
+        path = path[hit][cont]
         direction = cosine_hemisphere(u[cont], n[cont])
         origin = vpl_pos[cont]
     if out_pos:
-        pos, nrm, inten, phi, bounce = (np.concatenate(a) for a in (out_pos, out_nrm, out_int, out_flux, out_bounce))
+        pos, nrm, inten, phi, bounce, path = (np.concatenate(a) for a in (out_pos, out_nrm, out_int, out_flux,
+                                                                            out_bounce, out_path))
     else:
         pos = nrm = inten = phi = np.zeros((0, 3))
-        bounce = np.zeros(0, np.int16)
+        bounce, path = np.zeros(0, np.int16), np.zeros(0, np.int64)
     lights = LightSet.make(ORIENTED, pos, inten, normal=nrm, d2_min=np.full(len(pos), d2_clamp, np.float32))
     if stats is not None:
         stats.vpl_paths += int(n_paths)
         stats.path_rays += rays
         stats.vpl_dropped += dropped
-    return VPLs(lights, bounce, phi, int(n_paths), rays, dropped)
+    return VPLs(lights, bounce, phi, int(n_paths), rays, dropped, path)

@@ -39,11 +39,12 @@ import numpy as np
 HERE = os.path.dirname(os.path.abspath(__file__))
 for _p in (HERE, os.path.join(HERE, "..", ".."), os.path.join(HERE, "..", "scenes")):
     sys.path.insert(0, os.path.abspath(_p))
-from core import shapes, tensor  # noqa: E402
+from core import matrix, shapes, tensor  # noqa: E402
+from core.render import render  # noqa: E402
 from core.settings import RenderSettings  # noqa: E402
 
 import hall  # noqa: E402  (examples/scenes)
-from common import OUT, error_at_time, reference, rel_l2, write_csv  # noqa: E402
+from common import CACHE, OUT, error_at_time, reference, rel_l2, write_csv  # noqa: E402
 
 STONE = 2  # the hall's stone material
 
@@ -68,39 +69,121 @@ def frames(n_lights: int, width: int, height: int, count: int) -> list:
     return out
 
 
-def flicker(images, refs) -> float:
-    """Mean over t ≥ 1 of ‖(I_t − I_{t−1}) − (R_t − R_{t−1})‖ / ‖R_t‖ (linear RGB)."""
+def flicker_terms(images, refs) -> np.ndarray:
+    """(T − 1,) ‖(I_t − I_{t−1}) − (R_t − R_{t−1})‖ / ‖R_t‖ for t = 1 … T − 1 (linear RGB)."""
     vals = []
     for t in range(1, len(images)):
         d = (images[t][..., :3] - images[t - 1][..., :3]) - (refs[t][..., :3] - refs[t - 1][..., :3])
         vals.append(float(np.linalg.norm(d) / np.linalg.norm(refs[t][..., :3])))
-    return float(np.mean(vals)) if vals else 0.0
+    return np.array(vals)
 
 
-def run(scenes, settings, refs, label, seeds):
-    """One configuration over ``seeds`` (each a whole sequence): the means over seeds."""
+def flicker(images, refs) -> float:
+    """Mean over t ≥ 1 of ‖(I_t − I_{t−1}) − (R_t − R_{t−1})‖ / ‖R_t‖ (linear RGB)."""
+    vals = flicker_terms(images, refs)
+    return float(np.mean(vals)) if len(vals) else 0.0
+
+
+def time_at_error(points, e):
+    """CPU time of a curve [(seconds, error)] at error e, log–log interpolated over the points
+    sorted by error (None outside it)."""
+    pts = sorted((p[1], p[0]) for p in points)
+    es, ts = np.log([max(p[0], 1e-9) for p in pts]), np.log([p[1] for p in pts])
+    if not (es[0] <= np.log(e) <= es[-1]):
+        return None
+    return float(np.exp(np.interp(np.log(e), es, ts)))
+
+
+def along_error(points, e):
+    """A curve's value [(error, value)] at error e, log–log interpolated (None outside it)."""
+    return time_at_error([(v, x) for x, v in points], e)
+
+
+@dataclasses.dataclass
+class _Shaded:
+    radiance: np.ndarray
+    warnings: list = dataclasses.field(default_factory=list)
+    rows_only: bool = True  # no error estimate of its own (the hall has no VPLs or shadow catchers)
+
+
+class _BruteForceAt:
+    """A ``core.render.render`` solve hook: brute force at the gather points of the pixels in
+    ``mask`` (window pixels,) bool only, 0 elsewhere (one gather point per pixel, its centre, so a
+    pixel's value is its own gather point's)."""
+
+    def __init__(self, mask):
+        self.mask = mask
+
+    def __call__(self, ctx, pass_index):
+        sel = np.flatnonzero(self.mask[ctx.gp.pixel])
+        radiance = np.zeros((len(ctx.gp), 3))
+        if len(sel):
+            radiance[sel] = matrix.shade_sum(ctx.gp.subset(sel), ctx.lights, ctx.tracer, ctx.delta, ctx.stats)
+        return _Shaded(radiance)
+
+
+def pixel_subset(width: int, height: int, share: float) -> np.ndarray:
+    """(width · height,) bool: a fixed random ``share`` of the pixels (all for share ≥ 1), the same
+    in every frame."""
+    if share >= 1:
+        return np.ones(width * height, bool)
+    return np.random.default_rng(20261215).random(width * height) < share
+
+
+def subset_reference(scene, key: str, threads: int, mask: np.ndarray):
+    """(P, 4) brute force at the pixels of ``mask`` (the rest 0), its wall and CPU seconds, cached
+    in .cache/bench/ like ``common.reference``."""
+    share = int(mask.sum())
+    path = os.path.join(CACHE, f"{key}_at{share}_{tensor.scene_digest(scene)[:12]}.npz")
+    if os.path.exists(path):
+        z = np.load(path)
+        return z["image"], float(z["seconds"]), float(z["cpu"])
+    t, c = time.perf_counter(), time.process_time()
+    cheap = RenderSettings(solver="MRCS", rows=1, columns=1, threads=threads)  # so that the hook runs
+    out = render(scene, cheap, solve=_BruteForceAt(mask))
+    sec, cpu = time.perf_counter() - t, time.process_time() - c
+    os.makedirs(CACHE, exist_ok=True)
+    np.savez(path, image=out.combined.reshape(-1, 4), seconds=sec, cpu=cpu)
+    return out.combined.reshape(-1, 4), sec, cpu
+
+
+def run(scenes, settings, refs, label, seeds, mask=None):
+    """One configuration over ``seeds`` (each a whole sequence): the means over seeds. Flicker is
+    also split into the frame pairs that straddle a chunk boundary (t a multiple of the chunk) and
+    those inside a chunk."""
     seconds, cpu, errors, flickers, clusterings, splits = [], [], [], [], 0, 0
+    at_boundary, inside, rays = [], [], 0
+    boundary = np.arange(1, len(scenes)) % max(settings.frame_chunk, 1) == 0
     for seed in seeds:
         s = dataclasses.replace(settings, seed=seed)
         t, c = time.perf_counter(), time.process_time()
         outs = tensor.render_animation(scenes, s)
         seconds.append((time.perf_counter() - t) / len(scenes))
         cpu.append((time.process_time() - c) / len(scenes))
-        images = [o.combined for o in outs]
+        images = [o.combined.reshape(-1, 4)[mask] if mask is not None else o.combined for o in outs]
         errors.append([rel_l2(i, r) for i, r in zip(images, refs)])
-        flickers.append(flicker(images, refs))
+        terms = flicker_terms(images, refs)
+        flickers.append(float(np.mean(terms)))
+        at_boundary += list(terms[boundary])
+        inside += list(terms[~boundary])
         clusterings += sum(o.stats.clusterings for o in outs)
+        rays += sum(o.stats.rays_cast + o.stats.estimate_rays for o in outs)
         splits += sum(int(o.stats.temporal.split(", ")[1].split()[0]) for o in outs
                       if o.stats.temporal.endswith("clustered"))
     row = dict(config=label, temporal=settings.temporal, rows=settings.rows, columns=settings.columns,
                seeds=len(seeds), seconds_per_frame=round(float(np.mean(seconds)), 3),
                cpu_seconds_per_frame=round(float(np.mean(cpu)), 3),
                error=round(float(np.mean(errors)), 5), error_max=round(float(np.max(errors)), 5),
-               flicker=round(float(np.mean(flickers)), 5), clusterings=clusterings // len(seeds),
+               flicker=round(float(np.mean(flickers)), 5),
+               flicker_boundary=round(float(np.mean(at_boundary)), 5) if at_boundary else None,
+               flicker_inside=round(float(np.mean(inside)), 5) if inside else None,
+               rays_per_frame=rays // (len(seeds) * len(scenes)), clusterings=clusterings // len(seeds),
                time_splits=splits // len(seeds))
     print(f"  {label:<22} {row['seconds_per_frame']:7.2f} s/frame ({row['cpu_seconds_per_frame']:.2f} s CPU)  "
           f"error {row['error']:.4f}  "
-          f"flicker {row['flicker']:.4f}  clusterings {row['clusterings']}  time splits {row['time_splits']}",
+          f"flicker {row['flicker']:.4f} (boundaries {row['flicker_boundary']}, inside {row['flicker_inside']})  "
+          f"{row['rays_per_frame'] / 1e6:.1f} M rays/frame  clusterings {row['clusterings']}  "
+          f"time splits {row['time_splits']}",
           flush=True)
     return row
 
@@ -114,52 +197,96 @@ def main():
     ap.add_argument("--chunk", type=int, default=8)
     ap.add_argument("--rows", type=int, default=300)
     ap.add_argument("--columns", default="450,900,1800")
+    ap.add_argument("--configs", default="",
+                    help="instead of --rows/--columns: comma-separated TEMPORAL:rows:columns, e.g. "
+                         "PER_FRAME:300:900,TENSOR:100:900")
     ap.add_argument("--threads", type=int, default=2)
-    ap.add_argument("--refs-only", action="store_true", help="compute (and cache) the references, then stop")
     ap.add_argument("--seeds", default="0", help="comma-separated seeds; every metric is their mean")
+    ap.add_argument("--brute-force-cpu", action="store_true",
+                    help="time brute force afresh on the first frame (wall and CPU, in this run)")
+    ap.add_argument("--reference-share", type=float, default=1.0,
+                    help="brute force only at this fixed random share of the pixels, and every error and "
+                         "flicker measured there (the same pixels in every frame): the references cost that "
+                         "share of the whole image's")
+    ap.add_argument("--refs-only", action="store_true", help="compute (and cache) the references, then stop")
     a = ap.parse_args()
     scenes = frames(a.lights, a.width, a.height, a.frames)
     print(f"hall, {a.lights} lights, {a.width}×{a.height}, {a.frames} frames, chunks of {a.chunk}, seeds {a.seeds}",
           flush=True)
-    base = RenderSettings(rows=a.rows, threads=a.threads, frame_chunk=a.chunk)
-    refs, ref_seconds = [], []
+    base = RenderSettings(solver="MRCS", rows=a.rows, threads=a.threads, frame_chunk=a.chunk)
+    refs, ref_seconds, ref_cpu = [], [], []
+    mask = None if a.reference_share >= 1 else pixel_subset(a.width, a.height, a.reference_share)
     for t, s in enumerate(scenes):
-        # the light set's settings (the defaults): the reference does not depend on rows, chunks or temporal
-        img, sec, _, _ = reference(s, f"anim_hall_{a.lights}_{a.width}x{a.height}", a.threads, RenderSettings())
+        key = f"anim_hall_{a.lights}_{a.width}x{a.height}"
+        if mask is None:
+            # the light set's settings (the defaults): the reference does not depend on rows, chunks or temporal
+            img, sec, _, _ = reference(s, key, a.threads, RenderSettings())
+        else:
+            img, sec, cpu = subset_reference(s, key, a.threads, mask)
+            # the whole image's brute force, extrapolated from the share's
+            img, sec = img[mask], sec * len(mask) / mask.sum()
+            ref_cpu.append(cpu * len(mask) / mask.sum())
         refs.append(img)
         ref_seconds.append(sec)
         print(f"  reference frame {t + 1}/{len(scenes)}: {sec:.1f} s", flush=True)
     if a.refs_only:
         return
     seeds = [int(x) for x in a.seeds.split(",")]
+    brute_cpu = float(np.mean(ref_cpu)) if ref_cpu else None
+    if brute_cpu is not None:
+        print(f"  brute force per frame, extrapolated from the pixel share: {np.mean(ref_seconds):.1f} s wall, "
+              f"{brute_cpu:.1f} s CPU", flush=True)
+    if a.brute_force_cpu:
+        t, c = time.perf_counter(), time.process_time()
+        render(scenes[0], RenderSettings(solver="BRUTE_FORCE", threads=a.threads))
+        brute_cpu = time.process_time() - c
+        print(f"  brute force afresh on frame 1: {time.perf_counter() - t:.1f} s wall, {brute_cpu:.1f} s CPU "
+              f"(load {os.getloadavg()[0]:.1f})", flush=True)
     rows = [dict(config="brute force", temporal="PER_FRAME", rows=0, columns=0, seeds=1,
-                 seconds_per_frame=round(float(np.mean(ref_seconds)), 3), cpu_seconds_per_frame=None,
-                 error=0.0, error_max=0.0, flicker=0.0,
+                 seconds_per_frame=round(float(np.mean(ref_seconds)), 3),
+                 cpu_seconds_per_frame=None if brute_cpu is None else round(brute_cpu, 3),
+                 error=0.0, error_max=0.0, flicker=0.0, flicker_boundary=0.0, flicker_inside=0.0, rays_per_frame=0,
                  clusterings=0, time_splits=0)]
-    columns = [int(c) for c in a.columns.split(",")]
-    for temporal in ("PER_FRAME", "TENSOR"):
-        for c in columns:
-            s = dataclasses.replace(base, columns=c, temporal=temporal)
-            rows.append(run(scenes, s, refs, f"{temporal.lower()} {a.rows}×{c}", seeds))
+    if a.configs:
+        configs = [(c.split(":")[0], int(c.split(":")[1]), int(c.split(":")[2])) for c in a.configs.split(",")]
+    else:
+        configs = [(t, a.rows, int(c)) for t in ("PER_FRAME", "TENSOR") for c in a.columns.split(",")]
+    for temporal, r, c in configs:
+        s = dataclasses.replace(base, rows=r, columns=c, temporal=temporal)
+        print(f"  (load {os.getloadavg()[0]:.1f})", end="")
+        rows.append(run(scenes, s, refs, f"{temporal.lower()} {r}×{c}", seeds, mask))
     write_csv(os.path.join(OUT, "animation.csv"), rows)
-    print("\n| configuration | s/frame | error | flicker | clusterings | time splits |")
-    print("| --- | --- | --- | --- | --- | --- |")
+    print("\n| configuration | s/frame | CPU s/frame | M rays/frame | error | flicker | at boundaries | inside |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- |")
     for r in rows:
-        print(f"| {r['config']} | {r['seconds_per_frame']:.2f} | {r['error']:.4f} | {r['flicker']:.4f} | "
-              f"{r['clusterings']} | {r['time_splits']} |")
+        cpu = "" if r["cpu_seconds_per_frame"] is None else f"{r['cpu_seconds_per_frame']:.2f}"
+        print(f"| {r['config']} | {r['seconds_per_frame']:.2f} | {cpu} | {r['rays_per_frame'] / 1e6:.1f} | "
+              f"{r['error']:.4f} | {r['flicker']:.4f} | {r['flicker_boundary']} | {r['flicker_inside']} |")
     tens = [r for r in rows if r["temporal"] == "TENSOR"]
+    per = [r for r in rows if r["temporal"] == "PER_FRAME" and r["config"] != "brute force"]
     # CPU time: on a shared machine the wall time of one configuration moves with the others' load
+    print("\nat equal error (Per Frame's CPU time and flicker interpolated log–log at each Tensor error):")
+    print("| Tensor | error | Tensor CPU s/frame | Per Frame CPU s/frame | time ratio | flicker ratio | "
+          "brute force / Tensor CPU |")
+    print("| --- | --- | --- | --- | --- | --- | --- |")
+    fmt = lambda v, d=2: "outside" if v is None else f"{v:.{d}f}"  # noqa: E731
+    for r in tens:
+        e = r["error"]
+        t_pf = time_at_error([(x["cpu_seconds_per_frame"], x["error"]) for x in per], e)
+        f_pf = along_error([(x["error"], x["flicker"]) for x in per], e)
+        ratio = None if t_pf is None else t_pf / r["cpu_seconds_per_frame"]
+        fl = None if f_pf is None else f_pf / max(r["flicker"], 1e-12)
+        bf = None if brute_cpu is None else brute_cpu / r["cpu_seconds_per_frame"]
+        print(f"| {r['config']} | {e:.4f} | {r['cpu_seconds_per_frame']:.2f} | {fmt(t_pf)} | {fmt(ratio)} | "
+              f"{fmt(fl)} | {fmt(bf, 1)} |")
     print("\nat equal CPU time (Tensor interpolated log–log at Per Frame's CPU time):")
     print("| CPU s/frame | Per Frame error | Tensor error | Per Frame flicker | Tensor flicker |")
     print("| --- | --- | --- | --- | --- |")
-    for r in rows:
-        if r["temporal"] != "PER_FRAME" or r["config"] == "brute force":
-            continue
+    for r in per:
         sec = r["cpu_seconds_per_frame"]
         e = error_at_time([(x["cpu_seconds_per_frame"], x["error"]) for x in tens], sec)
         f = error_at_time([(x["cpu_seconds_per_frame"], x["flicker"]) for x in tens], sec)
-        fmt = lambda v: "outside" if v is None else f"{v:.4f}"  # noqa: E731
-        print(f"| {sec:.2f} | {r['error']:.4f} | {fmt(e)} | {r['flicker']:.4f} | {fmt(f)} |")
+        print(f"| {sec:.2f} | {r['error']:.4f} | {fmt(e, 4)} | {r['flicker']:.4f} | {fmt(f, 4)} |")
 
 
 if __name__ == "__main__":

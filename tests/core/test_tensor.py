@@ -6,7 +6,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from core import clustering, tensor, tensor_clustering
+from core import clustering, tensor, tensor_clustering, vpl
 from core.errors import RenderCancelled
 from core.render import render
 from core.scene import Camera
@@ -208,7 +208,9 @@ def test_the_chunk_clustering_with_a_column_per_light_is_exact(case):
     plan = tensor.plan_chunk(frames, settings)
     assert plan.passes[0].time_splits == 0
     lights = plan.passes[0].lights
-    assert len(plan.passes[0].slot) == lights.max() and np.all(plan.passes[0].weight == 1.0)
+    # a slot per light identity of the chunk (a VPL's path and bounce), each frame shading its own
+    assert len(plan.passes[0].slot) == len(plan.passes[0].ids) >= lights.max()
+    assert np.all(plan.passes[0].weight == 1.0)
     cheap = dataclasses.replace(settings, rows=1, columns=1)  # so that the hook, not brute force, runs
     for t, s in enumerate(frames):
         out = render(s, cheap, solve=tensor.FrameColumns(plan, t))
@@ -263,6 +265,39 @@ def test_error_is_that_of_per_frame_mrcs(animation, brute):
     err_p = [rel(o.combined, b) for o, b in
              zip(tensor.render_animation(animation, dataclasses.replace(s, temporal="PER_FRAME")), brute)]
     assert max(err_t) < 0.25 and np.mean(err_t) < 1.5 * np.mean(err_p), (err_t, err_p)
+
+
+def test_a_vpl_keeps_its_slot_when_other_light_paths_change():
+    # the box moves far: light paths that hit it in one frame miss it (or hit the plane) in the
+    # other, so the frames hold different numbers of VPLs; a VPL's identity is its light path
+    # and bounce, and a first-bounce VPL of a path that hits the plane away from the box in both
+    # frames is the same light in both (same start, same direction: the same hit)
+    frames = moving(occluded_scene(40, 16), 2, dx=2.5)
+    settings = tensor_settings(rows=8, columns=10, frame_chunk=2, indirect_bounces=2, vpl_count=2000)
+    seen = []
+
+    def capture(ctx, pass_index):
+        seen.append((ctx.lights, tensor.identities(ctx)))
+        return tensor._Radiance(np.zeros((len(ctx.gp), 3)))
+
+    for f in frames:
+        render(f, settings, solve=capture)
+    (l0, i0), (l1, i1) = seen
+    assert len(l0) != len(l1) and len(np.unique(i0)) == len(i0) and np.all(np.diff(i0) > 0)
+    direct = len(frames[0].point_lights.position)
+    np.testing.assert_array_equal(i0[:direct], np.arange(direct))
+    first = vpl.VPL_IDENTITY + (1 << 32)
+    common, a, b = np.intersect1d(i0, i1, return_indices=True)
+    one = (common >= first) & (common < first + (1 << 32))
+    same = np.all(l0.position[a[one]] == l1.position[b[one]], 1)
+    assert one.sum() > 200 and same.mean() > 0.7, same.mean()
+    # matched by index instead, the VPLs after the first path that changed are other lights
+    n = min(len(l0), len(l1))
+    by_index = np.mean(np.all(l0.position[direct:n] == l1.position[direct:n], 1))
+    assert same.mean() > by_index + 0.2, (same.mean(), by_index)
+    # and the chunk's plan puts a VPL of both frames in one slot: its slot count is the union's
+    plan = tensor.plan_chunk(frames, settings)
+    assert len(plan.passes[0].ids) == len(np.union1d(i0, i1)) < len(l0) + len(l1) - direct
 
 
 def test_every_emitter_kind_with_moving_camera_light_paths_and_pixel_samples():

@@ -22,9 +22,27 @@ with d_min the distance between the two boxes, cos_s(C) a bound of max(0, n·ω)
 of s and the directions from s's box to C's box (the Minkowski difference X = box_C − box_s:
 n·ω ≤ max_{x∈X} a·x / d_min along the cone's axis a, widened by the cone's half angle), and, for
 directional nodes, max over the box of directions of a·ω instead of the distance term. Spot cones,
-soft falloff and an emitter's own cosine are ≤ 1 and left out. Glossy lobes are not bounded: f_s
-is the diffuse part (plus ``GLOSSY_BOUND`` · F0 for glossy receivers), so the cut is a heuristic
-there (the estimator stays unbiased; only its noise grows).
+soft falloff and an emitter's own cosine are ≤ 1 and left out. f_s is the slice's largest diffuse
+ρ/π.
+
+**Glossy receivers** (``glossy_bound``, after Walter et al. 2005 §4.2): each GGX lobe (the base
+lobe and a coat) adds K_s · D_max(θ_min) to f_s · cos_s(C) wherever cos_s(C) > 0, a bound of the
+lobe's D · Vis · cos θ_i · F over the node's box:
+
+- cos θ_i · Vis ≤ 1 / (2 Λ_o) with Λ_o = √(α² + (1 − α²) cos²θ_o) (the height-correlated Smith
+  term without its light side) and F ≤ the positive parts of the descriptor's colours with their
+  Fresnel factors at their maxima: K_s = max over the slice's receivers of their product;
+- θ_min, a lower bound on the angle between the normal and the half vector h of any pair of light
+  direction ω_i (the cone of directions from the slice's box to the node's: half angle
+  asin(r/d), r the two boxes' radii summed, d between their centres) and view direction ω_o (the
+  cone of the slice's view directions): h is within Δ = (θ_i + θ_o) / (2 cos(γ/2)) of the axes'
+  half vector h₀ (γ the largest angle between ω_i and ω_o; none where γ reaches π), so
+  θ_min = max(0, ∠(h₀, normal axis) − θ_n − Δ);
+- D_max: the GGX D at θ_min maximised over the slice's α range (D(θ; α) peaks at α = tan θ).
+
+Refining a node narrows its cone, so the cut refines toward the highlight. Analytic emitters'
+samples carry the ratio estimator's factors, which no bound of a point light covers: there the
+bound orders the refinement but is not strict (the estimator stays unbiased either way).
 
 **Cuts** (``select_cut``): per slice, a set of nodes partitioning the lights, refined greedily
 (the node with the largest bound first, Lightcuts' order) in vectorised rounds: each round splits,
@@ -45,11 +63,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import brdf
 from .lights import DIRECTIONAL, LightSet
 
 BAND = 0.25  # a round splits every node whose bound is ≥ BAND × the slice's largest (greedy within 4×)
 NORMAL_WEIGHT = 0.3  # slice features: a normal flip weighs as much as 0.6 scene diagonals (as LightSlice)
-GLOSSY_BOUND = 8.0  # f_s += GLOSSY_BOUND · max F0 colour for glossy receivers (a heuristic, not a bound)
 SLICE_EXTENT = 0.05  # a slice's box is at most this fraction of the scene diagonal wide along each axis
 BOUND_CHUNK = 1 << 20  # (slice, node) entries per vectorised bound evaluation (memory bound)
 
@@ -203,13 +221,15 @@ def _ranges(start, size):
 class SliceBounds:
     """S slices of gather points: lo, hi (S, 3) float32 box of their positions [m]; axis (S, 3)
     float32 unit mean normal; cos_n, sin_n (S,) float32 of the normal cone's half angle (cos_n ≤ −1:
-    the whole sphere); f (S,) float64, the receivers' largest reflectance bound [1/sr]."""
+    the whole sphere); f (S,) float64, the receivers' largest diffuse reflectance ρ/π [1/sr];
+    glossy: the GGX lobes' bound terms (``GlossyBounds``), or None (no glossy receiver)."""
     lo: np.ndarray
     hi: np.ndarray
     axis: np.ndarray
     cos_n: np.ndarray
     sin_n: np.ndarray
     f: np.ndarray
+    glossy: "GlossyBounds | None" = None
 
     def __len__(self):
         return len(self.f)
@@ -226,7 +246,51 @@ class SliceBounds:
 
     def subset(self, index) -> "SliceBounds":
         return SliceBounds(self.lo[index], self.hi[index], self.axis[index], self.cos_n[index],
-                           self.sin_n[index], self.f[index])
+                           self.sin_n[index], self.f[index], None if self.glossy is None else self.glossy.subset(index))
+
+
+@dataclass
+class GlossyBounds:
+    """The glossy lobes of S slices (module docstring, ``glossy_bound``): view (S, 3) float64 unit axis
+    of the view directions' cone, cos_v (S,) float64 the cosine of its half angle; per lobe (base GGX,
+    coat) amplitude k (S, 2) float64 ≥ 0 [1/sr·sr], the largest (F bound / 2Λ_o) of the slice's
+    receivers (0: no such lobe), and alpha_lo, alpha_hi (S, 2) float64 the range of its α."""
+    view: np.ndarray
+    cos_v: np.ndarray
+    k: np.ndarray
+    alpha_lo: np.ndarray
+    alpha_hi: np.ndarray
+
+    def subset(self, index) -> "GlossyBounds":
+        return GlossyBounds(self.view[index], self.cos_v[index], self.k[index], self.alpha_lo[index],
+                            self.alpha_hi[index])
+
+
+_F82_MAX = 6.0 ** 6 / 7.0 ** 7  # the largest c (1 − c)⁶ over c ∈ [0, 1]
+
+
+def _lobe_amplitudes(gp, rows):
+    """Per receiver rows (k,): (k (k, 2) float64, α (k, 2) float64) of the base GGX lobe and the coat:
+    the amplitude max_rgb F bound / (2 Λ_o) (``brdf.lobe_terms``' colours with each Fresnel factor at
+    its maximum: (1 − c)⁵ ≤ 1, s ≤ 1, c(1 − c)⁶ ≤ 6⁶/7⁷, F_d ≤ 1, negative colours as 0) and each
+    lobe's α (0 amplitude: no such lobe)."""
+    normal = gp.normal[rows].astype(np.float64)
+    view = gp.view[rows].astype(np.float64)
+    mu = np.clip(np.einsum("ij,ij->i", normal, view), 1e-4, 1)  # as lobe_terms clips n·v
+    alpha = np.asarray(gp.alpha[rows], np.float64)
+    lobe = np.asarray(gp.f0[rows], np.float64)
+    if lobe.shape[1] == 3:
+        lobe = brdf._schlick_lobe(lobe, alpha, mu)
+    pos = np.maximum(lobe, 0)
+    f = (pos[:, brdf._C1] + pos[:, brdf._C5] + pos[:, brdf._CS] + _F82_MAX * pos[:, brdf._C82]).max(1)
+    f = np.where(np.any(lobe[:, :brdf._ETA] != 0, axis=1), f, 0.0)
+    coat_w = pos[:, brdf._COAT_W]
+    coat_a = np.maximum(lobe[:, brdf._COAT_ALPHA], brdf.ALPHA_MIN)
+
+    def lam(a):
+        return np.sqrt(a * a + (1 - a * a) * mu * mu)
+    k = np.stack([f / (2 * lam(alpha)), coat_w / (2 * lam(coat_a))], 1)
+    return k, np.stack([alpha, coat_a], 1)
 
 
 def make_slices(position, normal, scale: float, size: int, extent: float = SLICE_EXTENT) -> np.ndarray:
@@ -281,10 +345,23 @@ def slice_bounds(gp, labels: np.ndarray) -> SliceBounds:
     cos_n = np.where(length > 1e-6, np.clip(cos_n - 1e-6, -1.0, 1.0), -1.0)  # widened by rounding
     sin_n = np.sqrt(np.maximum(0.0, 1 - cos_n * cos_n))
     refl = gp.albedo[order].astype(np.float64).max(1) / np.pi
-    if gp.glossy:
-        refl = refl + GLOSSY_BOUND * np.abs(np.asarray(gp.f0, np.float64)[order]).max(1)
     f = np.maximum.reduceat(refl, first)
-    return SliceBounds(lo, hi, axis.astype(np.float32), cos_n.astype(np.float32), sin_n.astype(np.float32), f)
+    glossy = None
+    if gp.glossy:
+        k, alpha = _lobe_amplitudes(gp, order)
+        vw = gp.view[order].astype(np.float64)
+        vmean = np.add.reduceat(vw, first, axis=0)
+        vlen = np.linalg.norm(vmean, axis=1)
+        vaxis = np.where(vlen[:, None] > 1e-6, vmean / np.maximum(vlen, 1e-30)[:, None], [0.0, 0.0, 1.0])
+        cos_v = np.minimum.reduceat(np.einsum("ij,ij->i", vw, np.repeat(vaxis, np.diff(np.r_[first, len(order)]),
+                                                                          axis=0)), first)
+        cos_v = np.where(vlen > 1e-6, np.clip(cos_v - 1e-6, -1.0, 1.0), -1.0)
+        big = np.where(k > 0, alpha, np.inf)
+        small = np.where(k > 0, alpha, 0.0)
+        glossy = GlossyBounds(vaxis, cos_v, np.maximum.reduceat(k, first, axis=0),
+                              np.minimum.reduceat(big, first, axis=0), np.maximum.reduceat(small, first, axis=0))
+    return SliceBounds(lo, hi, axis.astype(np.float32), cos_n.astype(np.float32), sin_n.astype(np.float32), f,
+                       glossy)
 
 
 def node_bound(tree: LightTree, sb: SliceBounds, fs, fn) -> np.ndarray:
@@ -303,8 +380,54 @@ def _bound(tree: LightTree, sb: SliceBounds, fs, fn) -> np.ndarray:
     with np.errstate(divide="ignore", over="ignore"):
         geo = np.where(dirl, cos_b.astype(np.float64),
                        cos_b.astype(np.float64) / np.maximum(d2, tree.d2_min[fn]).astype(np.float64))
-    out = sb.f[fs] * tree.power[fn] * geo
+    with np.errstate(invalid="ignore"):
+        out = sb.f[fs] * tree.power[fn] * geo
+    if sb.glossy is not None:  # the GGX lobes' bound, wherever the node is above some receiver's horizon
+        with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
+            inv = np.where(dirl, 1.0, 1.0 / np.maximum(d2, tree.d2_min[fn]).astype(np.float64))
+            out += tree.power[fn] * np.where(cos_b > 0, glossy_bound(tree, sb, fs, fn), 0.0) * inv
     out[np.isnan(out)] = np.inf  # 0 · ∞: refine rather than guess
+    return out
+
+
+def glossy_bound(tree: LightTree, sb: SliceBounds, fs, fn) -> np.ndarray:
+    """Σ over the GGX lobes of K_s · D_max(θ_min) (k,) float64 [1/sr] for entries (slice fs, node fn)
+    (module docstring): a bound of every glossy lobe's D · Vis · cos θ_i · F at every receiver of
+    the slice toward every light of the node; 0 for slices without a glossy lobe."""
+    gb = sb.glossy
+    k = gb.k[fs]
+    out = np.zeros(len(fs))
+    on = np.flatnonzero(np.any(k > 0, axis=1))
+    if not len(on):
+        return out
+    s, nd = fs[on], fn[on]
+    dirl = tree.directional[nd]
+    # the cone of light directions: from the slice's box to the node's (directional: the node's box)
+    c = tree.centre[nd].astype(np.float64) - sb.centre[s].astype(np.float64) * (~dirl)[:, None]
+    r = np.sqrt(tree.radius2[nd].astype(np.float64)) + np.sqrt(sb.radius2[s].astype(np.float64)) * ~dirl
+    d = np.linalg.norm(c, axis=1)
+    a_i = c / np.maximum(d, 1e-30)[:, None]
+    th_i = np.where(d > r, np.arcsin(np.clip(r / np.maximum(d, 1e-30), 0, 1)), np.pi)
+    th_o = np.arccos(np.clip(gb.cos_v[s], -1, 1))
+    a_o = gb.view[s]
+    gamma = np.arccos(np.clip(np.einsum("ij,ij->i", a_i, a_o), -1, 1)) + th_i + th_o
+    h0 = a_i + a_o
+    h0 /= np.maximum(np.linalg.norm(h0, axis=1), 1e-30)[:, None]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        spread = np.where(gamma < np.pi * (1 - 1e-6), (th_i + th_o) / (2 * np.cos(gamma / 2)), np.inf)
+    th_n = np.where(sb.cos_n[s] <= -1, np.pi, np.arccos(np.clip(sb.cos_n[s].astype(np.float64), -1, 1)))
+    angle = np.arccos(np.clip(np.einsum("ij,ij->i", h0, sb.axis[s].astype(np.float64)), -1, 1))
+    theta = np.clip(angle - th_n - spread, 0, np.pi / 2)
+    cos2, sin2 = np.cos(theta) ** 2, np.sin(theta) ** 2
+    tan2 = sin2 / np.maximum(cos2, 1e-300)
+    total = np.zeros(len(on))
+    for lobe in range(k.shape[1]):  # (a lobe no receiver has: α range (inf, 0), amplitude 0, left out)
+        amp = k[on, lobe]
+        with np.errstate(invalid="ignore", over="ignore"):
+            x = np.clip(tan2, gb.alpha_lo[s, lobe] ** 2, gb.alpha_hi[s, lobe] ** 2)  # α² of the largest D at θ
+            dmax = x / (np.pi * (cos2 * x + sin2) ** 2)
+        total += np.where(amp > 0, amp * dmax, 0.0)
+    out[on] = total
     return out
 
 

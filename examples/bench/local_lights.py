@@ -5,8 +5,10 @@
 
 Scenes: the hall (20,000 point lights between stone blocks, 320×240) and the street (60,000 small
 lights under balconies, at windows and on festoons, 160×120: its brute force at 320×240 would take
-over 10 minutes). For each solver a sweep of settings (fewer on the street); each point: wall
-time, shadow rays, and two errors against the cached brute-force reference (.cache/bench/):
+over 10 minutes); on request (``--scenes hall_glossy``) the hall with glossy receivers at 120×90
+(Lightcuts' bound of the GGX lobes, ``light_tree.glossy_bound``). For each solver a sweep of
+settings (fewer on the street); each point: wall time, shadow rays, and two errors against the
+cached brute-force reference (.cache/bench/):
 
 - relative L2, ‖I − I_ref‖ / ‖I_ref‖ on linear RGB;
 - hot spots: the 99.9th percentile over the lit pixels of the per-pixel relative error
@@ -60,12 +62,23 @@ SWEEPS = {  # per scene: the street's brute force and its m × n shading terms c
                "MRCS": [dict(rows=300, columns=900)],
                "VISIBILITY_CLUSTERING": [dict(rows=300, visibility_clusters=300)],
                "LIGHTSLICE": [dict(slices=300, global_clusters=300, slice_columns=900)]},
+    "hall_glossy": {"LIGHTCUTS": LIGHTCUTS[1:4],
+                    "MRCS": [dict(rows=300, columns=900), dict(rows=600, columns=1800)]},
 }
 QUICK = {"LIGHTCUTS": LIGHTCUTS[1:3], "MRCS": [dict(rows=300, columns=900)],
          "VISIBILITY_CLUSTERING": [dict(rows=300, visibility_clusters=300)],
          "LIGHTSLICE": [dict(slices=300, global_clusters=300, slice_columns=900)]}
-SCENES = {"hall": (hall.build, 20000, 320, 240), "street": (street.build, 60000, 160, 120)}
-QUICK_SCENES = {"hall": (hall.build, 5000, 160, 120), "street": (street.build, 20000, 96, 72)}
+
+
+def glossy_hall(n, w, h):
+    """The hall with polished floor and blocks and a brushed-metal back wall (``hall.build(glossy=True)``)."""
+    return hall.build(n, w, h, glossy=True)
+
+
+SCENES = {"hall": (hall.build, 20000, 320, 240), "street": (street.build, 60000, 160, 120),
+          "hall_glossy": (glossy_hall, 20000, 120, 90)}
+QUICK_SCENES = {"hall": (hall.build, 5000, 160, 120), "street": (street.build, 20000, 96, 72),
+                "hall_glossy": (glossy_hall, 5000, 80, 60)}
 AIMS = ((0.02, 10), (0.01, 5))  # (relative L2, brute force's time / this)
 HOT_SPOT_AIM = 0.2
 
@@ -179,7 +192,7 @@ def cycles_comparison(sweep, threads: int = 2, spp_cap: int = 512) -> list:
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--scenes", nargs="+", default=list(SCENES), choices=list(SCENES))
+    ap.add_argument("--scenes", nargs="+", default=["hall", "street"], choices=list(SCENES))
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--quick", action="store_true", help="small scenes, two settings per solver")
     ap.add_argument("--cycles", action="store_true", help="only the hall through the add-on against Cycles (bpy)")

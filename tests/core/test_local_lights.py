@@ -98,6 +98,60 @@ def test_bounds_hold_every_unshadowed_term_of_every_light_at_every_point_of_a_sl
     assert 0.1 < worst <= 1 + 1e-5
 
 
+def glossy_scene(res=24, n_lights=300, seed=7) -> Scene:
+    """The occluded scene with polished receivers: a dielectric plane (roughness 0.05, so α =
+    0.0025: a highlight a fraction of a degree wide), a brushed metal box, and a coated one."""
+    rng = np.random.default_rng(seed)
+    v, t, m = shapes.merge([(*shapes.plane(6), 0), (*shapes.box((-0.5, -0.5, 0), (0.5, 0.5, 1)), 1),
+                            (*shapes.box((1.0, 1.0, 0), (1.8, 1.8, 0.6)), 2)])
+    pos = np.stack([rng.uniform(-3, 3, n_lights), rng.uniform(-3, 3, n_lights), rng.uniform(0.3, 3, n_lights)], 1)
+    mats = Materials([[0.5, 0.5, 0.5], [0.9, 0.7, 0.4], [0.2, 0.3, 0.6]], np.zeros((3, 3)), ["floor", "metal", "coat"],
+                     roughness=[0.05, 0.3, 0.5], metallic=[0.0, 1.0, 0.0], specular_f0=[0.04, 0.04, 0.04],
+                     coat_weight=[0.0, 0.0, 1.0], coat_roughness=[0.03, 0.03, 0.1])
+    return Scene(vertices=v, triangles=t, material_index=m, materials=mats,
+                 point_lights=PointLights(position=pos, power=rng.uniform(1, 20, (n_lights, 3))),
+                 camera=Camera.look_at([0, -6, 3], [0, 0, 0], fov_y=0.8), resolution=(res, res))
+
+
+def test_glossy_bounds_hold_every_lobe_of_every_light_at_every_point_of_a_slice():
+    # the GGX lobes' bound (light_tree.glossy_bound) over the node's cone of directions: every
+    # element's f·G (Lambert, base lobe and coat, light by light) is at most its node's bound at its
+    # slice, and the bound is not loose everywhere (the worst ratio is near 1)
+    for scene in (glossy_scene(), hall.build(400, 24, 18, glossy=True)):
+        p = Prepared(scene)
+        assert p.gp.glossy
+        tree = light_tree.build(p.lights)
+        labels = light_tree.make_slices(p.gp.position, p.gp.normal, p.scale, 8)
+        sb = light_tree.slice_bounds(p.gp, labels)
+        cut = light_tree.select_cut(tree, sb, np.zeros(len(sb)), 120)
+        g, seg = matrix.geometry_term(p.gp.position, p.gp.normal, p.lights, exact=False)
+        every = np.arange(len(p.gp))
+        term = sum(w * np.maximum(c, 0).max(1)[:, None] for w, c in matrix.lobes(p.gp, every, g, seg))
+        term = term * p.lights.power_luminance()[None]
+        worst = 0.0
+        for s, node, bound in zip(cut.slice_, cut.node, cut.bound):
+            members = tree.order[tree.start[node]:tree.stop[node]]
+            worst = max(worst, term[np.ix_(labels == s, members)].max() / bound if bound > 0 else 0.0)
+        assert 0.2 < worst <= 1 + 1e-4, worst
+
+
+def test_the_glossy_bound_follows_the_lobe():
+    # a node in the mirror direction of a slice's view bounds far more than the same node beside it,
+    # and a node off the highlight is bounded near the diffuse part alone (a heuristic factor of the
+    # F0 for every node, as before, would leave the two equal)
+    p = Prepared(glossy_scene())
+    tree = light_tree.build(p.lights)
+    labels = light_tree.make_slices(p.gp.position, p.gp.normal, p.scale, 8)
+    sb = light_tree.slice_bounds(p.gp, labels)
+    leaves = np.flatnonzero(tree.leaf)
+    fs = np.repeat(np.arange(len(sb)), len(leaves))
+    fn = np.tile(leaves, len(sb))
+    glossy = light_tree.glossy_bound(tree, sb, fs, fn).reshape(len(sb), len(leaves))
+    floor = sb.glossy.k[:, 0] > 0  # the polished floor's slices (and the metal's)
+    ratio = glossy[floor].max(1) / np.maximum(np.median(glossy[floor], 1), 1e-300)
+    assert np.median(ratio) > 50, np.median(ratio)
+
+
 def test_every_light_above_the_threshold_is_a_leaf_of_the_cut(niches):
     tree = light_tree.build(niches.lights)
     labels = light_tree.make_slices(niches.gp.position, niches.gp.normal, niches.scale, 16)

@@ -125,7 +125,17 @@ class ROWCOL_PT_animation(RowColButtonsPanel, Panel):
     bl_options = {'DEFAULT_CLOSED'}
 
     def draw(self, context):
-        draw_settings(self.layout, context.scene.rowcol, ANIMATION)
+        rc = context.scene.rowcol
+        draw_settings(self.layout, rc, ANIMATION)
+        if rc.temporal == 'TENSOR':  # what Tensor does with the chosen solver (core/tensor.py)
+            if rc.solver == 'AUTO':
+                text = "Automatic: chooses on each chunk's first frame"
+            elif rc.solver != 'MRCS':
+                text = "Tensor needs Row-Column Sampling or Automatic: frames render on their own"
+            else:
+                text = ""
+            if text:
+                self.layout.label(text=text, icon='INFO')
 
 
 class ROWCOL_PT_last_render(RowColButtonsPanel, Panel):

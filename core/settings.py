@@ -220,7 +220,10 @@ SETTINGS: tuple[Setting, ...] = (
                 "Tensor clustering (Hasan et al. 2008): rows at every frame of a chunk, lights clustered "
                 "once per chunk in lights x time, each representative kept over its frames. Less "
                 "flicker; the chunk's rows are computed when its first frame renders, and its reduced "
-                "matrix takes Frame Chunk times MRCS's memory. Row-Column Sampling only")),
+                "matrix takes Frame Chunk times MRCS's memory. With Row-Column Sampling, or with "
+                "Automatic, which chooses on each chunk's first frame: Row-Column Sampling with the rows "
+                "and columns it reached there, or, if it keeps Lightcuts or brute force, every frame "
+                "rendered by Automatic on its own. Other solvers render every frame on their own")),
         panel=ANIMATION, order=0),
     Setting(
         "frame_chunk", int, 8, "Frame Chunk",

@@ -41,12 +41,16 @@ frame, :func:`chunk_frames`), as matrix row-column sampling (``core.mrcs``) exte
    the lights' relative contributions change over the range: in a static chunk every frame's rows
    are the same, no time split gains anything (below ``TIME_TOLERANCE``), and the chunk is clustered
    once, as one MRCS clustering of frame_chunk × the rows.
-4. **Representatives**: one per cluster, ``mrcs.representatives`` over the clusters' members with
-   their norms over the cluster's range.
+4. **Representatives**: one per cluster, drawn ∝ the members' norms over the cluster's range by an
+   exponential race on one uniform per slot identity (``tensor_clustering.tensor_representatives``),
+   the same numbers in every chunk, so that the representatives carry over chunk boundaries.
 5. **Frames** (:func:`render_frame`): each frame is rendered by ``core.render.render``, whose solve
    hook shades the representatives of the clusters that hold the frame (``matrix.shade_sum``).
 
-A chunk of one frame is MRCS itself (rendered as ``'PER_FRAME'``). With pixel samples, each pass
+A chunk of one frame is MRCS itself (rendered as ``'PER_FRAME'``). With solver AUTO the chunk's
+first frame is rendered by AUTO (:func:`auto_choice`), and the chunk is clustered as MRCS with the
+rows and columns AUTO reached there, or, when AUTO kept Lightcuts or brute force, each frame of the
+chunk is rendered by AUTO on its own. With pixel samples, each pass
 has its own chunk clustering (its own rows and representatives), as each pass is a full solve. A
 light that the sampled rows of a range do not see is left out there, as MRCS leaves out the lights
 its rows do not see; when the columns cover every seen slot, each gets its own cluster over the
@@ -54,8 +58,9 @@ whole chunk and the spare columns go to the brightest unseen slots, so c ≥ lig
 
 Random numbers (``core.streams``): the row keys of pass k come from the ``rows`` stream's child
 ``SeedSequence(seed, spawn_key=(rows key, k))`` (the same for every frame of the chunk), the
-clustering's and the representatives' draws from the render seed's ``clustering`` and
-``representatives`` streams, each chunk's afresh and its passes in order. A frame's image therefore
+representatives' per-slot numbers from a salt of ``SeedSequence(seed, spawn_key=(representatives
+key, k))`` (:func:`representative_salt`, the same for every chunk), the clustering's draws from
+the render seed's ``clustering`` stream, each chunk's afresh and its passes in order. A frame's image therefore
 depends on the seed, the frames of its chunk and its own scene, never on which frame was rendered
 first or on what other chunks hold: any split of an animation into whole chunks renders the same.
 
@@ -84,6 +89,7 @@ from .tensor_clustering import frame_norms2, slot_uniforms, tensor_clustering, t
 
 PER_FRAME, TENSOR = "PER_FRAME", "TENSOR"
 TENSOR_SOLVER = "MRCS"  # the solver tensor clustering extends; other solvers render each frame on its own
+AUTO = "AUTO"  # chooses once per chunk, on its first frame: MRCS's rows and columns, or frames on their own
 
 
 def chunk_frames(frame: int, frame_start: int, frame_end: int, frame_step: int = 1,
@@ -101,9 +107,9 @@ def chunk_frames(frame: int, frame_start: int, frame_end: int, frame_step: int =
 
 
 def applies(settings: RenderSettings) -> bool:
-    """Whether ``settings`` render an animation with tensor clustering (Temporal = Tensor and the
-    solver it extends)."""
-    return settings.temporal == TENSOR and settings.solver == TENSOR_SOLVER
+    """Whether ``settings`` render an animation in tensor chunks (Temporal = Tensor, and the solver
+    it extends or AUTO, which chooses per chunk: :func:`auto_choice`)."""
+    return settings.temporal == TENSOR and settings.solver in (TENSOR_SOLVER, AUTO)
 
 
 def scene_digest(scene) -> str:
@@ -208,11 +214,21 @@ class ChunkPlan:
     camera_rays: int = 0
     path_rays: int = 0
     reported: bool = False
+    # AUTO (auto_choice): the MRCS settings the chunk was clustered with (None: ``settings``
+    # themselves), whether its frames render on their own (AUTO kept another solver), the first
+    # frame's own AUTO render (its image when they do), and what AUTO chose, for the stats line
+    solve_settings: RenderSettings | None = None
+    per_frame: bool = False
+    probe: object = None
+    auto: str = ""
 
     def describe(self) -> str:
         a, b = self.frames[0], self.frames[-1]
+        if self.per_frame:
+            return f"tensor chunk {a}–{b}, {self.auto}"
         splits = sum(p.time_splits for p in self.passes)
-        return f"tensor chunk {a}–{b}, {splits} time split{'s' if splits != 1 else ''}"
+        out = f"tensor chunk {a}–{b}, {splits} time split{'s' if splits != 1 else ''}"
+        return out + (f", {self.auto}" if self.auto else "")
 
 
 class _Rows:
@@ -276,15 +292,80 @@ def _stack(parts: list) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
     return R, offsets, brightness, ids
 
 
+class _AutoProbe:
+    """A render solve hook: AUTO's own solve (``core.auto``), its results kept."""
+
+    def __init__(self):
+        self.results = []
+
+    def __call__(self, ctx, pass_index):
+        from . import auto
+        res = auto.solve(ctx)
+        self.results.append(res)
+        return res
+
+
+def auto_choice(scene, settings: RenderSettings, progress=None, cancelled=None):
+    """AUTO's choice for a chunk, made on its first frame's ``scene``: that frame rendered by AUTO
+    (its own image, as it renders alone), and, when AUTO kept MRCS in every pass (not brute force
+    or Lightcuts), the MRCS settings the chunk is clustered with: the largest rows of its MRCS
+    refinements and the sum of their columns (AUTO's image averages its refinements, so one
+    clustering of their summed columns is at least as accurate). Returns (MRCS settings or None,
+    the frame's RenderOutput, a description for the stats line)."""
+    probe = _AutoProbe()
+    out = render(scene, settings, progress, cancelled, solve=probe)
+    kept = {r.solver for r in probe.results}
+    if not probe.results or kept != {TENSOR_SOLVER} or any(r.exact for r in probe.results):
+        name = "brute force" if not probe.results or any(r.exact for r in probe.results) else \
+            ", ".join(sorted(kept)).replace("LIGHTCUTS", "Lightcuts")
+        return None, out, f"AUTO kept {name}: each frame rendered by AUTO on its own"
+    rows = max(f.budget["rows"] for r in probe.results for f in r.refinements if f.solver == TENSOR_SOLVER)
+    columns = max(sum(f.budget["columns"] for f in r.refinements if f.solver == TENSOR_SOLVER)
+                  for r in probe.results)
+    mrcs = dataclasses.replace(settings, solver=TENSOR_SOLVER, rows=int(rows), columns=int(columns))
+    return mrcs, out, f"AUTO chose MRCS {rows}×{columns}"
+
+
 def plan_chunk(scenes: Sequence, settings: RenderSettings, frames: Sequence | None = None, progress=None,
                cancelled=None) -> ChunkPlan:
     """The shared clustering of the chunk whose frames' scenes are ``scenes`` (``core.Scene``, in
     frame order; any sequence, read once per pass): per pass, every frame's rows (a render of the
     frame up to its gather points), then ``tensor_clustering`` and ``tensor_representatives``.
     frames: the chunk's frame numbers (default 0, 1, …), for the stats line. progress(fraction,
-    message) and cancelled() as for ``core.render.render``.
+    message) and cancelled() as for ``core.render.render``. With solver AUTO the chunk's first
+    frame is rendered by AUTO first (:func:`auto_choice`): the chunk is clustered as MRCS with the
+    rows and columns AUTO reached there, or, if AUTO kept another solver, every frame of the chunk
+    renders with AUTO on its own (``per_frame``; the first frame's render is that frame's image).
 
     Memory: one pass's reduced tensor at a time, T × MRCS's ρ (12 · r bytes per light and frame)."""
+    if settings.solver != AUTO:
+        return _plan_chunk(scenes, settings, frames, progress, cancelled)
+    frames = tuple(range(len(scenes))) if frames is None else tuple(frames)
+    t0 = time.perf_counter()
+    mrcs, probe, note = auto_choice(scenes[0], settings, None if progress is None else
+                                    lambda f, m: progress(0.2 * f, f"Tensor: AUTO on frame {frames[0]}: {m}"),
+                                    cancelled)
+    auto_seconds = time.perf_counter() - t0
+    if mrcs is None:
+        plan = ChunkPlan(frames, [], [scene_digest(s) for s in scenes], settings, per_frame=True, probe=probe,
+                         auto=note)
+        plan.reported = True  # the probe is frame 0's own render and reports its own work
+        return plan
+    plan = _plan_chunk(scenes, mrcs, frames, None if progress is None else lambda f, m: progress(0.2 + 0.8 * f, m),
+                       cancelled)
+    plan.settings, plan.solve_settings, plan.auto = settings, mrcs, note
+    plan.seconds["tensor auto"] = auto_seconds
+    st = probe.stats
+    plan.rays_cast += st.rays_cast + st.estimate_rays
+    plan.rays_skipped += st.rays_skipped
+    plan.camera_rays += st.camera_rays
+    plan.path_rays += st.path_rays
+    return plan
+
+
+def _plan_chunk(scenes: Sequence, settings: RenderSettings, frames: Sequence | None = None, progress=None,
+                cancelled=None) -> ChunkPlan:
+    """``plan_chunk`` of MRCS settings."""
     T = len(scenes)
     frames = tuple(range(T)) if frames is None else tuple(frames)
     passes = int(settings.pixel_samples)
@@ -384,7 +465,7 @@ def render_frame(scene, settings: RenderSettings, plan: ChunkPlan | None, index:
     rays in its stats (and its clusterings); the others report the chunk they share."""
     if plan is None:
         out = render(scene, settings, progress, cancelled, image)
-        if settings.temporal == TENSOR and settings.solver != TENSOR_SOLVER:
+        if settings.temporal == TENSOR and not applies(settings):
             out.warnings.append(f"Temporal Tensor clusters Row-Column Sampling's lights: {settings.solver} "
                                 "renders each frame on its own")
         return out
@@ -392,8 +473,19 @@ def render_frame(scene, settings: RenderSettings, plan: ChunkPlan | None, index:
         raise ValueError(f"frame {plan.frames[index]} is not the scene its chunk was clustered from")
     if dataclasses.replace(settings, threads=0) != dataclasses.replace(plan.settings, threads=0):
         raise ValueError("the chunk was clustered with other settings (only Threads may differ)")
-    out = render(scene, settings, progress, cancelled, image, solve=FrameColumns(plan, index))
+    if plan.per_frame:  # AUTO kept another solver: each frame its own AUTO render (the first's is done)
+        out = plan.probe if index == 0 and plan.probe is not None else render(scene, settings, progress, cancelled,
+                                                                                image)
+        if index == 0:
+            plan.probe = None  # once
+        out.stats.temporal = plan.describe()
+        return out
+    solve_settings = settings if plan.solve_settings is None else \
+        dataclasses.replace(plan.solve_settings, threads=settings.threads)
+    out = render(scene, solve_settings, progress, cancelled, image, solve=FrameColumns(plan, index))
     stats = out.stats
+    if plan.auto:
+        stats.auto = plan.auto
     if not plan.reported:
         plan.reported = True
         for name, seconds in plan.seconds.items():

@@ -266,3 +266,14 @@ def test_standard_panels_show_for_rowcol_and_are_restored_on_unregister():
     finally:
         U.ensure_registered()
     assert 'ROWCOL' in bpy.types.RENDER_PT_format.COMPAT_ENGINES
+
+
+def test_the_animation_panel_says_what_tensor_does_with_the_solver():
+    from rowcol.addon import ui
+    props = bpy.context.scene.rowcol
+    assert [e[1] for e in _draw(ui.ROWCOL_PT_animation) if e[0] == "label"] == []  # Per Frame: nothing to say
+    props.temporal = 'TENSOR'
+    for solver, says in (('MRCS', []), ('AUTO', ["Automatic: chooses on each chunk's first frame"]),
+                         ('LIGHTCUTS', ["Tensor needs Row-Column Sampling or Automatic: frames render on their own"])):
+        props.solver = solver
+        assert [e[1] for e in _draw(ui.ROWCOL_PT_animation) if e[0] == "label"] == says, solver

@@ -323,6 +323,28 @@ def test_a_stale_plan_is_refused_and_other_solvers_warn(animation):
     assert any("renders each frame on its own" in w for w in out.warnings)
 
 
+def test_auto_chooses_once_per_chunk_on_its_first_frame():
+    # few lights: AUTO keeps brute force, and every frame is AUTO's own render of it
+    small = moving(occluded_scene(300, 24), 3)
+    s = RenderSettings(temporal="TENSOR", frame_chunk=3, target_error=0.05)
+    assert tensor.applies(s)
+    outs = tensor.render_animation(small, s)
+    assert all(np.array_equal(o.combined, render(f, s).combined) for o, f in zip(outs, small))
+    assert all("AUTO kept brute force" in o.stats.temporal for o in outs) and not outs[0].warnings
+    # many lights: AUTO keeps MRCS on the first frame, and the chunk is clustered once with its rows
+    # and summed columns: the frames are those of Tensor MRCS with these settings, near AUTO's target
+    big = moving(occluded_scene(3000, 32), 3)
+    plan = tensor.plan_chunk(big, s)
+    mrcs = plan.solve_settings
+    assert not plan.per_frame and mrcs.solver == "MRCS" and f"MRCS {mrcs.rows}×{mrcs.columns}" in plan.auto
+    outs = tensor.render_animation(big, s)
+    assert [o.stats.clusterings for o in outs] == [1, 0, 0] and "tensor auto" in outs[0].stats.phase_seconds
+    same = tensor.render_animation(big, dataclasses.replace(mrcs, solver="MRCS"))
+    assert all(np.array_equal(a.combined, b.combined) for a, b in zip(outs, same))
+    for o, f in zip(outs, big):
+        assert rel(o.combined, render(f, RenderSettings(solver="BRUTE_FORCE")).combined) < 2 * s.target_error
+
+
 def test_cancel_is_polled_while_planning(animation):
     calls = []
 

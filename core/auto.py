@@ -150,6 +150,8 @@ def _mrcs_refinement(ctx: SolveContext, budget: dict, disagreement) -> np.ndarra
         if weight is not None:
             rho.reshape(len(rho), len(rows), 3)[:] *= weight.astype(np.float32)[None, :, None]
         norms = clustering.column_norms(rho)
+        light_sums = mrcs.light_luminance(rho) if mrcs.RATIO_FROM_REPRESENTATIVES and lights.emitters is not None \
+            else None
         labels, _ = mrcs.global_clustering(rho, norms, budget["columns"], lights, ctx.streams.clustering,
                                            tracer.check_cancel, in_place=True)
         del rho
@@ -157,7 +159,7 @@ def _mrcs_refinement(ctx: SolveContext, budget: dict, disagreement) -> np.ndarra
     if stats is not None:
         stats.rows, stats.clusters = len(rows), len(chosen)
     with phase(stats, "columns"):
-        return matrix.shade_sum(gp, lights.scaled(chosen, w), tracer, delta, stats)
+        return matrix.shade_sum(gp, mrcs.column_lights(lights, labels, chosen, w, light_sums), tracer, delta, stats)
 
 
 def _lightcuts_refinement(ctx: SolveContext, budget: dict) -> np.ndarray:

@@ -59,6 +59,9 @@ class LightSet:
     emitter: (n,) int32, the analytic emitter a sample belongs to (an index into ``emitters``),
         −1 for a light that stands for itself
     emitters: the ``analytic.Emitters`` table the ids index (shared by every subset), or None
+    ratio: None, or (E,) float64 per emitter of ``emitters``: these lights are representatives
+        (MRCS's columns) and each emitter's D_e is estimated from those of its samples that a
+        block holds, with ratio[e] · U_e as its unshadowed light (``matrix._scale_exact``)
     """
     kind: np.ndarray
     position: np.ndarray
@@ -74,6 +77,7 @@ class LightSet:
     emitter: np.ndarray
     emitters: Emitters | None = None
     budgets: tuple = ()  # ((emitter, samples), …) chosen by the automatic light budget (``auto_budgets``)
+    ratio: np.ndarray | None = None
 
     ARRAYS = ("kind", "position", "normal", "spot_axis", "intensity", "spot_cos", "spot_smooth", "d2_min",
               "two_sided", "centre", "soft_r2", "emitter")
@@ -114,15 +118,16 @@ class LightSet:
         (n, 3) fields; the same values)."""
         if isinstance(index, np.ndarray) and index.dtype.kind in "iu":
             return LightSet(**{f: np.take(getattr(self, f), index, axis=0) for f in LightSet.ARRAYS},
-                            emitters=self.emitters, budgets=self.budgets)
+                            emitters=self.emitters, budgets=self.budgets, ratio=self.ratio)
         return LightSet(**{f: getattr(self, f)[index] for f in LightSet.ARRAYS}, emitters=self.emitters,
-                        budgets=self.budgets)
+                        budgets=self.budgets, ratio=self.ratio)
 
     def plain(self) -> "LightSet":
         """These lights as their own point-like lights (no analytic emitter)."""
         out = self.subset(slice(None))
         out.emitter = np.full(len(out), -1, np.int32)
         out.emitters = None
+        out.ratio = None
         return out
 
     def scaled(self, index, weight) -> "LightSet":

@@ -15,9 +15,11 @@ scaled by c_e(x) = U_e(x)/D_e(x) per receiver (``exact_factor``): U_e the emitte
 unshadowed irradiance, D_e = Σ_{j∈e} G_j ℓ_j its samples' own (G without the spot cone, ℓ_j the
 luminance of their intensity). Unoccluded, the samples then sum to U_e exactly, and occluded they
 give U_e times their light-weighted visibility, Heitz, Hill and McGuire's ratio estimator (2018,
-eq. 5). The glossy lobes' weights get their own factor U_s/D_s instead (``lobes``,
-``glossy_factor``: the GGX lobe's unshadowed integral by linearly transformed cosines over the
-samples' sum of it). Every solver sees the scaled elements, so none of them changes.
+eq. 5). For representatives (MRCS's columns, ``LightSet.ratio``) D_e is their own weighted sum
+in the block instead, so no other sample is shaded. The glossy lobes' weights get their own
+factor U_s/D_s instead (``lobes``, ``glossy_factor``: the GGX lobe's unshadowed integral by
+linearly transformed cosines over the samples' sum of it). Every solver sees the scaled
+elements, so none of them changes.
 
 ``brute_force`` is the brute-force solver of the registry (``core.solvers``): ``shade_sum`` over
 every light.
@@ -32,6 +34,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from . import ltc
+from .analytic import luminance
 from .brdf import (
     albedo,
     directional_albedo,
@@ -70,11 +73,14 @@ class Throttle:
             self.last = time.perf_counter()
 
 
-def geometry_term(position, normal, lights: LightSet, exact: bool = True, spot: bool = True):
+def geometry_term(position, normal, lights: LightSet, exact: bool = True, spot: bool = True, glossy=None):
     """G for b gather points × l lights, without visibility.
 
     position, normal: (b, 3) float32 receiver points and unit normals; exact: scale the samples of
-    analytic emitters by U_e/D_e (``exact_factor``); spot: apply spot cones.
+    analytic emitters by U_e/D_e (``exact_factor``); spot: apply spot cones; glossy: None, or
+    (view (b, 3), [GlossyLobe]) the receivers' glossy lobes (``glossy_lobes``), whose sums over
+    all of an emitter's samples (``glossy_factor``) are then taken in the same pass as D_e, from
+    the same G, and kept for ``lobes``.
     Returns (G (b, l) float32 ≥ 0, Segments to build the shadow rays of selected elements; with
     ``exact``, its ``exact`` holds what ``lobes`` needs to give the glossy lobes their own ratio)."""
     is_dir = lights.kind == DIRECTIONAL
@@ -124,14 +130,11 @@ def geometry_term(position, normal, lights: LightSet, exact: bool = True, spot: 
     # inverse-square falloff, clamped for split emitters; a directional light's vector is unit (d² = 1)
     g /= np.maximum(d2, np.maximum(lights.d2_min, np.float32(1e-30))[None, :])
     g[~np.isfinite(g)] = 0.0
-    scaled = None
+    seg = Segments(wx, wy, wz, d2, is_dir)
     if exact and lights.emitters is not None:
-        scaled = _scale_exact(position, normal, lights, g)
+        seg.exact = _scale_exact(position, normal, lights, g, seg, glossy)
     if len(spot):  # after the exact factor, whose D_e leaves the cone out
         g[:, spot] *= att
-    seg = Segments(wx, wy, wz, d2, is_dir)
-    if scaled is not None:
-        seg.exact = (position, normal, lights.emitters) + scaled
     return g, seg
 
 
@@ -141,12 +144,110 @@ def _ranges(start, size):
     return np.repeat(np.asarray(start, np.int64) - first, size) + np.arange(int(np.sum(size)))
 
 
-def _scale_exact(position, normal, lights: LightSet, g):
+@dataclass
+class ExactColumns:
+    """What ``geometry_term`` kept of a block's analytic columns for ``lobes`` (b receivers, a
+    analytic columns of k emitters).
+
+    position, normal: (b, 3) float32 the receivers; emitters: the ``analytic.Emitters`` table;
+    present: (k,) int64 the emitters of the block's columns; analytic: (a,) int64 those columns;
+    column: (a,) int64 each one's emitter as an index into present; c: (b, k) float64 the Lambert
+    factor c_d applied to them. With representatives (``LightSet.ratio``): g_ell (b, a) float32
+    their unoccluded G · ℓ (before the factor and the spot cone, ℓ the luminance of the block's own
+    intensities) and scale (k,) float64 the emitters' ``ratio``, from which the glossy lobes' sums
+    are taken as the Lambert D_e is; None on the path that sums all of an emitter's samples.
+    glossy: {lobe key: ((D_s, S, M5, Ms) (b_lobe, k), the lobe's ltc.Lobes)}, the glossy sums over
+    all of the emitters' samples taken with D_e (``geometry_term``'s glossy), or None."""
+    position: np.ndarray
+    normal: np.ndarray
+    emitters: object
+    present: np.ndarray
+    analytic: np.ndarray
+    column: np.ndarray
+    c: np.ndarray
+    g_ell: np.ndarray | None = None
+    scale: np.ndarray | None = None
+    glossy: dict | None = None
+
+
+@dataclass
+class GlossyLobe:
+    """A GGX lobe of a block's receivers that ``lobes`` gives its own ratio: key "base" or "coat";
+    rows (b,) bool the receivers that have it; alpha (b,) its α; schlick: the (1 − c)⁵ term's sum
+    is needed; eta (b,) the specular η for the s(c; η) term's, or None."""
+    key: str
+    rows: np.ndarray
+    alpha: np.ndarray
+    schlick: bool = False
+    eta: np.ndarray | None = None
+
+
+def glossy_lobes(f0, alpha) -> list:
+    """The ``GlossyLobe``s of receivers with lobe descriptors f0 (b, LOBE_WIDTH) and GGX α (b,) (none
+    without ``ltc.ENABLED``): the base lobe where it exists, and the coat."""
+    if not ltc.ENABLED:
+        return []
+    f0 = np.asarray(f0, np.float64)
+    names = lobe_term_names(f0)
+    has_base, coat_alpha = lobe_rows(f0)
+    out = []
+    if np.any(has_base):
+        eta = specular_eta(f0) if "real" in names else None
+        out.append(GlossyLobe("base", has_base, alpha, "schlick" in names, eta))
+    if "coat" in names:
+        out.append(GlossyLobe("coat", coat_alpha > 0, coat_alpha))
+    return out
+
+
+class _LobeSums:
+    """The glossy sums of one lobe being filled in (``_exact_c``): its receivers r (b_r,) int64,
+    their view (b_r, 3), α (b_r,) float64, LTC fit and η, and out = [D_s, S, M5, Ms] (b_r, k)."""
+
+    def __init__(self, lobe: GlossyLobe, normal, view, k):
+        self.key = lobe.key
+        self.r = np.flatnonzero(lobe.rows)
+        self.normal, self.view = normal[self.r], view[self.r]
+        self.alpha = np.asarray(lobe.alpha, np.float64)[self.r]
+        self.fit = ltc.Lobes.fit(self.normal, self.view, self.alpha)
+        self.schlick = lobe.schlick
+        self.eta = None if lobe.eta is None else lobe.eta[self.r]
+        shape = (len(self.r), k)
+        self.out = [np.zeros(shape), np.zeros(shape), np.zeros(shape) if self.schlick else None,
+                    None if self.eta is None else np.zeros(shape)]
+
+    def add(self, g, w, d2, weight, first, cols, every: bool):
+        """Sum the lobe over columns of a (b, l) G (w, d2 its vectors) with ℓ weight (l,) float64,
+        in runs starting at first, into the emitters cols of out."""
+        if every:
+            g_ell, w_r, d2_r = g * weight.astype(np.float32)[None, :], w, d2
+        else:
+            g_ell = g[self.r] * weight.astype(np.float32)[None, :]
+            w_r, d2_r = [x[self.r] for x in w], d2[self.r]
+        parts = _glossy_sums(g_ell, w_r, d2_r, self.normal, self.view, self.alpha, self.fit, first, self.schlick,
+                             self.eta)
+        for out, part in zip(self.out, parts):
+            if out is not None:
+                out[:, cols] = part
+
+
+def _by_emitter(column, k):
+    """(order (a,) the columns sorted by emitter, stable, or None when already sorted; first (k,)
+    the offsets of each emitter's run in that order) for column (a,) over all of 0..k−1."""
+    order = None if np.all(np.diff(column) >= 0) else np.argsort(column, kind="stable")
+    sorted_column = column if order is None else column[order]
+    return order, np.searchsorted(sorted_column, np.arange(k))
+
+
+def _scale_exact(position, normal, lights: LightSet, g, seg=None, glossy=None):
     """Scale g's columns of analytic emitters' samples by c_e = U_e/D_e in place (``exact_factor``).
     Where the block holds all of an emitter's samples in the table's order (brute force, the rows),
-    D_e is summed from g itself: the same values in the same order as from the table.
-    Returns None without analytic columns, else (present (k,) the emitters of the block's columns,
-    analytic (a,) those columns, column (a,) each one's emitter as an index into present, c (b, k))."""
+    D_e is summed from g itself: the same values in the same order as from the table. For
+    representatives (``lights.ratio`` set: every one of them in this block, see ``evaluate``),
+    D̂_e = Σ_{r∈e} G_r ℓ_r over the block's own columns of e (ℓ_r the luminance of their scaled
+    intensity) and U_e is scaled by ratio[e]: the ratio estimator over the representatives, with no
+    sample shaded but theirs. Otherwise, with glossy (``geometry_term``), the lobes' sums over all
+    samples are taken with D_e, from g's columns where D_e is. Returns None without analytic
+    columns, else an ``ExactColumns``."""
     analytic = np.flatnonzero(lights.emitter >= 0)
     if not len(analytic):
         return None
@@ -154,6 +255,34 @@ def _scale_exact(position, normal, lights: LightSet, g):
     present, first, column, count = np.unique(lights.emitter[analytic], return_index=True, return_inverse=True,
                                               return_counts=True)
     column = column.reshape(-1)
+    g_ell = scale = sums = None
+    if lights.ratio is not None:
+        g_ell = g[:, analytic] * luminance(lights.intensity[analytic]).astype(np.float32)[None, :]
+        order, runs = _by_emitter(column, len(present))
+        D = np.add.reduceat(g_ell if order is None else g_ell[:, order], runs, axis=1, dtype=np.float64)
+        scale = np.asarray(lights.ratio, np.float64)[present]
+        U = em.irradiance(present, position, normal) * scale[None, :]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            c = np.where(D > 0, U / D, 0.0)
+        c[~np.isfinite(c)] = 0.0
+    else:
+        c, sums = _exact_c(position, normal, lights, g, seg, glossy, em, analytic, present, first, count)
+    if analytic[-1] - analytic[0] == len(analytic) - 1:  # one run of columns: slices, no gathers
+        view = g[:, analytic[0]:analytic[-1] + 1]
+        scaled = view * (np.repeat(c, count, axis=1) if np.all(np.diff(column) >= 0) else c[:, column])
+        scaled[~(scaled < np.float32(3e38))] = 0.0  # float32 overflow or NaN: no light
+        view[...] = scaled
+    else:
+        scaled = g[:, analytic] * c[:, column]
+        scaled[~(scaled < np.float32(3e38))] = 0.0
+        g[:, analytic] = scaled
+    return ExactColumns(position, normal, em, present, analytic, column, c, g_ell, scale, sums)
+
+
+def _exact_c(position, normal, lights: LightSet, g, seg, glossy, em, analytic, present, first, count):
+    """(c_e (b, k), glossy sums or None) of ``_scale_exact``'s emitters ``present`` from all of their
+    samples: D_e from g where the block holds an emitter whole and in order, from ``exact_factor``
+    elsewhere; the glossy lobes' sums (glossy: (view, [GlossyLobe])) the same way, in the same pass."""
     size = em.start[present + 1] - em.start[present]
     whole = (count == size) & (size > 0)
     whole[whole] = analytic[first[whole] + size[whole] - 1] - analytic[first[whole]] == size[whole] - 1
@@ -163,23 +292,20 @@ def _scale_exact(position, normal, lights: LightSet, g):
         rows = _ranges(em.start[present[whole]], size[whole])
         same = np.all(lights.position[cols] == em.samples.position[rows], axis=1)
         whole[whole] = np.logical_and.reduceat(same, np.cumsum(size[whole]) - size[whole])
+    lobes_ = [] if glossy is None or seg is None else [_LobeSums(lobe, normal, glossy[0], len(present))
+                                                       for lobe in glossy[1] if np.any(lobe.rows)]
     if np.any(whole):
         cols = _ranges(analytic[first[whole]], size[whole])
         rows = _ranges(em.start[present[whole]], size[whole])
+        runs = np.cumsum(size[whole]) - size[whole]
         block = g[:, cols[0]:cols[-1] + 1] if cols[-1] - cols[0] == len(cols) - 1 else g[:, cols]
         D = np.full((len(position), len(present)), np.nan)
-        D[:, whole] = np.add.reduceat(block * em.weight[rows][None, :], np.cumsum(size[whole]) - size[whole], axis=1)
-    c = exact_factor(position, normal, em, present, D)
-    if analytic[-1] - analytic[0] == len(analytic) - 1:  # one run of columns: slices, no gathers
-        view = g[:, analytic[0]:analytic[-1] + 1]
-        scaled = view * (np.repeat(c, count, axis=1) if np.all(np.diff(column) >= 0) else c[:, column])
-        scaled[~(scaled < np.float32(3e38))] = 0.0  # float32 overflow or NaN: no light
-        view[...] = scaled
-        return present, analytic, column, c
-    scaled = g[:, analytic] * c[:, column]
-    scaled[~(scaled < np.float32(3e38))] = 0.0
-    g[:, analytic] = scaled
-    return present, analytic, column, c
+        D[:, whole] = np.add.reduceat(block * em.weight[rows][None, :], runs, axis=1)
+        for lobe in lobes_:
+            lobe.add(block, [w[:, cols] for w in seg.w], seg.d2[:, cols], em.weight[rows], runs, np.flatnonzero(whole),
+                     len(lobe.r) == len(position))
+    c = _exact_sums(position, normal, em, present, D, lobes_)
+    return c, ({lobe.key: (tuple(lobe.out), lobe.fit) for lobe in lobes_} if lobes_ else None)
 
 
 def exact_factor(position, normal, emitters, index, D=None) -> np.ndarray:
@@ -191,6 +317,12 @@ def exact_factor(position, normal, emitters, index, D=None) -> np.ndarray:
     Each emitter's D is summed over its samples in one piece and in their order (``reduceat`` per
     receiver), so c does not depend on the block a receiver or a sample is evaluated in. D (b, k):
     the sums where already known, NaN elsewhere (None: none known)."""
+    return _exact_sums(position, normal, emitters, index, D)
+
+
+def _exact_sums(position, normal, emitters, index, D=None, lobes_=()) -> np.ndarray:
+    """``exact_factor``, and for each of lobes_ (``_LobeSums``) its glossy sums over the samples of
+    the emitters whose D is summed here (those with a glossy form), from the same G."""
     index = np.asarray(index, np.int64)
     U = emitters.irradiance(index, position, normal)
     D = np.full(U.shape, np.nan) if D is None else D
@@ -204,8 +336,11 @@ def exact_factor(position, normal, emitters, index, D=None) -> np.ndarray:
         cols = np.flatnonzero((group == g0) & todo)
         first = np.cumsum(size[cols]) - size[cols]
         rows = _ranges(start[cols], size[cols])
-        g, _ = geometry_term(position, normal, emitters.samples.subset(rows), exact=False, spot=False)
+        g, seg = geometry_term(position, normal, emitters.samples.subset(rows), exact=False, spot=False)
         D[:, cols] = np.add.reduceat(g.astype(np.float64) * emitters.weight[rows][None, :], first, axis=1)
+        if len(lobes_) and np.any(emitters.kind[index[cols]] != ltc.ENVIRONMENT):
+            for lobe in lobes_:
+                lobe.add(g, seg.w, seg.d2, emitters.weight[rows], first, cols, len(lobe.r) == len(position))
     with np.errstate(divide="ignore", invalid="ignore"):
         c = np.where(D > 0, U / D, 0.0)
     c[~np.isfinite(c)] = 0.0
@@ -215,7 +350,7 @@ def exact_factor(position, normal, emitters, index, D=None) -> np.ndarray:
 class Segments:
     """Shadow-ray geometry of a block, built only for the elements that need a ray."""
 
-    exact = None  # ``geometry_term``'s (position, normal, emitters, present, analytic, column, c_d)
+    exact = None  # ``geometry_term``'s ExactColumns of the block's analytic emitters, or None
 
     def __init__(self, wx, wy, wz, d2, is_dir):
         self.w = (wx, wy, wz)
@@ -350,18 +485,27 @@ def evaluate(gp: GatherPoints, tasks, tracer, delta: float, consume, stats=None,
     (task, gather_block, light_slice, gv, seg, g, visible), the unoccluded G (b, l) and the
     visibility (b, l) bool as well (visibility clustering needs V where S is 0).
     block_elements: elements per block (None: BLOCK_ELEMENTS); memory stays O(block_elements ×
-    (threads + PIPELINE_DEPTH)) whatever the sizes of gp and the tasks."""
+    (threads + PIPELINE_DEPTH)) whatever the sizes of gp and the tasks. A task of representatives
+    (``LightSet.ratio``) keeps all of its lights in every block (at least one gather point × all of
+    them), since each emitter's D_e is summed over all of its representatives."""
     block_elements = block_elements or BLOCK_ELEMENTS
     plan = []
     for t, (gather, lights) in enumerate(tasks):
         gather = np.arange(len(gp)) if gather is None else np.asarray(gather, np.int64)
+        # representatives estimate each emitter's D_e from all of them: every block holds them all
+        size = block_elements if lights.ratio is None else max(block_elements, len(lights))
         if len(gather) and len(lights):
-            plan += [(t, gather[gs], ls) for gs, ls in block_plan(len(gather), len(lights), block_elements)]
+            plan += [(t, gather[gs], ls) for gs, ls in block_plan(len(gather), len(lights), size)]
 
     def block(item):
         t, gi, ls = item
         pos, off = gp.position[gi], gp.offset_normal[gi]
-        g, seg = geometry_term(pos, gp.normal[gi], tasks[t][1].subset(ls))
+        lights = tasks[t][1].subset(ls)
+        glossy = None
+        if lights.emitters is not None and lights.ratio is None and ltc.ENABLED:
+            lobes_ = glossy_lobes(gp.f0[gi], gp.alpha[gi])
+            glossy = (gp.view[gi], lobes_) if lobes_ else None
+        g, seg = geometry_term(pos, gp.normal[gi], lights, glossy=glossy)
         idx = None  # None: every element has its ray
         if not raw:
             positive = g.reshape(-1) > 0
@@ -409,30 +553,52 @@ def lobes(gp: GatherPoints, gi, gv, seg: Segments):
     names = lobe_term_names(f0)
     if len(names) != len(terms):  # brdf.lobe_term_names must follow brdf.lobe_terms
         raise AssertionError(f"lobe terms {len(terms)} ≠ names {names}")
-    has_base, coat_alpha = lobe_rows(f0)
-    if np.any(has_base):
-        real = "real" in names
-        eta = specular_eta(f0) if real else None
-        plain, schlick, fresnel = _glossy_ratios(seg.exact, view, alpha, has_base, gv.shape, "schlick" in names, eta)
+    for lobe in glossy_lobes(f0, alpha):
+        plain, schlick, fresnel = _glossy_ratios(seg.exact, seg, view, lobe, gv.shape)
+        if lobe.key == "coat":
+            terms[names.index("coat")][0][...] *= plain
+            continue
         scale = {"d": plain, "f82": plain, "schlick": schlick, "real": fresnel}
         for (weight, _), name in zip(terms, names):
             if name in scale:
                 weight *= scale[name]
-    if "coat" in names:
-        weight = terms[names.index("coat")][0]
-        weight *= _glossy_ratios(seg.exact, view, coat_alpha, coat_alpha > 0, gv.shape)[0]
     return terms
 
 
-def _glossy_ratios(exact, view, alpha, rows, shape, schlick=False, eta=None):
+def _glossy_ratios(exact: ExactColumns, seg: Segments, view, lobe: GlossyLobe, shape):
     """(c_s/c_d, c_s/c_d · φ₅, c_s/c_d · φ_s), each (b, l) float32 (or None where not asked for),
-    for the receivers ``rows`` (b,) bool of a block: 1 in the other rows and in columns of no
+    for the receivers ``lobe.rows`` (b,) bool of a block: 1 in the other rows and in columns of no
     analytic emitter; c_d where the emitter has no glossy form. φ₅, φ_s: ``glossy_factor``'s
-    Fresnel corrections of the (1 − c)⁵ term (schlick) and of the s(c; η) term (eta (b,))."""
-    position, normal, emitters, present, analytic, column, c_d = exact
+    Fresnel corrections of the (1 − c)⁵ term (lobe.schlick) and of the s(c; η) term (lobe.eta).
+    The glossy sums: with representatives (exact.g_ell), the block's own columns' (``_scale_exact``);
+    those ``geometry_term`` took with D_e (exact.glossy); else over all samples here."""
+    position, normal, present, analytic, column, c_d = (exact.position, exact.normal, exact.present,
+                                                        exact.analytic, exact.column, exact.c)
+    rows, schlick, eta = lobe.rows, lobe.schlick, lobe.eta
     r = np.flatnonzero(rows)
-    c_s, phi5, phis = glossy_factor(position[r], normal[r], view[r], np.asarray(alpha, np.float64)[r], emitters,
-                                    present, schlick, None if eta is None else eta[r])
+    a_r = np.asarray(lobe.alpha, np.float64)[r]
+    eta_r = None if eta is None else eta[r]
+    sums = fit = None
+    if exact.glossy is not None and lobe.key in exact.glossy:
+        taken, fit = exact.glossy[lobe.key]
+
+        def sums(fit):
+            return taken
+    elif exact.g_ell is not None:
+        order, runs = _by_emitter(column, len(present))
+        cols = analytic if order is None else analytic[order]
+        every = len(r) == shape[0]
+
+        def take(x):  # (b, l) → the glossy rows' analytic columns, each emitter's in one run
+            return x[:, cols] if every else x[np.ix_(r, cols)]
+
+        def sums(fit):  # the representatives' own D_s, S and Fresnel sums
+            g_ell = exact.g_ell if every else exact.g_ell[r]
+            g_ell = g_ell if order is None else g_ell[:, order]
+            return _glossy_sums(g_ell, [take(w) for w in seg.w], take(seg.d2), normal[r], view[r], a_r, fit, runs,
+                                schlick, eta_r)
+    c_s, phi5, phis = glossy_factor(position[r], normal[r], view[r], a_r, exact.emitters, present, schlick, eta_r,
+                                    sums=sums, scale=exact.scale, fit=fit)
     with np.errstate(divide="ignore", invalid="ignore"):
         q = np.where(c_d[r] > 0, c_s / c_d[r], 0.0)
     q = np.where(np.isnan(c_s), 1.0, np.clip(np.nan_to_num(q), 0.0, 1e30))
@@ -454,7 +620,55 @@ def _glossy_ratios(exact, view, alpha, rows, shape, schlick=False, eta=None):
     return out
 
 
-def glossy_factor(position, normal, view, alpha, emitters, index, schlick=False, eta=None):
+def _glossy_sums(g_ell, w, d2, normal, view, alpha, fit, first, schlick=False, eta=None):
+    """(D_s, S, M5, Ms) (b, k) float64 (M5 without schlick, Ms without eta: None) over runs of
+    columns starting at first (k,): g_ell (b, l) float32 the columns' G · ℓ, w their toward-light
+    vectors (three (b, l)) and d2 (b, l) their squared lengths, of b receivers (normal, view (b, 3),
+    α (b,), ``fit`` their LTC, eta (b,) their specular η). D_s sums the lobe D Vis, S the fit's
+    density, M5 and Ms D Vis times (1 − c)⁵ and s(c; η) (see ``glossy_factor``): float32 products,
+    float64 sums."""
+    S = np.add.reduceat(g_ell * fit.density(w, d2), first, axis=1, dtype=np.float64)
+    dv, c = ltc.lobe_values(w, d2, normal, view, alpha, with_cosine=True)
+    g = g_ell * dv
+    D = np.add.reduceat(g, first, axis=1, dtype=np.float64)
+    Ms = M5 = None
+    if eta is not None:
+        Ms = np.add.reduceat(g * fresnel_s(c, np.maximum(eta, 1).astype(np.float32)[:, None]), first, axis=1,
+                             dtype=np.float64)
+    if schlick:
+        c = 1 - c
+        c2 = c * c
+        g *= c2 * c2 * c
+        M5 = np.add.reduceat(g, first, axis=1, dtype=np.float64)
+    return D, S, M5, Ms
+
+
+def _sample_glossy_sums(position, normal, view, alpha, emitters, index, fit, todo, schlick, eta):
+    """``_glossy_sums`` of emitters ``index`` (k,) over all of their samples (``emitters.samples``, G
+    without spot cones nor the exact factor, ℓ_j = ``emitters.weight``), for the emitters ``todo``
+    (k,) bool (the others' sums are 0), in groups of about one block of samples, each emitter whole
+    and its samples in their order."""
+    shape = (len(position), len(index))
+    D, S = np.zeros(shape), np.zeros(shape)
+    M5 = np.zeros(shape) if schlick else None
+    Ms = np.zeros(shape) if eta is not None else None
+    start, size = emitters.start[index], emitters.start[index + 1] - emitters.start[index]
+    group = (np.cumsum(size) - size) // max(1, BLOCK_ELEMENTS // max(len(position), 1))
+    for g0 in np.unique(group[todo]):
+        cols = np.flatnonzero((group == g0) & todo)
+        first = np.cumsum(size[cols]) - size[cols]
+        rows = _ranges(start[cols], size[cols])
+        g, seg = geometry_term(position, normal, emitters.samples.subset(rows), exact=False, spot=False)
+        g *= emitters.weight[rows].astype(np.float32)[None, :]  # float32 products, float64 sums
+        for out, part in zip((D, S, M5, Ms), _glossy_sums(g, seg.w, seg.d2, normal, view, alpha, fit, first,
+                                                          schlick, eta)):
+            if out is not None:
+                out[:, cols] = part
+    return D, S, M5, Ms
+
+
+def glossy_factor(position, normal, view, alpha, emitters, index, schlick=False, eta=None, sums=None, scale=None,
+                  fit=None):
     """(c_s, φ₅, φ_s) for the GGX lobe (α (b,)) and analytic emitters ``index`` (k,) at b receivers
     (position, normal, view (b, 3)): c_s = U_s / D_s (b, k) float64, 0 where D_s = 0, NaN for
     emitters without a glossy form (their glossy terms keep c_d); φ₅ (with schlick) and φ_s (with
@@ -478,34 +692,27 @@ def glossy_factor(position, normal, view, alpha, emitters, index, schlick=False,
     term's. Where the samples miss the lobe, m is a mean over its tail; so the (1 − c)⁵ and s(c; η)
     terms are scaled by φ = w + (1 − w) F̄/m, F̄ the factor's mean over the whole lobe (B/E of
     ``brdf.directional_albedo`` and ``brdf.fresnel_mean``, Cycles' tables). Each emitter's sums run
-    over its samples in one piece and in their order, so none of it depends on the block."""
+    over its samples in one piece and in their order, so none of it depends on the block.
+
+    sums: None (the sums over all of each emitter's samples), or sums(fit) → (D_s, S, M5, Ms) as
+    ``_glossy_sums`` gives them (MRCS's representatives: their own sums, ``_glossy_ratios``);
+    scale: None, or (k,) the share of each emitter's unshadowed light (``LightSet.ratio``); fit:
+    the receivers' ``ltc.Lobes`` if already fitted. Emitters without a glossy form get sums 0."""
     index = np.asarray(index, np.int64)
-    fit = ltc.Lobes.fit(normal, view, alpha)
+    fit = ltc.Lobes.fit(normal, view, alpha) if fit is None else fit
     U = ltc.glossy_irradiance(emitters, index, position, fit)
-    D, S = np.zeros(U.shape), np.zeros(U.shape)
-    M5 = np.zeros(U.shape) if schlick else None
-    Ms = np.zeros(U.shape) if eta is not None else None
-    eta32 = None if eta is None else np.maximum(eta, 1).astype(np.float32)[:, None]
-    start, size = emitters.start[index], emitters.start[index + 1] - emitters.start[index]
-    todo = (size > 0) & ~np.isnan(U[0]) if len(U) else np.zeros(len(index), bool)
-    group = (np.cumsum(size) - size) // max(1, BLOCK_ELEMENTS // max(len(position), 1))
-    for g0 in np.unique(group[todo]):
-        cols = np.flatnonzero((group == g0) & todo)
-        first = np.cumsum(size[cols]) - size[cols]
-        rows = _ranges(start[cols], size[cols])
-        g, seg = geometry_term(position, normal, emitters.samples.subset(rows), exact=False, spot=False)
-        g *= emitters.weight[rows].astype(np.float32)[None, :]  # float32 products, float64 sums
-        S[:, cols] = np.add.reduceat(g * fit.density(seg.w, seg.d2), first, axis=1, dtype=np.float64)
-        dv, c = ltc.lobe_values(seg.w, seg.d2, normal, view, alpha, with_cosine=True)
-        g *= dv
-        D[:, cols] = np.add.reduceat(g, first, axis=1, dtype=np.float64)
-        if Ms is not None:
-            Ms[:, cols] = np.add.reduceat(g * fresnel_s(c, eta32), first, axis=1, dtype=np.float64)
-        if M5 is not None:
-            c = 1 - c
-            c2 = c * c
-            g *= c2 * c2 * c
-            M5[:, cols] = np.add.reduceat(g, first, axis=1, dtype=np.float64)
+    if scale is not None:
+        U = U * scale[None, :]
+    if sums is None:
+        size = emitters.start[index + 1] - emitters.start[index]
+        todo = (size > 0) & ~np.isnan(U[0]) if len(U) else np.zeros(len(index), bool)
+        D, S, M5, Ms = _sample_glossy_sums(position, normal, view, alpha, emitters, index, fit, todo, schlick, eta)
+    else:
+        D, S, M5, Ms = (None if x is None else x.copy() for x in sums(fit))
+        if len(U):
+            for x in (D, S, M5, Ms):
+                if x is not None:
+                    x[:, np.isnan(U[0])] = 0.0
     with np.errstate(divide="ignore", invalid="ignore"):
         w = np.clip(1 - np.abs(S / U - 1) / ltc.CONTROL_WIDTH, 0, 1)
         w[~np.isfinite(w)] = 0
@@ -599,14 +806,16 @@ def reduced_matrix(gp: GatherPoints, lights: LightSet, tracer, delta: float, sta
     Built chunk by chunk of lights (light_chunk, None: LIGHT_CHUNK or enough lights to fill one
     block with all r rows), each chunk's blocks written straight into ρ: no (r, n, 3) copy and
     no transpose. ρ itself is the one O(n·r) array, 12·r bytes per light; every element is
-    computed alone, so ρ is bit-identical for any chunk size."""
+    computed alone, so ρ is bit-identical for any chunk size. Chunks end between analytic
+    emitters (``chunk_starts``), so that each row's D_e is summed from its own block once, not
+    from all of e's samples again in every chunk that holds some of them."""
     r, n = len(gp), len(lights)
     rho = np.zeros((n, 3 * r), np.float32)
     if not r or not n:
         return rho
     chunk = max(1, int(light_chunk or LIGHT_CHUNK or max(1, BLOCK_ELEMENTS // r)))
-    starts = range(0, n, chunk)
-    tasks = [(None, lights.subset(slice(a, min(a + chunk, n)))) for a in starts]
+    starts = chunk_starts(lights, chunk)
+    tasks = [(None, lights.subset(slice(a, b))) for a, b in zip(starts, starts[1:] + [n])]
     by_light = rho.reshape(n, r, 3)
 
     def shade(t, gi, ls, gv, seg):  # blocks write disjoint parts of ρ
@@ -616,6 +825,28 @@ def reduced_matrix(gp: GatherPoints, lights: LightSet, tracer, delta: float, sta
 
     evaluate(gp, tasks, tracer, delta, _nothing, stats, progress, shade=shade)
     return rho
+
+
+def chunk_starts(lights: LightSet, chunk: int, longest: int = BLOCK_ELEMENTS) -> list:
+    """First lights of runs of about ``chunk`` lights that split no analytic emitter: each run ends
+    at the last emitter boundary within ``chunk`` lights, or, where one emitter's samples run
+    longer, at the first boundary after them (up to ``longest`` lights; beyond that, after
+    ``chunk`` lights, splitting it). Without emitters: every ``chunk`` lights."""
+    n = len(lights)
+    if lights.emitters is None or not np.any(lights.emitter >= 0):
+        return list(range(0, n, chunk))
+    e = lights.emitter
+    cuts = np.r_[np.flatnonzero((e[1:] != e[:-1]) | (e[:-1] < 0)) + 1, n]  # boundaries a chunk may end at
+    starts, a = [], 0
+    while a < n:
+        starts.append(a)
+        i = np.searchsorted(cuts, a + chunk, side="right") - 1  # the last boundary within chunk lights
+        if i >= 0 and cuts[i] > a:
+            a = int(cuts[i])
+            continue
+        after = int(cuts[i + 1])  # the first boundary beyond them
+        a = after if after - a <= max(chunk, longest) else a + chunk
+    return starts
 
 
 def _nothing(*args):

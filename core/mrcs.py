@@ -9,6 +9,16 @@
 
 Step 4 is a brute-force pass over the c scaled representatives, so columns are the same batched
 occlusion queries as everything else.
+
+Analytic emitters (``core.analytic``; docs/architecture.md §4): with RATIO_FROM_REPRESENTATIVES the
+representatives estimate each emitter's shadowed *and* unshadowed sums, N̂_e = Σ_{r∈e} w_r G V ℓ_r
+and D̂_e = Σ_{r∈e} w_r G ℓ_r over the clusters whose representative is a sample of e, and the
+pixel gets β_e U_e N̂_e/D̂_e (``column_lights``; ``matrix._scale_exact``): exact where a pixel sees
+all or none of e's representatives, never above β_e U_e, and no sample shaded but the
+representatives. A cluster may mix e's samples with other lights; β_e, the rows' luminance of the
+lights in clusters represented by e over that of e's own samples (1 for pure clusters), moves
+their share of the light to the emitter that represents them. Without it, each pixel's D_e sums
+all of e's samples (``matrix.exact_factor``), n_e more G evaluations per pixel and emitter.
 """
 from __future__ import annotations
 
@@ -18,12 +28,15 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from . import clustering, matrix
+from .analytic import luminance
 from .gather import GatherPoints, Window
 from .lights import LightSet
 from .stats import phase, sub_progress
 
 if TYPE_CHECKING:
     from .solve_context import SolveContext
+
+RATIO_FROM_REPRESENTATIVES = True  # analytic emitters' D_e from the representatives (False: from all samples)
 
 
 @dataclass
@@ -89,6 +102,38 @@ def representatives(lights: LightSet, labels: np.ndarray, norms: np.ndarray, rng
     return chosen, weight
 
 
+def light_luminance(rho: np.ndarray, chunk: int = 1 << 14) -> np.ndarray:
+    """(n,) float64: each light's summed luminance over the sampled rows of reduced columns rho
+    (n, 3r) float32, in chunks of lights (no float64 copy of rho)."""
+    out = np.zeros(len(rho))
+    r = rho.shape[1] // 3
+    for a in range(0, len(rho), chunk):
+        out[a:a + chunk] = luminance(rho[a:a + chunk].reshape(-1, r, 3).sum(axis=1, dtype=np.float64))
+    return out
+
+
+def column_lights(lights: LightSet, labels, chosen, weight, light_sums=None) -> LightSet:
+    """The representatives ``chosen`` (k,) scaled by ``weight`` (k,) as the column pass's lights.
+
+    With RATIO_FROM_REPRESENTATIVES and analytic emitters among them, ``LightSet.ratio`` is set:
+    β_e = Σ (light_sums of the lights in clusters whose representative belongs to e) / Σ
+    (light_sums of e's own samples), labels (n,) the clusters (−1 = none; the representatives of
+    the clusters in ascending label order, as ``representatives`` returns them), light_sums (n,)
+    ``light_luminance`` of the reduced columns. β_e = 1 where e's samples were not seen."""
+    reps = lights.scaled(chosen, weight)
+    if not RATIO_FROM_REPRESENTATIVES or light_sums is None or lights.emitters is None or \
+            not np.any(reps.emitter >= 0):
+        return reps
+    n_e = len(lights.emitters)
+    own = np.bincount(np.maximum(lights.emitter, 0), np.where(lights.emitter >= 0, light_sums, 0.0), n_e)
+    clustered = np.flatnonzero(labels >= 0)
+    group = lights.emitter[chosen][np.searchsorted(np.unique(labels[clustered]), labels[clustered])]
+    carried = np.bincount(np.maximum(group, 0), np.where(group >= 0, light_sums[clustered], 0.0), n_e)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        reps.ratio = np.where(own > 0, carried / own, 1.0)
+    return reps
+
+
 def reduced_columns(R: np.ndarray) -> np.ndarray:
     """Rows R (r, n, 3) → reduced columns ρ (n, 3r), RGB stacked per row."""
     return R.transpose(1, 0, 2).reshape(R.shape[1], -1)
@@ -140,12 +185,13 @@ def solve(ctx: SolveContext) -> MRCSResult:
         progress(0.2, "Clustering")
     with phase(stats, "cluster"):
         norms = clustering.column_norms(rho)
+        light_sums = light_luminance(rho) if RATIO_FROM_REPRESENTATIVES and lights.emitters is not None else None
         labels, cost = global_clustering(rho, norms, ctx.settings.columns, lights, ctx.streams.clustering,
                                          tracer.check_cancel, in_place=True)
         del rho
         nonzero = np.flatnonzero(norms > 0)
         chosen, weight = representatives(lights, labels, norms, ctx.streams.representatives)
-        reps = lights.scaled(chosen, weight)
+        reps = column_lights(lights, labels, chosen, weight, light_sums)
     if stats is not None:
         stats.clusters = len(chosen)
         if len(nonzero) < len(lights):

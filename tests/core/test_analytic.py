@@ -455,6 +455,60 @@ def test_solvers_stay_unbiased_with_exact_emitters(lit_by_emitters, solver):
     assert np.all(np.abs(mean - ref) < 4 * se + 1e-9 * ref), (mean / ref, se / ref)
 
 
+def test_mrcs_ratio_over_its_representatives_is_exact_for_an_unoccluded_emitter():
+    """MRCS's columns estimate an emitter's shadowed and unshadowed sums with the same
+    representatives (``mrcs.RATIO_FROM_REPRESENTATIVES``): unoccluded, N̂_e = D̂_e and every
+    pixel gets U_e exactly, the closed form, with 3 of the disk's 64 samples; the path that divides
+    by all of the samples' D_e carries the clusters' error instead."""
+    m = np.eye(4)
+    m[:3, 3] = [0.3, 0.0, 0.7]
+    s = Prepared(plane_scene(res=16, area_lights=area_light(AREA_DISK, 0.8, 0.8, 20.0, m)), budget=64)
+    exact = [s.mrcs(8, 3, seed=k).radiance for k in range(3)]
+    for img in exact:
+        np.testing.assert_allclose(img, s.reference, rtol=1e-5, atol=1e-10)
+    from core import mrcs
+    try:
+        mrcs.RATIO_FROM_REPRESENTATIVES = False
+        old = s.mrcs(8, 3, seed=0).radiance
+    finally:
+        mrcs.RATIO_FROM_REPRESENTATIVES = True
+    assert np.linalg.norm(old - s.reference) > 1e-3 * np.linalg.norm(s.reference)
+
+
+def test_mrcs_ratio_over_its_representatives_converges_to_brute_force(lit_by_emitters):
+    """Four emitters under a plate (umbra, penumbrae) and mixed clusters: the ratio over the
+    representatives converges to brute force as the columns grow (mean error over seeds), and
+    with a column per light it is brute force."""
+    s = lit_by_emitters
+    n = len(s.lights)
+
+    def error(cols, seeds=4):
+        return np.mean([np.linalg.norm(s.mrcs(12, cols, seed=k).radiance - s.reference) for k in range(seeds)]) \
+            / np.linalg.norm(s.reference)
+
+    errors = [error(c) for c in (6, 16, 40)]
+    assert errors[0] > errors[1] > errors[2], errors
+    assert errors[2] < 0.05, errors
+    np.testing.assert_allclose(s.mrcs(12, n, seed=3).radiance, s.reference, rtol=1e-5, atol=1e-9)
+
+
+def test_mrcs_ratio_moves_mixed_clusters_light_to_their_representatives_emitter():
+    """``mrcs.column_lights``'s β_e: the rows' luminance of the lights in clusters represented by
+    e's samples over that of e's own samples; 1 for pure clusters and for an emitter nobody saw."""
+    from core import mrcs
+    from core.analytic import POLYGON, Emitters
+    from core.lights import ORIENTED, LightSet
+    samples = LightSet.make(ORIENTED, np.zeros((5, 3)), np.ones((5, 3)))
+    table = Emitters.make(POLYGON, [1.0, 1.0, 1.0], samples, [0, 2, 4, 5])
+    lights = LightSet.concatenate([samples, LightSet.make(ORIENTED, np.zeros((1, 3)), np.ones((1, 3)))])
+    lights.emitter[:5] = [0, 0, 1, 1, 2]
+    lights.emitters = table
+    sums = np.array([1.0, 2.0, 3.0, 4.0, 0.0, 5.0])
+    labels = np.array([0, 0, 1, 2, -1, 1])  # cluster 1: a sample of emitter 1 and the plain light
+    reps = mrcs.column_lights(lights, labels, np.array([0, 2, 3]), np.ones(3), sums)
+    np.testing.assert_allclose(reps.ratio, [1.0, (3 + 5 + 4) / 7, 1.0])
+
+
 def test_visibility_clustering_is_exact_without_occluders_with_exact_emitters():
     m = np.eye(4)
     m[:3, 3] = [0.3, 0.0, 0.7]

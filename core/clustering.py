@@ -215,14 +215,14 @@ def cluster_costs(rho: np.ndarray, norms: np.ndarray, labels: np.ndarray, k: int
     bounds = np.r_[0, np.cumsum(sizes)]
     for c in np.flatnonzero(sizes > CHUNK):
         for a in range(bounds[c], bounds[c + 1], CHUNK):
-            S[c] += rho[order[a:min(a + CHUNK, bounds[c + 1])]].sum(0, dtype=np.float64)
+            S[c] += np.take(rho, order[a:min(a + CHUNK, bounds[c + 1])], axis=0).sum(0, dtype=np.float64)
     # clusters of at most CHUNK members: whole clusters together, about CHUNK columns per piece,
     # each cluster's sum one sequential float64 sum in index order (the same sums as above)
     small = np.flatnonzero((sizes > 0) & (sizes <= CHUNK))
     piece = bounds[small] // CHUNK
     for cs in np.split(small, np.flatnonzero(np.diff(piece)) + 1) if len(small) else ():
         a = bounds[cs[0]]
-        blk = rho[order[a:bounds[cs[-1] + 1]]].astype(np.float64)
+        blk = np.take(rho, order[a:bounds[cs[-1] + 1]], axis=0).astype(np.float64)
         S[cs] = np.add.reduceat(blk, bounds[cs] - a, axis=0)
     return np.maximum(0.0, 2.0 * (W * W - np.einsum("ij,ij->i", S, S)))
 
@@ -273,8 +273,8 @@ def split_in_rounds(rho: np.ndarray, norms: np.ndarray, labels: np.ndarray, n_cl
     if n == 0:
         return labels
     k = int(labels.max()) + 1
-    x = rho.astype(np.float64) / np.maximum(norms, 1e-300)[:, None]
     r64 = rho.astype(np.float64)
+    x = r64 / np.maximum(norms, 1e-300)[:, None]
     for _ in range(max_rounds):
         if k >= n_clusters:
             break
@@ -290,25 +290,25 @@ def split_in_rounds(rho: np.ndarray, norms: np.ndarray, labels: np.ndarray, n_cl
             i = np.searchsorted(cn, base + rng.random(k) * tot, side="right")
             return by_label[np.clip(i, start, ends)]
 
-        line = x[draw()] - x[draw()]
+        line = np.take(x, draw(), axis=0) - np.take(x, draw(), axis=0)
         flat = np.einsum("kd,kd->k", line, line) <= 1e-24
         if np.any(flat):
             line[flat] = rng.standard_normal((int(flat.sum()), x.shape[1]))
-        proj = np.einsum("nd,nd->n", x, line[labels])
+        proj = np.einsum("nd,nd->n", x, np.take(line, labels, axis=0))
         order = np.lexsort((proj, labels))
         lab = labels[order]
         cw = np.cumsum(norms[order])
-        sl = r64[order]
+        sl = np.take(r64, order, axis=0)
         prefix_sums(sl)
         wl = cw - np.r_[0.0, cw][start][lab]
         before = np.zeros((k, sl.shape[1]))  # each segment's prefix sum just before it
         inner = start > 0
         before[inner] = sl[start[inner] - 1]
-        sl -= before[lab]  # Σρ of each segment's first columns
+        sl -= np.take(before, lab, axis=0)  # Σρ of each segment's first columns
         S = np.zeros((k, r64.shape[1]))  # Σρ per cluster, in index order (as np.add.at sums, 10× faster)
         filled = sizes > 0
-        S[filled] = np.add.reduceat(r64[by_label], start[filled], axis=0)
-        sr = S[lab]
+        S[filled] = np.add.reduceat(np.take(r64, by_label, axis=0), start[filled], axis=0)
+        sr = np.take(S, lab, axis=0)
         sr -= sl
         W = tot[lab]
         cost_l = np.maximum(0.0, 2.0 * (wl * wl - np.einsum("ij,ij->i", sl, sl)))

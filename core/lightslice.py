@@ -93,10 +93,11 @@ def refine(rho_local: np.ndarray, global_labels: np.ndarray, n_clusters: int, rn
         return labels, norms, 0.0, 0.0
     _, start = np.unique(global_labels[seen], return_inverse=True)
     start = start.astype(np.int64)
-    before = clustering.total_cost(rho_local[seen], start, norms[seen])
-    lab = clustering.split_in_rounds(rho_local[seen], norms[seen], start, n_clusters, rng)
+    rho_seen = np.take(rho_local, seen, axis=0)
+    before = clustering.total_cost(rho_seen, start, norms[seen])
+    lab = clustering.split_in_rounds(rho_seen, norms[seen], start, n_clusters, rng)
     labels[seen] = lab
-    after = clustering.total_cost(rho_local[seen], lab, norms[seen])
+    after = clustering.total_cost(rho_seen, lab, norms[seen])
     return labels, norms, before, after
 
 
@@ -175,10 +176,19 @@ def solve(ctx: SolveContext) -> LightSliceResult:
     with phase(stats, "rows"):  # ρ (n, 3r) straight from the blocks, as MRCS: no (r, n, 3) rows beside it
         rho = matrix.reduced_matrix(gp.subset(rows), lights, tracer, delta, stats,
                                     sub_progress(progress, 0.0, 0.15, "Rows"))
-    by_row = rho.reshape(len(lights), len(rows), 3)
     with phase(stats, "cluster"):
         norms = clustering.column_norms(rho)
-        glabels, _ = global_clustering(rho, norms, n_columns, lights, streams.clustering, tracer.check_cancel)
+        # Lights no row sees (‖ρ‖ = 0) are dropped by the global clustering and then by every slice:
+        # their rows of ρ move out of the way in place (no copy of the others), and the slices work
+        # on the seen lights alone (``seen`` below), the same clusters and draws in the same order.
+        seen = np.flatnonzero(norms > 0)
+        if n_columns < len(seen) < len(lights):
+            rho, norms = clustering.compact(rho, seen), norms[seen]
+            candidates = lights.subset(seen)
+        else:
+            seen, candidates = None, lights
+        by_row = rho.reshape(len(candidates), len(rows), 3)
+        glabels, _ = global_clustering(rho, norms, n_columns, candidates, streams.clustering, tracer.check_cancel)
         tasks = []
         before = after = 0.0
         members = np.split(np.argsort(labels, kind="stable"),
@@ -186,7 +196,7 @@ def solve(ctx: SolveContext) -> LightSliceResult:
         for s in range(len(rows)):
             if s % 16 == 0:
                 tracer.check_cancel()
-            local = by_row[:, near[s]].reshape(len(lights), -1)  # = reduced_columns of those rows
+            local = np.take(by_row, near[s], axis=1).reshape(len(candidates), -1)  # = reduced_columns of those rows
             if slice_columns > n_columns:
                 lab, lnorm, b, a = refine(local, glabels, slice_columns, streams.clustering)
             else:
@@ -197,11 +207,15 @@ def solve(ctx: SolveContext) -> LightSliceResult:
             after += a
             if len(rows) > 1:
                 lab, lnorm = keep_unseen(lab, lnorm, glabels, norms)
-            chosen, weight = representatives(lights, lab, lnorm, streams.representatives)
-            tasks.append((members[s], lights.scaled(chosen, weight)))
+            chosen, weight = representatives(candidates, lab, lnorm, streams.representatives)
+            tasks.append((members[s], candidates.scaled(chosen, weight)))
             if progress is not None and s % 32 == 0:
                 progress(0.15 + 0.1 * s / len(rows), "Refining slices")
         del rho, by_row
+        if seen is not None:  # every light's global label (−1 for those no row sees)
+            full = np.full(len(lights), -1, np.int64)
+            full[seen] = glabels
+            glabels = full
     columns = sum(len(t[1]) for t in tasks)
     if stats is not None:
         stats.clusters = columns // max(len(rows), 1)  # mean per slice

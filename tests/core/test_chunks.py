@@ -161,11 +161,21 @@ def test_map_ordered_keeps_order_propagates_errors_and_drops_on_cancel():
         tracer.close()
 
 
-def test_lightslice_holds_one_reduced_matrix_and_no_rows_beside_it(monkeypatch):
+@pytest.mark.parametrize("hidden", [0, 30000])
+def test_lightslice_holds_one_reduced_matrix_and_no_rows_beside_it(monkeypatch, hidden):
     """LightSlice builds ρ (n, 3r) float32 straight from the blocks, as MRCS, and takes each
-    slice's local columns from it: no (r, n, 3) rows beside ρ (they doubled its memory)."""
-    n = 60000
-    s = Prepared(occluded_scene(n, 24), budget=4)
+    slice's local columns from it: no (r, n, 3) rows beside ρ (they doubled its memory), and no
+    copy of its seen rows where the rows see only some of the lights (``hidden`` lights under
+    the plane: their rows of ρ are compacted away in place)."""
+    from core.scene import PointLights
+    scene = occluded_scene(60000, 24)
+    if hidden:
+        rng = np.random.default_rng(2)
+        under = np.stack([rng.uniform(-2, 2, hidden), rng.uniform(-2, 2, hidden), np.full(hidden, -0.5)], 1)
+        scene.point_lights = PointLights(position=np.concatenate([scene.point_lights.position, under]),
+                                         power=np.concatenate([scene.point_lights.power, np.ones((hidden, 3))]))
+    n = 60000 + hidden
+    s = Prepared(scene, budget=4)
     monkeypatch.setattr(matrix, "BLOCK_ELEMENTS", 1 << 14)
     monkeypatch.setattr(clustering, "CHUNK", 256)
     tracemalloc.start()

@@ -177,6 +177,29 @@ def test_split_rounds_never_increase_cost():
     assert clustering.total_cost(rho, out, norms) < before
 
 
+def test_lightslice_ignores_lights_no_row_sees_bit_for_bit(monkeypatch):
+    """Lights no sampled row sees (here under the plane) leave LightSlice's image, clusters and
+    columns as they are without them: ρ's seen rows are compacted in place, and the slices
+    refine and draw over the seen lights alone, in the same order."""
+    base = occluded_scene(300, 24)
+    hidden = occluded_scene(300, 24)
+    rng = np.random.default_rng(8)
+    under = np.stack([rng.uniform(-2, 2, 200), rng.uniform(-2, 2, 200), np.full(200, -0.5)], 1)
+    hidden.point_lights = PointLights(position=np.concatenate([base.point_lights.position, under]),
+                                      power=np.concatenate([base.point_lights.power, rng.uniform(1, 20, (200, 3))]))
+    a, b = Prepared(base), Prepared(hidden)
+    assert len(b.lights) == len(a.lights) + 200
+    np.testing.assert_array_equal(b.lights.position[:len(a.lights)], a.lights.position)
+    ra = a.ls(16, 3, 20, 60, seed=4)
+    compacted, compact = [], clustering.compact
+    monkeypatch.setattr(clustering, "compact", lambda rho, keep: compacted.append(len(keep)) or compact(rho, keep))
+    rb = b.ls(16, 3, 20, 60, seed=4)
+    assert compacted == [len(a.lights)]  # in place, once
+    np.testing.assert_array_equal(rb.radiance, ra.radiance)
+    np.testing.assert_array_equal(rb.global_labels[:len(a.lights)], ra.global_labels)
+    assert np.all(rb.global_labels[len(a.lights):] == -1) and rb.columns == ra.columns
+
+
 def test_lightslice_unbiased_over_seeds(occluded):
     seeds = 60
     totals = np.array([occluded.ls(8, 2, 10, 25, seed=s).radiance.sum(0) for s in range(seeds)])

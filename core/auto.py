@@ -221,8 +221,9 @@ def solve(ctx: SolveContext) -> AutoResult:
         radiance = sum(w * im for w, im in zip(lam, images))
         img = _image(ctx, radiance)
         diff = (held.exact - radiance[held.index]) * gp.weight
-        held_est = error_estimate.relative_error(img, held.pixel, diff, held.weight)
-        ref2 = error_estimate.reference_norm2(img, held.pixel, diff, held.weight)
+        noise = held.noise * gp.weight
+        held_est = error_estimate.relative_error(img, held.pixel, diff, held.weight, noise)
+        ref2 = error_estimate.reference_norm2(img, held.pixel, diff, held.weight, noise)
         model2 = float(np.sum(lam ** 2 * errors)) * float(gp.weight) ** 2
         return radiance, float(np.sqrt(max(held_est ** 2, model2 / ref2 if ref2 > 0 else 0.0)))
 
@@ -281,22 +282,32 @@ def solve(ctx: SolveContext) -> AutoResult:
             if held is None:  # the held-out pixels, drawn from the first image
                 with phase(stats, "estimate"):
                     held = error_estimate.held_out(gp, image, ctx.window.width, lights, ctx.tracer, ctx.delta,
-                                                   ctx.streams.estimate, stats)
-                    brute_work = held.rays * m / max(len(held.index), 1)
+                                                   ctx.streams.estimate, stats,
+                                                   solver_rays=sum(predicted_rays(s, b, m, n) for s, b in first))
+                    brute_work = held.full_rays * m / max(len(held.index), 1)
             diff = held.exact - image[held.index]
-            error2 = float(np.sum(held.weight * np.sum(diff * diff, 1)))
+            raw2 = float(np.sum(held.weight * np.sum(diff * diff, 1)))
+            error2, relative = _scores(ctx, held, image)
             if images:
                 disagreement = np.sum((image - images[-1]) ** 2, 1)
             images.append(image)
-            relative = error_estimate.relative_error(_image(ctx, image), held.pixel, diff * gp.weight, held.weight)
             done.append(Refinement(solver, budget, _rays(stats) - r0, time.perf_counter() - t, error2, cpu,
                                    _work(stats) - w0, relative))
             combined, estimate = combine()
+            while error_estimate.noisy(held.exact - combined[held.index], held.weight, held.noise):
+                more = error_estimate.resample(held, gp, lights, ctx.tracer, ctx.delta, ctx.streams.estimate, stats,
+                                               error_estimate.ray_budget(_rays(stats), error_estimate.MAX_RAY_SHARE))
+                if more is None:
+                    break
+                held = more  # the subsample's noise swamped the combination's error: 3× its rays
+                for r, im in zip(done, images):
+                    r.error2, r.relative = _scores(ctx, held, im)
+                combined, estimate = combine()
             if len(done) == len(first):  # the first refinements measured both solvers
                 kept = _more_efficient(done)
             if ctx.preview is not None:
                 ctx.preview(combined)
-            if error2 == 0.0 and solver == "MRCS" and budget["columns"] >= n:
+            if solver == "MRCS" and budget["columns"] >= n and (raw2 == 0.0 or np.any(held.noise)):
                 exact = True  # a column per light: MRCS is brute force
                 break
             if estimate <= target and len(done) >= min(len(first), 2):  # both measured: calibrated
@@ -313,6 +324,15 @@ def solve(ctx: SolveContext) -> AutoResult:
         held = dataclasses.replace(held, estimate=estimate)  # the render reports AUTO's own (combine())
     return AutoResult(combined, None if exact else held, 0.0 if exact else estimate, exact,
                       "BRUTE_FORCE" if exact and done[-1].solver == "BRUTE_FORCE" else kept, done, stopped)
+
+
+def _scores(ctx: SolveContext, held: error_estimate.HeldOut, image: np.ndarray) -> tuple[float, float]:
+    """A refinement's image (m, 3) scored on the held-out pixels: (its squared error Σ w ‖ΔI‖²,
+    the subsample's noise taken out (``error_estimate.error2``), its image's relative error)."""
+    diff = held.exact - image[held.index]
+    w = ctx.gp.weight
+    return (error_estimate.error2(diff, held.weight, held.noise),
+            error_estimate.relative_error(_image(ctx, image), held.pixel, diff * w, held.weight, held.noise * w))
 
 
 def _weights(error2) -> np.ndarray:

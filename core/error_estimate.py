@@ -5,12 +5,32 @@ set, the brute-force image I_ref of the same gather points and lights:
 
     e = ‖I − I_ref‖ / ‖I_ref‖   (linear RGB over the window's pixels, the film included).
 
-It is estimated from **held-out pixels**: about ``HELD_OUT`` pixels whose gather points are shaded
-exactly by brute force (one shadow ray per light each, h · n rays per pass), compared with what the
-solver computed for them. The pixels are drawn once per render, after the first solved pass, and
-kept for every later pass, so that the difference ΔI_p = Σ_passes w (exact − solver) at a pixel is
-the final image's difference there: independent passes average their noise and a bias does not
-average, both exactly as in the image.
+It is estimated from **held-out pixels**: about ``HELD_OUT`` pixels whose gather points' exact
+radiance is estimated from a subsample of the lights (below), compared with what the solver
+computed for them. The pixels are drawn once per render, after the first solved pass, and kept for
+every later pass, so that the difference ΔI_p = Σ_passes w (exact − solver) at a pixel is the final
+image's difference there: independent passes average their noise and a bias does not average, both
+exactly as in the image.
+
+**Light subsampling.** Brute force of h pixels costs h · n rays, more than a whole Lightcuts solve
+on small images and 256 M rays at 1M lights. Instead each held-out point i first evaluates every
+light's unshadowed element (``unshadowed_luminance``: geometry and BRDF, no ray; the elements are
+those every solver shades) and draws about s_i of them (``allot``: a budget of ``RAY_SHARE`` of the
+solver's rays, at least ``MIN_RAYS``, half even and half ∝ √(HT weight) · luminance) with
+probability ∝ their unshadowed luminance u_ij, systematically along a Morton order of the lights
+(``light_order``), each weighted 1/(draws · p_ij). Only visibility is then left to sample: a point
+that sees all its lights is exact whatever s_i. The draws come in two independent halves A and B
+(``subsampled_radiance``); the point's exact radiance is X = (X_A + X_B)/2 and ν = (X_A − X_B)/2
+has E[ν²] = Var X per channel, so that
+
+    E‖X − S‖² = ‖L − S‖² + Var X   ⇒   ‖ΔI‖² ≈ Σ_p w_p (‖ΔI_p‖² − ‖ν_p‖²)
+
+subtracts the subsample's own noise instead of counting it as the solver's error (``error2``; ν
+sums over the passes as ΔI does, their variances adding). Where the noise is more than
+``NOISE_SHARE`` of the raw Σ w ‖ΔI‖² (a solver more accurate than the subsample, ``noisy``), the
+points draw twice their rays afresh and combine them with the first (``resample``), while they stay within
+``MAX_RAY_SHARE`` of the solver's; the difference is never taken below ``NOISE_FLOOR`` of the raw
+one. A point whose lights with a non-zero element are at most s_i is shaded exactly.
 
 Local lights make the error heavy-tailed (hot spots a few pixels wide), which few uniform pixels
 miss. The pixels are therefore drawn with probability q_p, a defensive mixture of uniform over the
@@ -26,20 +46,31 @@ are unbiased over the draws (the second corrects the solver's own image toward t
 and e is their ratio's square root. Brute force is exact: its estimate is 0 and casts no ray.
 
 The held-out rays are counted apart (``RenderStats.estimate_rays``), not in ``rays_cast``, so a
-solver's cost stays what its formula says; the draws come from the ``estimate`` stream.
+solver's cost stays what its formula says; the draws (pixels and lights) come from the ``estimate``
+stream, on the calling thread in a fixed order, and the ray budget from counted rays: the estimate
+does not depend on the thread count.
 """
 from __future__ import annotations
 
 import copy
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
 
 from . import matrix
+from .lights import DIRECTIONAL, LUMINANCE
 
 HELD_OUT = 256         # held-out pixel draws per render (h)
 MIN_HELD_OUT = 64      # and at least this many, with few lit pixels all of them
 UNIFORM_SHARE = 0.5    # the uniform part of the defensive mixture q
+RAY_SHARE = 0.1        # the held-out pixels' shadow rays per pass: this share of the solver's,
+MIN_RAYS = 1 << 16     # but at least this many (one Embree batch: a cost no render notices)
+NOISE_SHARE = 0.5      # the subsample's noise² may be at most this share of the raw ‖ΔI‖² ...
+MAX_RAY_SHARE = 0.5    # ... else its rays grow ×3 while they stay below this share of the solver's
+NOISE_FLOOR = 0.25     # ‖ΔI‖² − noise² is never taken below this share of ‖ΔI‖²
+BATCH_RAYS = 1 << 16   # shadow rays per Embree call of the held-out pixels (one batch of them)
+GROUP_ELEMENTS = 1 << 22  # held-out points × lights whose unshadowed luminance is held at once (16 MB)
 
 
 def _luminance(rgb: np.ndarray) -> np.ndarray:
@@ -62,7 +93,12 @@ class HeldOut:
 
     index: (k,) int64 distinct gather point indices; pixel: (k,) their window pixels; count: (k,)
     int64 times each was drawn of ``draws``; q: (k,) float64 the probability of drawing it in one
-    draw; exact: (k, 3) float64 brute-force radiance [W/(m²·sr)]; rays: shadow rays that cost;
+    draw; exact: (k, 3) float64 their exact radiance [W/(m²·sr)], from a subsample of the lights
+    (``subsampled_radiance``); noise: (k, 3) float64 half the difference of its two halves (its
+    variance's estimate, squared; None or 0 where exact); rays: shadow rays that cost; full_rays:
+    those brute force of the points would cast (their non-zero unshadowed elements); per_point:
+    (k,) int64 the rays each point was allotted (``allot``); lit: (k,) int64 its lights with a
+    non-zero element (a point with per_point ≥ lit is exact);
     estimate: the solver's own estimate of its pass image's relative error when it has a better one
     than these pixels alone give (AUTO's, which also counts its refinements' disagreement over the
     whole image), which the render then reports for a single pass."""
@@ -74,6 +110,10 @@ class HeldOut:
     exact: np.ndarray
     rays: int = 0
     estimate: float | None = None
+    noise: np.ndarray | None = None
+    full_rays: int = 0
+    per_point: np.ndarray | None = None
+    lit: np.ndarray | None = None
 
     @property
     def weight(self) -> np.ndarray:
@@ -117,53 +157,286 @@ def picks(gp, radiance: np.ndarray, width: int, rng: np.random.Generator, draws:
     return order[np.minimum(np.searchsorted(cdf, u, side="right"), m - 1)], q, draws
 
 
-def exact_radiance(gp, lights, tracer, delta: float, stats=None) -> tuple[np.ndarray, int]:
-    """Brute-force radiance (k, 3) float64 of gather points ``gp`` and the shadow rays it cast,
-    counted into ``stats.estimate_rays`` (not ``rays_cast``): a copy of ``tracer`` that shares its
-    Embree scene, threads, ray clock and cancellation but counts into its own stats."""
-    from .stats import RenderStats
-    counter = RenderStats()
+def light_order(lights) -> np.ndarray:
+    """A permutation (n,) int64 of ``lights`` that puts neighbours next to each other: positional
+    lights along a 3D Morton curve of their bounding box, then directional ones along a Morton
+    curve of their direction. Systematic draws along it are stratified in space, so that the
+    visibility of neighbouring lights (alike) is sampled evenly."""
+    n = len(lights)
+    if n == 0:
+        return np.zeros(0, np.int64)
+    p = np.asarray(lights.position, np.float64)
+    is_dir = lights.kind == DIRECTIONAL
+    code = np.zeros(n, np.int64)
+    for group in (~is_dir, is_dir):
+        if not np.any(group):
+            continue
+        g = p[group]
+        lo, hi = g.min(0), g.max(0)
+        q = np.clip(((g - lo) / np.maximum(hi - lo, 1e-30) * 1023).astype(np.int64), 0, 1023)
+        c = np.zeros(len(g), np.int64)
+        for b in range(10):
+            for axis in range(3):
+                c |= ((q[:, axis] >> b) & 1) << (3 * b + axis)
+        code[group] = c
+    return np.lexsort((np.arange(n), code, is_dir))
+
+
+def unshadowed_luminance(gp, lights, tracer, out: np.ndarray) -> None:
+    """The luminance of every matrix element of gather points ``gp`` (b) and ``lights`` (n)
+    without visibility, Σ_lobes weight_ij · Y(colour_i ⊗ L_j) [W/(m²·sr)], written into ``out``
+    (b, n) float32: ``matrix.geometry_term`` and ``matrix.lobes`` as every solver shades them (the
+    same element values), no ray. Blocks of about matrix.BLOCK_ELEMENTS on ``tracer``'s threads."""
+    b, n = len(gp), len(lights)
+    y = LUMINANCE
+
+    def block(item):
+        gs, ls = item
+        sub = lights.subset(ls)
+        g, seg = matrix.geometry_term(gp.position[gs], gp.normal[gs], sub)
+        gi = np.arange(gs.start, gs.stop)
+        lum = np.zeros(g.shape, np.float64)
+        for weight, colour in matrix.lobes(gp, gi, g, seg):
+            lum += weight * ((colour * y) @ sub.intensity.T)
+        out[gs, ls] = lum
+        return None
+
+    for _ in tracer.map_ordered(block, matrix.block_plan(b, n)):
+        pass
+
+
+def _systematic(cdf: np.ndarray, draws: np.ndarray, xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Systematic draws on each row of cdf (g, n) float64 (cumulative, last column > 0): draws[i]
+    of them on row i with offset xi[i] in [0, 1). Returns (row (D,), column (D,)) int64 of the
+    D = Σ draws draws, row by row."""
+    g, n = cdf.shape
+    flat = (cdf / cdf[:, -1:] + np.arange(g)[:, None]).reshape(-1)
+    row = np.repeat(np.arange(g), draws)
+    s = np.arange(len(row)) - np.repeat(np.cumsum(draws) - draws, draws)
+    u = (xi[row] + s) / draws[row] + row
+    at = np.searchsorted(flat, u, side="right") - row * n
+    return row, np.clip(at, 0, n - 1)
+
+
+def _shade_pairs(gp, lights, tracer, delta, parts):
+    """One batch of a held-out estimate's (gather point, its sampled lights) parts
+    [(i, lights idx (l,), weight (2, l))], in a ``tracer.map_ordered`` thread: each part's
+    elements (``matrix.geometry_term``, ``matrix.shadow_rays``, ``matrix.lobes``), every ray of the
+    batch in one Embree call, and per part the two halves' weighted sums Σ_j w_hj A_ij V_ij.
+    Returns (rays, [(i, (2, 3) float64)])."""
+    blocks = []
+    for i, idx, w in parts:
+        gi = np.array([i])
+        sub = lights.subset(idx)
+        g, seg = matrix.geometry_term(gp.position[gi], gp.normal[gi], sub)
+        blocks.append((gi, sub, w, g, seg, np.flatnonzero(g.reshape(-1) > 0)))
+    k = sum(len(e[-1]) for e in blocks)
+    origin, direction, tfar = np.empty((k, 3), np.float32), np.empty((k, 3), np.float32), np.empty(k, np.float32)
+    at = 0
+    for gi, sub, w, g, seg, nz in blocks:
+        o, d, t = matrix.shadow_rays(gp.position[gi], gp.offset_normal[gi], seg, nz, delta)
+        origin[at:at + len(nz)], direction[at:at + len(nz)], tfar[at:at + len(nz)] = o, d, t
+        at += len(nz)
+    blocked = tracer.occluded_here(origin, direction, tfar)
+    out, at = [], 0
+    for gi, sub, w, g, seg, nz in blocks:
+        g.reshape(-1)[nz[blocked[at:at + len(nz)]]] = 0.0
+        at += len(nz)
+        sums = np.zeros((2, 3))
+        for weight, colour in matrix.lobes(gp, gi, g, seg):
+            row = weight[0].astype(np.float64)
+            for h in range(2):
+                sums[h] += colour[0] * ((row * w[h]) @ sub.intensity)
+        out.append((int(gi[0]), sums))
+    return k, out
+
+
+def subsampled_radiance(gp, lights, tracer, delta: float, rng: np.random.Generator, per_point):
+    """Each gather point's exact radiance Σ_j A_ij V_ij estimated from a subsample of the lights, in
+    two independent halves (module docstring, 'Light subsampling').
+
+    gp: k gather points; lights: n lights; per_point: the shadow rays each point may cast, an int
+    or (k,) ints (≥ 2). A point whose lights with a non-zero unshadowed element number at most its
+    per_point is shaded exactly (both halves the same). Otherwise each half draws per_point/2
+    lights systematically with probability p_ij ∝ the element's unshadowed luminance u_ij, along
+    ``light_order`` (offsets from ``rng``, two per point, drawn here in point order), and weights
+    each draw by 1/(draws · p_ij); a light drawn in both halves casts one ray. Returns (exact
+    (k, 3) float64, the mean of the halves; noise (k, 3) float64, half their difference, E[noise²]
+    the variance of exact per channel; rays cast; full (k,) int64, the rays brute force of each
+    point would cast: its non-zero u_ij)."""
+    k, n = len(gp), len(lights)
+    exact, noise = np.zeros((k, 3)), np.zeros((k, 3))
+    if k == 0 or n == 0:
+        return exact, noise, 0, np.zeros(k, np.int64)
+    order = light_order(lights)
+    ordered = lights.subset(order)
+    half = np.maximum(1, np.broadcast_to(np.asarray(per_point, np.int64), (k,)) // 2)
+    xi = rng.random((k, 2))
+    group = max(1, GROUP_ELEMENTS // n)
+    parts, full = [], np.zeros(k, np.int64)
+    lum = np.empty((min(group, k), n), np.float32)
+    for a in range(0, k, group):
+        sub = gp.subset(np.arange(a, min(a + group, k)))
+        u = lum[:len(sub)]
+        unshadowed_luminance(sub, ordered, tracer, u)
+        np.nan_to_num(u, copy=False, nan=0.0, posinf=0.0, neginf=0.0)
+        np.maximum(u, 0, out=u)
+        positive = np.count_nonzero(u, axis=1)
+        full[a:a + len(sub)] = positive
+        h = half[a:a + len(sub)]
+        few = positive <= 2 * h
+        for r in np.flatnonzero(few & (positive > 0)):  # ≤ HELD_OUT points: their exact rows
+            idx = np.flatnonzero(u[r])
+            parts.append((a + r, idx, np.ones((2, len(idx)))))
+        many = np.flatnonzero(~few)
+        if not len(many):
+            continue
+        cdf = np.cumsum(u[many], axis=1, dtype=np.float64)
+        draws = h[many]
+        keys, count = [], []
+        for side in range(2):
+            row, col = _systematic(cdf, draws, xi[a + many, side])
+            keys.append(row * n + col)
+        pair, inverse = np.unique(np.concatenate(keys), return_inverse=True)
+        d = len(keys[0])
+        count = [np.bincount(inverse[:d], minlength=len(pair)), np.bincount(inverse[d:], minlength=len(pair))]
+        row, col = np.divmod(pair, n)
+        weight = np.stack(count).astype(np.float64)
+        weight *= cdf[row, -1] / (draws[row] * u[many[row], col].astype(np.float64))
+        bounds = np.searchsorted(row, np.arange(len(many) + 1))
+        for t, r in enumerate(many):  # ≤ HELD_OUT points: their sampled lights, in point order
+            span = slice(bounds[t], bounds[t + 1])
+            parts.append((a + r, col[span], weight[:, span]))
+    parts.sort(key=lambda part: part[0])
+    batches, batch, size = [], [], 0
+    for part in parts:
+        batch.append(part)
+        size += len(part[1])
+        if size >= BATCH_RAYS:
+            batches.append(batch)
+            batch, size = [], 0
+    if batch:
+        batches.append(batch)
+    rays = 0
+    for cast, sums in tracer.map_ordered(lambda b: _shade_pairs(gp, ordered, tracer, delta, b), batches):
+        rays += cast
+        for i, s in sums:
+            exact[i] = 0.5 * (s[0] + s[1])
+            noise[i] = 0.5 * (s[0] - s[1])
+    return exact, noise, rays, full
+
+
+def ray_budget(solver_rays: int | None, share: float = RAY_SHARE) -> int | None:
+    """The held-out pixels' shadow rays for a solve of ``solver_rays``: ``share`` of them, at
+    least MIN_RAYS (None: no budget, exact rows)."""
+    return None if solver_rays is None else int(max(MIN_RAYS, share * max(int(solver_rays), 0)))
+
+
+def allot(budget: int | None, weight: np.ndarray, radiance: np.ndarray, lights: int) -> np.ndarray:
+    """The rays (k,) int64 each held-out point may cast of ``budget`` (None: ``lights`` each, exact
+    rows): half shared evenly, half ∝ √weight · luminance of the solver's radiance (k, 3), which
+    is about where the subsample's variance, weighted as the estimate weights it (HT ``weight``
+    (k,)), is largest; each at least 2 (one per half)."""
+    k = len(weight)
+    if budget is None or k == 0:
+        return np.full(k, max(int(lights), 2), np.int64)
+    need = np.sqrt(np.maximum(weight, 0)) * np.abs(_luminance(np.nan_to_num(np.asarray(radiance, np.float64))))
+    share = np.full(k, 1.0 / k)
+    if need.sum() > 0:
+        share = 0.5 * share + 0.5 * need / need.sum()
+    return np.maximum(2, np.floor(budget * share)).astype(np.int64)
+
+
+def exact_radiance(gp, lights, tracer, delta: float, rng: np.random.Generator, per_point,
+                   stats=None) -> tuple[np.ndarray, np.ndarray, int, int]:
+    """``subsampled_radiance`` of gather points ``gp`` (exact where a point's lights are at most
+    its ``per_point``) with its rays counted into ``stats.estimate_rays`` (not ``rays_cast``): a
+    copy of ``tracer`` that shares its Embree scene, threads, ray clock and cancellation but counts
+    into nothing. Returns (exact (k, 3), noise (k, 3), rays cast, (k,) rays of each exact row)."""
     t = copy.copy(tracer)
-    t.stats = counter
-    exact = matrix.shade_sum(gp, lights, t, delta, counter)
+    t.stats = None
+    exact, noise, rays, full = subsampled_radiance(gp, lights, t, delta, rng, per_point)
     if stats is not None:
-        stats.estimate_rays += counter.rays_cast
-    return exact, counter.rays_cast
+        stats.estimate_rays += rays
+    return exact, noise, rays, full
 
 
-def held_out(gp, radiance, width, lights, tracer, delta, rng, stats=None, draws: int = HELD_OUT) -> HeldOut:
-    """Draw held-out gather points (``picks``) and shade them exactly (``exact_radiance``)."""
+def held_out(gp, radiance, width, lights, tracer, delta, rng, stats=None, draws: int = HELD_OUT,
+             solver_rays: int | None = None) -> HeldOut:
+    """Draw held-out gather points (``picks``) and estimate their exact radiance
+    (``exact_radiance``) with ``ray_budget(solver_rays)`` rays shared by ``allot`` (None: exact)."""
     pick, q, n_draws = picks(gp, radiance, width, rng, draws)
     index, count = np.unique(pick, return_counts=True)
-    exact, rays = exact_radiance(gp.subset(index), lights, tracer, delta, stats)
-    return HeldOut(index.astype(np.int64), gp.pixel[index], count.astype(np.int64), q[index], n_draws, exact, rays)
+    weight = count / (n_draws * q[index])
+    per_point = allot(ray_budget(solver_rays), weight, np.asarray(radiance)[index], len(lights))
+    exact, noise, rays, full = exact_radiance(gp.subset(index), lights, tracer, delta, rng, per_point, stats)
+    return HeldOut(index.astype(np.int64), gp.pixel[index], count.astype(np.int64), q[index], n_draws, exact, rays,
+                   noise=noise, full_rays=int(full.sum()), per_point=per_point, lit=full)
 
 
-def reference_norm2(image_rgb: np.ndarray, pixel: np.ndarray, diff: np.ndarray, weight: np.ndarray) -> float:
+def noisy(diff: np.ndarray, weight: np.ndarray, noise: np.ndarray | None) -> bool:
+    """Whether the subsample's noise² (``subsampled_radiance``) is more than NOISE_SHARE of the raw
+    Σ w ‖ΔI‖² on the held-out pixels: the solver's error is then too small against it to be told
+    apart reliably."""
+    raw = float(np.sum(weight * np.sum(np.nan_to_num(np.asarray(diff, np.float64)) ** 2, 1)))
+    return _noise2(weight, noise) > NOISE_SHARE * raw
+
+
+def resample(held: HeldOut, gp, lights, tracer, delta, rng, stats=None, cap: int | None = None) -> HeldOut | None:
+    """The same held-out points with twice their rays: a fresh subsample of 2 · per_point each,
+    combined with the one they have as X = (s X_old + 2s X_new)/(3s) (independent; its noise
+    ν = (ν_old + 2 ν_new)/3 keeps E[ν²] = Var X), or None when the new rays would take the points
+    past ``cap`` rays in all or they are exact already."""
+    if (held.per_point is None or held.lit is None or np.all(held.per_point >= held.lit)
+            or (cap is not None and 3 * held.rays > cap)):
+        return None
+    extra = 2 * held.per_point
+    exact, noise, rays, full = exact_radiance(gp.subset(held.index), lights, tracer, delta, rng, extra, stats)
+    a = np.where(extra >= held.lit, 0.0, held.per_point / (held.per_point + extra))[:, None]  # exact rows alone
+    return dataclasses.replace(held, exact=a * held.exact + (1 - a) * exact, noise=a * held.noise + (1 - a) * noise,
+                               rays=held.rays + rays, per_point=held.per_point + extra)
+
+
+def _noise2(weight, noise) -> float:
+    return 0.0 if noise is None else float(np.sum(weight * np.sum(np.asarray(noise, np.float64) ** 2, 1)))
+
+
+def reference_norm2(image_rgb: np.ndarray, pixel: np.ndarray, diff: np.ndarray, weight: np.ndarray,
+                    noise: np.ndarray | None = None) -> float:
     """‖I_ref‖² estimated from the image (P, 3) and the held-out differences (``relative_error``'s
     denominator), floored at a quarter of ‖I‖²."""
     img = np.asarray(image_rgb, np.float64).reshape(-1, 3)
     diff = np.nan_to_num(np.asarray(diff, np.float64))
     own = float(np.sum(img * img))
-    return max(own + float(np.sum(weight * np.sum(2 * img[pixel] * diff + diff * diff, 1))), 0.25 * own)
+    ref2 = own + float(np.sum(weight * np.sum(2 * img[pixel] * diff + diff * diff, 1))) - _noise2(weight, noise)
+    return max(ref2, 0.25 * own)
 
 
-def relative_error(image_rgb: np.ndarray, pixel: np.ndarray, diff: np.ndarray, weight: np.ndarray) -> float:
+def error2(diff: np.ndarray, weight: np.ndarray, noise: np.ndarray | None = None) -> float:
+    """‖I − I_ref‖² estimated from the held-out differences diff (k, 3) (reference − image, the
+    reference subsampled) and their weights (k,): Σ w (‖ΔI‖² − ‖noise‖²), the subsample's own
+    variance (noise (k, 3), ``subsampled_radiance``) taken out, but never below NOISE_FLOOR of the
+    raw Σ w ‖ΔI‖² (where the noise swamps the error, ``noisy``, a small overestimate beats 0)."""
+    diff = np.nan_to_num(np.asarray(diff, np.float64))
+    raw = float(np.sum(weight * np.sum(diff * diff, 1)))
+    return max(raw - _noise2(weight, noise), NOISE_FLOOR * raw, 0.0)
+
+
+def relative_error(image_rgb: np.ndarray, pixel: np.ndarray, diff: np.ndarray, weight: np.ndarray,
+                   noise: np.ndarray | None = None) -> float:
     """The estimated relative L2 error of an image.
 
     image_rgb: (P, 3) the image's linear RGB over the window's pixels (film included); pixel: (k,)
     the held-out pixels; diff: (k, 3) float64 ΔI = reference − image there; weight: (k,) their
-    Horvitz–Thompson weights. Returns ‖ΔI‖/‖I_ref‖ estimated (module docstring), ≥ 0 and finite."""
-    img = np.asarray(image_rgb, np.float64).reshape(-1, 3)
-    diff = np.nan_to_num(np.asarray(diff, np.float64))
-    err2 = float(np.sum(weight * np.sum(diff * diff, 1)))
-    own = float(np.sum(img * img))
-    ref2 = own + float(np.sum(weight * np.sum(2 * img[pixel] * diff + diff * diff, 1)))
-    ref2 = max(ref2, 0.25 * own)  # a reference darker than half the image is not what it estimated
+    Horvitz–Thompson weights; noise: (k, 3) the subsampled reference's half-difference
+    (``subsampled_radiance``; None: exact). Returns ‖ΔI‖/‖I_ref‖ estimated (module docstring),
+    ≥ 0 and finite."""
+    err2 = error2(diff, weight, noise)
+    ref2 = reference_norm2(image_rgb, pixel, diff, weight, noise)
     if err2 <= 0:
         return 0.0
     if not ref2 > 0:
-        return float("inf") if err2 > 0 else 0.0
+        return float("inf")
     return float(np.sqrt(err2 / ref2))
 
 
@@ -171,23 +444,34 @@ class ErrorEstimate:
     """The estimate over a render's passes (module docstring).
 
     After each pass, ``add_pass`` with its gather points and the solver's radiance: the first pass
-    with a solver draws the pixels, every pass shades its gather points at them exactly (or takes a
-    solver's own ``HeldOut`` of the same pixels, as AUTO's) and accumulates ΔI. ``value(image)``
-    then gives the estimate for the finished image."""
+    with a solver draws the pixels, every pass estimates its gather points' exact radiance at them
+    (``exact_radiance``, with ``ray_budget`` of the rays the pass's solver cast, counted from
+    ``stats.rays_cast``, and more while ``noisy``) or takes a solver's own ``HeldOut`` of the same pixels (AUTO's), and
+    accumulates ΔI and the subsample's noise. ``value(image)`` then gives the estimate for the
+    finished image."""
 
     def __init__(self, width: int, rng: np.random.Generator, draws: int = HELD_OUT):
         self.width, self.rng, self.draws = width, rng, draws
         self.pixel = None     # (k,) held-out window pixels
         self.weight = None    # (k,) Horvitz–Thompson weights
         self.diff = None      # (k, 3) Σ_passes w (exact − solver)
+        self.noise = None     # (k, 3) Σ_passes w · noise (independent passes: its square sums their variances)
         self.exact = True     # only exact passes so far
         self.given = None     # a single pass's solver's own estimate (HeldOut.estimate)
         self.passes = 0       # passes with a solver
+        self.rays_seen = 0    # stats.rays_cast at the last pass: the next pass's solver rays are the rest
+
+    def _solver_rays(self, stats) -> int | None:
+        if stats is None:
+            return None
+        rays, self.rays_seen = stats.rays_cast - self.rays_seen, stats.rays_cast
+        return rays
 
     def add_pass(self, gp, radiance, lights, tracer, delta, stats=None, exact: bool = False,
                  own: HeldOut | None = None) -> None:
         """Account one pass: gp its gather points, radiance (m, 3) what the solver gave them; exact:
         the solver was brute force (nothing to add); own: the solver's held-out of this pass."""
+        solver_rays = self._solver_rays(stats)
         if exact or not len(gp):
             return
         self.exact = False
@@ -197,10 +481,12 @@ class ErrorEstimate:
             if own is not None:
                 sel = own
             else:
-                sel = held_out(gp, radiance, self.width, lights, tracer, delta, self.rng, stats, self.draws)
+                sel = held_out(gp, radiance, self.width, lights, tracer, delta, self.rng, stats, self.draws,
+                               solver_rays)
+                sel = self._until_quiet(sel, gp, radiance, lights, tracer, delta, stats, solver_rays)
             self.pixel, self.weight = sel.pixel, sel.weight
-            self.diff = np.zeros((len(sel.pixel), 3))
-            self._accumulate(sel.index, np.arange(len(sel.index)), sel.exact, gp, radiance)
+            self.diff, self.noise = np.zeros((len(sel.pixel), 3)), np.zeros((len(sel.pixel), 3))
+            self._accumulate(sel.index, np.arange(len(sel.index)), sel.exact, sel.noise, gp, radiance)
             return
         order = np.argsort(gp.pixel, kind="stable")
         at = np.searchsorted(gp.pixel, self.pixel, sorter=order)
@@ -208,13 +494,35 @@ class ErrorEstimate:
         found = gp.pixel[order[at]] == self.pixel
         index, slot = order[at[found]], np.flatnonzero(found)
         if own is not None and np.array_equal(own.index, np.sort(index)):  # own.index is sorted
-            exact_r = own.exact[np.searchsorted(own.index, index)]
+            where = np.searchsorted(own.index, index)
+            exact_r, noise_r = own.exact[where], None if own.noise is None else own.noise[where]
         else:
-            exact_r, _ = exact_radiance(gp.subset(index), lights, tracer, delta, stats)
-        self._accumulate(index, slot, exact_r, gp, radiance)
+            weight = self.weight[slot]
+            per_point = allot(ray_budget(solver_rays), weight, np.asarray(radiance)[index], len(lights))
+            exact_r, noise_r, rays, full = exact_radiance(gp.subset(index), lights, tracer, delta, self.rng, per_point,
+                                                          stats)
+            # this pass's rows as a HeldOut of the same HT weights (count 1, one draw, q = 1/weight)
+            rows = HeldOut(index, self.pixel[slot], np.ones(len(index), np.int64), 1.0 / weight, 1, exact_r, rays,
+                           noise=noise_r, full_rays=int(full.sum()), per_point=per_point, lit=full)
+            rows = self._until_quiet(rows, gp, radiance, lights, tracer, delta, stats, solver_rays)
+            exact_r, noise_r = rows.exact, rows.noise
+        self._accumulate(index, slot, exact_r, noise_r, gp, radiance)
 
-    def _accumulate(self, index, slot, exact_r, gp, radiance):
+    def _until_quiet(self, sel: HeldOut, gp, radiance, lights, tracer, delta, stats, solver_rays) -> HeldOut:
+        """``sel`` resampled with 3× the rays (``resample``) while its noise swamps the pass's
+        difference (``noisy``) and its rays stay within MAX_RAY_SHARE of the solver's."""
+        cap = ray_budget(solver_rays, MAX_RAY_SHARE)
+        while noisy(sel.exact - np.asarray(radiance)[sel.index], sel.weight, sel.noise):
+            more = resample(sel, gp, lights, tracer, delta, self.rng, stats, cap)
+            if more is None:
+                break
+            sel = more
+        return sel
+
+    def _accumulate(self, index, slot, exact_r, noise_r, gp, radiance):
         self.diff[slot] += (np.asarray(exact_r, np.float64) - np.asarray(radiance, np.float64)[index]) * gp.weight
+        if noise_r is not None:
+            self.noise[slot] += np.asarray(noise_r, np.float64) * gp.weight
 
     def value(self, image_rgb: np.ndarray, scale: float = 1.0) -> float | None:
         """The estimated relative error of the finished image (P, 3) or (h, w, ≥3), whose passes
@@ -225,4 +533,4 @@ class ErrorEstimate:
         if self.given is not None and scale == 1.0:
             return float(self.given)
         img = np.asarray(image_rgb)[..., :3].reshape(-1, 3)
-        return relative_error(img, self.pixel, self.diff * scale, self.weight)
+        return relative_error(img, self.pixel, self.diff * scale, self.weight, self.noise * scale)

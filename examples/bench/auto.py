@@ -90,6 +90,7 @@ def main(argv=None):
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--no-sweep", action="store_true", help="AUTO only")
+    ap.add_argument("--no-auto", action="store_true", help="the estimate's sweep only")
     ap.add_argument("--brute-force-cpu", action="store_true", help="time brute force afresh (CPU) beside AUTO")
     a = ap.parse_args(argv)
     os.makedirs(OUT, exist_ok=True)
@@ -115,7 +116,7 @@ def main(argv=None):
             print(f"  {solver:<22} {kw!s:<42} true {100 * true:6.2f} %  est {100 * est:6.2f} %  "
                   f"ratio {row['ratio']:.2f}  estimate rays {row['estimate_rays'] / max(row['solver_rays'], 1):.0%}"
                   f" of the solver's", flush=True)
-        for target in a.targets:
+        for target in ([] if a.no_auto else a.targets):
             out, sec, cpu = _timed(scene, RenderSettings(**{**base.__dict__, "solver": "AUTO", "target_error": target}))
             true = rel_l2(out.combined, ref)
             row = dict(scene=name, target=target, seconds=round(sec, 2), cpu=round(cpu, 2), true=true,
@@ -127,7 +128,8 @@ def main(argv=None):
     if est_rows:
         write_csv(os.path.join(OUT, "auto_estimate.csv"), est_rows)
         plot(os.path.join(OUT, "auto_estimate.png"), est_rows)
-    write_csv(os.path.join(OUT, "auto_targets.csv"), auto_rows)
+    if auto_rows:
+        write_csv(os.path.join(OUT, "auto_targets.csv"), auto_rows)
 
 
 if __name__ == "__main__":

@@ -97,3 +97,48 @@ def test_held_out_draws_are_unbiased_horvitz_thompson_weights():
         assert count.sum() == draws == error_estimate.HELD_OUT and np.all(np.diff(index) > 0)
         totals.append(np.sum(count / (draws * q)))
     assert np.mean(totals) == pytest.approx(m, rel=0.03)
+
+
+def test_subsampled_rows_are_unbiased_and_their_halves_measure_their_own_noise():
+    """The held-out pixels' exact radiance from a subsample of the lights (every emitter kind,
+    occluders): over seeds its mean is brute force's (within 4 standard errors), it casts at most
+    per_point rays a point, and the halves' noise² is on average the estimate's own variance."""
+    from scenes import Prepared, mixed_scene
+    p = Prepared(mixed_scene(24), budget=64)
+    idx = np.arange(0, len(p.gp), 5)[:48]
+    gp, ref = p.gp.subset(idx), p.reference[idx]
+    per_point = 16
+    assert len(p.lights) > 4 * per_point
+    runs = [error_estimate.subsampled_radiance(gp, p.lights, p.tracer, p.delta, np.random.default_rng(s), per_point)
+            for s in range(120)]
+    exact = np.array([r[0] for r in runs])
+    noise2 = np.array([np.sum(r[1] ** 2) for r in runs])
+    assert all(0 < r[2] <= per_point * len(idx) for r in runs)
+    assert runs[0][3].sum() > 4 * per_point * len(idx)  # brute force of these points casts far more
+    var = exact.var(0, ddof=1)  # (k, 3) over the seeds
+    bias2 = np.sum((exact.mean(0) - ref) ** 2)
+    assert bias2 <= 4 * np.sum(var) / len(runs), (bias2, np.sum(var) / len(runs))
+    assert np.mean(noise2) == pytest.approx(np.sum(var), rel=0.25)
+
+
+def test_subsampled_rows_with_a_ray_per_light_are_exact():
+    from scenes import Prepared, mixed_scene
+    p = Prepared(mixed_scene(16), budget=16)
+    exact, noise, rays, full = error_estimate.subsampled_radiance(p.gp, p.lights, p.tracer, p.delta,
+                                                                  np.random.default_rng(0), len(p.lights))
+    np.testing.assert_allclose(exact, p.reference, rtol=1e-6, atol=1e-9 * np.abs(p.reference).max())
+    assert not np.any(noise) and rays == full.sum()
+
+
+def test_the_held_out_pixels_cost_a_tenth_of_the_solver_s_rays():
+    """On the hall with 20,000 lights the held-out pixels' rays are at most RAY_SHARE of the
+    solver's (brute force of 256 pixels would be 5 M), and the estimate still within 2×."""
+    import hall
+    scene = hall.build(20000, 48, 36)
+    ref = render(scene, RenderSettings(solver="BRUTE_FORCE")).combined
+    out = render(scene, RenderSettings(solver="LIGHTCUTS", cut_size=100, cut_error=0.04))
+    st = out.stats
+    assert st.estimate_rays <= max(error_estimate.MIN_RAYS, error_estimate.RAY_SHARE * st.rays_cast)
+    assert st.estimate_rays < 0.02 * error_estimate.HELD_OUT * st.lights
+    true = rel_l2(out.combined, ref)
+    assert 0.5 * true <= st.error_estimate <= 2.0 * true, (st.error_estimate, true)

@@ -26,7 +26,9 @@ from .visibility import RayTracer
 
 __all__ = ["render", "RenderOutput", "RenderCancelled", "SceneError", "ray_offset", "clean_geometry"]
 
-RAY_OFFSET_FRACTION = 1e-5  # ray offsets and segment shortening, as a fraction of the scene diagonal
+# ray offsets and segment shortening: this many float32 rounding steps (2^-23, relative) at the largest
+# coordinate of the scene's bounding box (docs/architecture.md §7)
+RAY_OFFSET_ULPS = 32
 PASS_SAMPLES = 1  # gather points per pixel in one pass (one solve); memory is one pass's
 
 
@@ -44,10 +46,17 @@ class RenderOutput:
     warnings: list = field(default_factory=list)
 
 
-def ray_offset(scene: Scene, diagonal: float | None = None) -> float:
-    """Ray origin offset and segment shortening [m], tied to the scene's bounding box (diagonal:
-    its diagonal [m] when already known, e.g. of the kept triangles)."""
-    return RAY_OFFSET_FRACTION * (scene.diagonal() if diagonal is None else diagonal)
+def ray_offset(scene: Scene, triangles=None) -> float:
+    """Ray origin offset and segment shortening δ [m], tied to the scene's bounding box (of the
+    triangles kept, ``triangles``, see ``Scene.bounds``): RAY_OFFSET_ULPS float32 rounding steps
+    at its largest absolute coordinate M, δ = 32 · 2⁻²³ · M ≈ 3.8e-6 · M (≥ 1.1e-6 · D, since
+    M ≥ D / (2√3)). That is the least offset the float32 gather points, light samples and Embree's
+    own rounding cannot undercut anywhere in the box; every occluder nearer a receiver than δ is
+    missed, so δ is no larger (a fixed fraction 1e-5 of D let sunlight through crossing leaves
+    under a 200 m ground: docs/benchmarks.md, 'Brute force against Cycles')."""
+    lo, hi = scene.bounds(triangles)
+    largest = max(float(np.max(np.abs(lo))), float(np.max(np.abs(hi))), 1e-6)
+    return RAY_OFFSET_ULPS * 2.0 ** -23 * largest
 
 
 def clean_geometry(scene: Scene, warnings: list) -> np.ndarray:
@@ -309,7 +318,7 @@ def render(scene: Scene, settings: RenderSettings | None = None, progress=None, 
     with stats.phase("setup"):
         # the box of the kept triangles: skipped ones and loose vertices must not move the epsilons
         diagonal = scene.diagonal(keep)
-        delta = ray_offset(scene, diagonal)
+        delta = ray_offset(scene, keep)
         shadow = RayTracer(scene.vertices, shadow_tris, settings.threads, settings.chunk_rays, cancelled, stats)
         cam_tracer = RayTracer(scene.vertices, scene.triangles[cam_sel], settings.threads, settings.chunk_rays,
                                cancelled, stats, pool=shadow.pool, clock=shadow.clock)

@@ -67,6 +67,10 @@ class Spec:
 
 
 HEADLINE = "MRCS 300×900"  # the default setting, the summary's equal-time comparison
+METHODS = {"MRCS": "MRCS", "VISIBILITY_CLUSTERING": "visibility clustering", "AUTO": "AUTO"}
+# Part of the cache key of RowCol's cached references: bump it when brute force's image changes for
+# the same scene and settings (2: the ray offset of 2026-12-15, 32 float32 steps instead of 1e-5·D).
+REFERENCE_VERSION = 2
 
 
 def _mrcs(r, c):
@@ -173,7 +177,7 @@ def render_rowcol(scene, solver, settings: dict, threads: int):
     from rowcol.addon import engine
     scene.render.engine = 'ROWCOL'
     props = scene.rowcol
-    for k, v in {"solver": solver, "threads": threads, "seed": 0, **settings}.items():
+    for k, v in {"solver": solver, "threads": threads, "seed": 0, "pixel_samples": 1, **settings}.items():
         setattr(props, k, v)
     img, sec = _timed_still(scene)
     return img, sec, engine.last_stats(scene.name)
@@ -210,7 +214,7 @@ def time_to(points, target):
 
 
 # -- one scene --------------------------------------------------------------------------------------
-def run_scene(name, spec, quick, threads, log, budgets=()):
+def run_scene(name, spec, quick, threads, log, budgets=(), pixel_samples=1):
     log(f"\n== {name}: {spec.title}")
     path = blend_file(name, quick)
     scene = open_scene(path)
@@ -229,7 +233,7 @@ def run_scene(name, spec, quick, threads, log, budgets=()):
         log("  brute force (cached afterwards) ...")
         img, sec, stats = render_rowcol(scene, "BRUTE_FORCE", spec.rowcol, threads)
         return dict(image=img, seconds=sec, stats=np.array(stats), load=_loadavg(), cpu=CPU["last"])
-    ref = cached(os.path.join(CACHE, f"evt_{tag}_bf_{setting_key}_t{threads}.npz"), make_ref)
+    ref = cached(os.path.join(CACHE, f"evt_{tag}_bf_{setting_key}_t{threads}_v{REFERENCE_VERSION}.npz"), make_ref)
     ref_img, ref_sec = ref["image"], float(ref["seconds"])
     log(f"  brute force: {ref_sec:.1f} s ({ref['stats']}; load {float(ref['load']):.1f} when measured)")
 
@@ -268,7 +272,7 @@ def run_scene(name, spec, quick, threads, log, budgets=()):
         img, sec, stats = render_rowcol(scene, solver, {**spec.rowcol, **settings}, threads)
         e_bf, e_cy = rel_l2(img, ref_img), rel_l2(img, cyc)
         bad = int(np.count_nonzero(~np.isfinite(img)))
-        rows.append(dict(scene=name, method="MRCS" if solver == "MRCS" else "visibility clustering",
+        rows.append(dict(scene=name, method=METHODS[solver],
                          setting=label, seconds=round(sec, 2), rel_l2_vs_brute=round(e_bf, 5),
                          rel_l2_vs_cycles=round(e_cy, 5), cycles_sigma=round(sigma, 5), stats=stats,
                          cpu_seconds=round(CPU["last"], 2), load=round(_loadavg(), 1)))
@@ -294,9 +298,35 @@ def run_scene(name, spec, quick, threads, log, budgets=()):
             log(f"  {method + ' K=' + str(budget or 'auto'):<28} {sec:7.1f} s ({CPU['last']:.1f} s CPU, load "
                 f"{_loadavg():.1f})  vs brute force {e_bf:.4f}  vs Cycles {e_cy:.4f}  [{stats}]")
 
+    # 3c. brute force with N gather points per pixel through the same 0.01 px filter. Cycles'
+    #     converged pixel is the integral over that footprint (±0.01 px); one gather point, the
+    #     pixel centre, is not, and where sub-pixel geometry crosses the footprint (the trees'
+    #     leaves and twigs against the sky: 2 % of the quick image's pixels) the two differ by
+    #     whole pixels of contrast. Each pass also draws its own light set (sun and sky samples).
+    if pixel_samples > 1:
+        def make_ref_n():
+            log(f"  brute force, {pixel_samples} pixel samples (cached afterwards) ...")
+            img, sec, stats = render_rowcol(scene, "BRUTE_FORCE", {**spec.rowcol, "pixel_samples": pixel_samples},
+                                            threads)
+            return dict(image=img, seconds=sec, stats=np.array(stats), load=_loadavg(), cpu=CPU["last"])
+        refn = cached(os.path.join(CACHE, f"evt_{tag}_bf_{setting_key}_n{pixel_samples}_t{threads}"
+                                          f"_v{REFERENCE_VERSION}.npz"), make_ref_n)
+        e_bf, e_cy = rel_l2(refn["image"], ref_img), rel_l2(refn["image"], cyc)
+        rows.append(dict(scene=name, method=f"brute force N={pixel_samples}",
+                         setting=f"brute force, {pixel_samples} pixel samples",
+                         seconds=round(float(refn["seconds"]), 2),
+                         rel_l2_vs_brute=round(e_bf, 5), rel_l2_vs_cycles=round(e_cy, 5), cycles_sigma=round(sigma, 5),
+                         stats=str(refn["stats"]), cpu_seconds=round(float(refn["cpu"]), 2),
+                         load=round(float(refn["load"]), 1)))
+        log(f"  brute force, {pixel_samples} pixel samples: {float(refn['seconds']):.1f} s ({float(refn['cpu']):.1f} s "
+            f"CPU, load {float(refn['load']):.1f} when measured)  vs brute force {e_bf:.4f}  vs Cycles {e_cy:.4f} "
+            f"(mean ratio {refn['image'].mean() / cyc.mean():.4f})")
+        write_png(prefix + f"_brute_n{pixel_samples}.png", refn["image"])
+
     # 4. Cycles sweep: the listed sample counts, then doubling until Cycles has taken longer than
-    #    the slowest RowCol point (so every RowCol time has a Cycles error to compare with)
-    slowest = max(r["seconds"] for r in rows[2:])
+    #    the slowest RowCol point (so every RowCol time has a Cycles error to compare with; brute
+    #    force at other settings is a reference, not a point to compare)
+    slowest = max(r["seconds"] for r in rows[2:] if not r["method"].startswith("brute force"))
     spp, listed = None, list(spec.cycles_spp)
     while True:
         spp = listed.pop(0) if listed else 2 * spp
@@ -422,6 +452,13 @@ def main(argv=None):
     ap.add_argument("--budgets", type=lambda v: [int(x) for x in v.split(",") if x.strip()], default=[],
                     help="light_budget values (0 = automatic) at which to render brute force and the headline "
                          "MRCS as well, against converged Cycles (e.g. 64,0)")
+    ap.add_argument("--pixel-samples", type=int, default=1,
+                    help="also render brute force with this many gather points per pixel (the 0.01 px filter's "
+                         "footprint, which converged Cycles integrates), against converged Cycles")
+    ap.add_argument("--converged-spp", type=int, default=0,
+                    help="samples per seed of the converged Cycles references (default: the scene's)")
+    ap.add_argument("--sweep", default="",
+                    help="only these sweep points, by label (comma-separated, e.g. 'MRCS 300×900,AUTO')")
     ap.add_argument("--summary-only", action="store_true",
                     help="render nothing: rebuild the summary from the scenes' CSVs in out/bench/")
     a = ap.parse_args(argv)
@@ -443,7 +480,16 @@ def main(argv=None):
         f"{bpy.app.version_string}, {os.cpu_count()} CPUs")
     t0 = time.perf_counter()
     for n in names if not a.summary_only else ():
-        run_scene(n, specs[n], a.quick, a.threads, log, a.budgets)
+        spec = specs[n]
+        if a.converged_spp:
+            spec = dataclasses.replace(spec, converged_spp=a.converged_spp)
+        if a.sweep:
+            want = [w.strip() for w in a.sweep.split(",") if w.strip()]
+            sweep = [p for p in spec.sweep if p[0] in want]
+            if "AUTO" in want:
+                sweep.append(("AUTO", "AUTO", {}))  # the default solver at its default target
+            spec = dataclasses.replace(spec, sweep=sweep)
+        run_scene(n, spec, a.quick, a.threads, log, a.budgets, a.pixel_samples)
     # the summary and the combined CSV hold every scene's last run (this one's and earlier ones')
     summaries, all_rows = [], []
     for n in specs:

@@ -19,10 +19,10 @@ intensity; ``core.matrix``). Then Σ_j c_e G_j V_j L_j = U_e · Σ_j G_j V_j L_j
 Lambert term is Heitz's estimator exactly (its BRDF is constant over e). The GGX lobes get their
 own ratio U_s/D_s of the lobe's unshadowed integral (linearly transformed cosines, ``core.ltc``) to
 the samples' sum of it (``matrix.glossy_factor``). Because the factors only rescale matrix elements, every solver keeps
-its structure and its guarantees against brute force (LightSlice's representatives stay unbiased
-for Σ_j A_ij, visibility clustering shades the scaled elements). MRCS's columns take D_e from
-their representatives instead (``LightSet.ratio``, ``core.mrcs``): the ratio estimator over them,
-consistent rather than unbiased, and exact wherever a pixel sees all or none of them.
+its structure and its guarantees against brute force (visibility clustering shades the scaled
+elements). MRCS's and LightSlice's columns take D_e from their representatives instead
+(``LightSet.ratio``, ``core.mrcs``): the ratio estimator over them, consistent rather than
+unbiased, and exact wherever a pixel sees all or none of them.
 
 **Unshadowed irradiance** U_e = L_e · P_e(x), P_e the projected solid angle of e above the
 receiver's horizon [sr], by emitter kind:

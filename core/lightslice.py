@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from . import clustering, matrix
+from . import clustering, matrix, mrcs
 from .gather import GatherPoints
 from .mrcs import global_clustering, representatives
 from .stats import phase, sub_progress
@@ -188,6 +188,8 @@ def solve(ctx: SolveContext) -> LightSliceResult:
         else:
             seen, candidates = None, lights
         by_row = rho.reshape(len(candidates), len(rows), 3)
+        light_sums = mrcs.light_luminance(rho) if mrcs.RATIO_FROM_REPRESENTATIVES and lights.emitters is not None \
+            else None  # β_e of the slices' representatives (mrcs.column_lights), from every row
         glabels, _ = global_clustering(rho, norms, n_columns, candidates, streams.clustering, tracer.check_cancel)
         tasks = []
         before = after = 0.0
@@ -208,7 +210,7 @@ def solve(ctx: SolveContext) -> LightSliceResult:
             if len(rows) > 1:
                 lab, lnorm = keep_unseen(lab, lnorm, glabels, norms)
             chosen, weight = representatives(candidates, lab, lnorm, streams.representatives)
-            tasks.append((members[s], candidates.scaled(chosen, weight)))
+            tasks.append((members[s], mrcs.column_lights(candidates, lab, chosen, weight, light_sums)))
             if progress is not None and s % 32 == 0:
                 progress(0.15 + 0.1 * s / len(rows), "Refining slices")
         del rho, by_row

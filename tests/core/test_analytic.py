@@ -456,14 +456,14 @@ def test_solvers_stay_unbiased_with_exact_emitters(lit_by_emitters, solver):
 
 
 def test_mrcs_ratio_over_its_representatives_is_exact_for_an_unoccluded_emitter():
-    """MRCS's columns estimate an emitter's shadowed and unshadowed sums with the same
-    representatives (``mrcs.RATIO_FROM_REPRESENTATIVES``): unoccluded, N̂_e = D̂_e and every
+    """MRCS's (and LightSlice's) columns estimate an emitter's shadowed and unshadowed sums with the
+    same representatives (``mrcs.RATIO_FROM_REPRESENTATIVES``): unoccluded, N̂_e = D̂_e and every
     pixel gets U_e exactly, the closed form, with 3 of the disk's 64 samples; the path that divides
     by all of the samples' D_e carries the clusters' error instead."""
     m = np.eye(4)
     m[:3, 3] = [0.3, 0.0, 0.7]
     s = Prepared(plane_scene(res=16, area_lights=area_light(AREA_DISK, 0.8, 0.8, 20.0, m)), budget=64)
-    exact = [s.mrcs(8, 3, seed=k).radiance for k in range(3)]
+    exact = [s.mrcs(8, 3, seed=k).radiance for k in range(3)] + [s.ls(4, 2, 3, 3, seed=0).radiance]
     for img in exact:
         np.testing.assert_allclose(img, s.reference, rtol=1e-5, atol=1e-10)
     from core import mrcs

@@ -371,6 +371,34 @@ def test_glossy_ratio_is_in_the_matrix_every_solver_sees(glossy_occluded):
     np.testing.assert_allclose(s.ls(6, 2, n, n, seed=1).radiance, s.reference, rtol=1e-5, atol=1e-9)
 
 
+def test_glossy_sums_taken_with_d_are_the_separate_passes_bit_for_bit(glossy_occluded):
+    """``geometry_term(glossy=...)`` (what ``evaluate`` passes) takes the glossy lobes' sums from the
+    same G as D_e — from the block's own columns where it holds an emitter whole (brute force, the
+    rows), from one pass over the samples where it holds some of them (a subset, as LightSlice's
+    and the tensor's columns) — and the block's terms equal those of a second pass over the samples
+    (``glossy_factor`` alone) exactly; and the reduced matrix is the same whatever its light chunks
+    (which end between emitters)."""
+    from core import matrix
+    s = glossy_occluded
+    gi = np.arange(len(s.gp))
+    rng = np.random.default_rng(5)
+    pick = np.sort(rng.choice(len(s.lights), len(s.lights) // 3, replace=False))
+    for lights in (s.lights, s.lights.scaled(pick, np.full(len(pick), 2.5)), s.lights.subset(slice(5, 40))):
+        glossy = (s.gp.view, matrix.glossy_lobes(s.gp.f0, s.gp.alpha))
+        assert len(glossy[1]) == 2  # the base lobe and the coat
+        shared = matrix.geometry_term(s.gp.position, s.gp.normal, lights, glossy=glossy)
+        separate = matrix.geometry_term(s.gp.position, s.gp.normal, lights)
+        assert shared[1].exact.glossy is not None and separate[1].exact.glossy is None
+        np.testing.assert_array_equal(shared[0], separate[0])
+        for (w1, c1), (w2, c2) in zip(matrix.lobes(s.gp, gi, *shared), matrix.lobes(s.gp, gi, *separate)):
+            np.testing.assert_array_equal(w1, w2)
+            np.testing.assert_array_equal(c1, c2)
+    rows = s.gp.subset(np.arange(0, len(s.gp), 5))
+    rho = matrix.reduced_matrix(rows, s.lights, s.tracer, s.delta)
+    for chunk in (7, 16, 50):
+        np.testing.assert_array_equal(matrix.reduced_matrix(rows, s.lights, s.tracer, s.delta, light_chunk=chunk), rho)
+
+
 def test_mrcs_stays_unbiased_with_glossy_ratios(glossy_occluded):
     s = glossy_occluded
     seeds = 40

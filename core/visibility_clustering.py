@@ -228,6 +228,7 @@ class VCResult:
 RAYS_PER_UNIT = 1 << 16  # shadow rays per unit of the shading pass: one Embree call of ≥ 64k rays
 TILE_POINTS = 16  # gather points per shading tile (nearby points: they see mostly the same clusters)
 TILE_ELEMENTS = 1 << 16  # (point, light) pairs per tile at least, where there are few lights
+DENSE_SHARE = 0.5  # a unit whose points see clusters of more than this share of the lights: whole-block tiles
 
 
 def morton_order(position) -> np.ndarray:
@@ -304,6 +305,8 @@ def shade_with_clustered_visibility(gp: GatherPoints, lights: LightSet, labels, 
     shaded, unoccluded, in tiles of TILE_POINTS nearby gather points (Morton order): a tile
     shades the members of every cluster visible from any of its points (about the visible share
     of the lights, not all of them), in pieces of whole clusters of about block_elements pairs.
+    Where a unit's points see clusters of more than DENSE_SHARE of the lights (a sky), its tiles
+    are blocks of about block_elements pairs instead: fewer, larger calls for the same terms.
     Each cluster's sum is its members' terms in order (``reduceat``), as when every light was
     shaded, so the image is the same. The gather points go in units of about RAYS_PER_UNIT / k
     points (``RayTracer.map_ordered``: on the ray threads and this one), each unit's rays in one
@@ -353,10 +356,12 @@ def shade_with_clustered_visibility(gp: GatherPoints, lights: LightSet, labels, 
         vis = vis.reshape(len(gi), k)
         cs = np.zeros((len(gi), k, 3))
         shaded = 0
-        for a in range(0, len(gi), tile):
-            seen = np.flatnonzero(np.any(vis[a:a + tile], axis=0))
+        # where the points see most of the lights' clusters (a sky), small tiles save nothing: blocks
+        step = tile if vis.sum(0) @ size <= DENSE_SHARE * len(gi) * n else max(tile, block_elements // max(n, 1))
+        for a in range(0, len(gi), step):
+            seen = np.flatnonzero(np.any(vis[a:a + step], axis=0))
             if len(seen):
-                shaded += tile_sums(gi[a:a + tile], seen, cs[a:a + tile])
+                shaded += tile_sums(gi[a:a + step], seen, cs[a:a + step])
         out[gi] += np.einsum("bkc,bk->bc", cs, vis)  # each point in this unit only
         return len(idx), len(gi) * k - len(idx), shaded
 

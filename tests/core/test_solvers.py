@@ -99,8 +99,9 @@ def _glossy_mixed_scene():
 @pytest.mark.parametrize("make", [lambda: occluded_scene(300, 24), _glossy_mixed_scene])
 def test_clustered_shading_of_the_visible_clusters_equals_shading_every_light(make, monkeypatch):
     """Shading only the clusters whose representative a tile of gather points sees gives the
-    image of shading every light, bit for bit, with tiles and pieces far smaller than the scene,
-    and shades fewer terms; every cluster sum it leaves out is at a point that cannot see it."""
+    image of shading every light, bit for bit, with tiles and pieces far smaller than the scene
+    or whole blocks (where most clusters are seen), and shades fewer terms; every cluster sum it
+    leaves out is at a point that cannot see it."""
     s = Prepared(make(), budget=8)
     n = len(s.lights)
     rng = np.random.default_rng(5)
@@ -110,13 +111,15 @@ def test_clustered_shading_of_the_visible_clusters_equals_shading_every_light(ma
     reps = vc.pick_representatives(terms, labels, s.lights, rng)
     ref, cs = _dense_clustered_shading(s.gp, s.lights, labels, reps, s.tracer, s.delta)
     assert ref.max() > 0
-    for tile, elements in ((vc.TILE_POINTS, matrix.BLOCK_ELEMENTS), (3, 40)):
+    for tile, elements, dense in ((vc.TILE_POINTS, matrix.BLOCK_ELEMENTS, 2.0), (3, 40, 2.0), (3, 400, 0.0),
+                                  (vc.TILE_POINTS, matrix.BLOCK_ELEMENTS, 0.0)):
         monkeypatch.setattr(vc, "TILE_POINTS", tile)
         monkeypatch.setattr(vc, "TILE_ELEMENTS", 1)
+        monkeypatch.setattr(vc, "DENSE_SHARE", dense)  # 2: always small tiles, 0: always blocks
         out, shaded = vc.shade_with_clustered_visibility(s.gp, s.lights, labels, reps, s.tracer, s.delta,
                                                          block_elements=elements)
         np.testing.assert_array_equal(out, ref)
-        assert 0 < shaded < len(s.gp) * n
+        assert 0 < shaded <= len(s.gp) * n and (dense == 0 or shaded < len(s.gp) * n)
     # the bound never rules out a cluster that shades a point
     order = np.argsort(labels, kind="stable")
     start = np.r_[0, np.flatnonzero(np.diff(labels[order])) + 1]

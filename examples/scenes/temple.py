@@ -48,7 +48,7 @@ def gable(x0, x1, y0, y1, z0, z1):
     xm = 0.5 * (x0 + x1)
     v = np.array([[x0, y0, z0], [x1, y0, z0], [xm, y0, z1], [x0, y1, z0], [x1, y1, z0], [xm, y1, z1]], np.float32)
     t = np.array([[0, 2, 1], [3, 4, 5],                 # pediments (−y, +y)
-                  [0, 1, 4], [0, 4, 3],                 # bottom
+                  [0, 4, 1], [0, 3, 4],                 # bottom (facing −z)
                   [1, 2, 5], [1, 5, 4],                 # +x slope
                   [2, 0, 3], [2, 3, 5]], np.int32)      # −x slope
     return v, t
@@ -99,12 +99,16 @@ def geometry():
     for x, y in pos:
         meshes.append((*octagonal_prism(x, y, top, top + 6.6, 0.55), M))
         meshes.append((*shapes.box((x - 0.75, y - 0.75, top + 6.6), (x + 0.75, y + 0.75, top + 6.9)), M))
-    # the cella: walls with a door toward the front (−y)
+    # the cella: walls with a door toward the front (−y). The side walls stand between the front
+    # and the back wall, so that no two boxes overlap: overlapping boxes have coplanar faces that
+    # face the same way at the corners, and Cycles, which starts a shadow ray on the surface and
+    # skips only the triangle it left, renders those faces black (its ray meets the twin face at
+    # t = 0), where RowCol's offset ray lights them
     c0, c1, h = (-4.2, -8.0), (4.2, 10.0), top + 6.9
     wall = 0.5
     meshes += [(*shapes.box((c0[0], c1[1] - wall, top), (c1[0], c1[1], h)), S),            # back
-               (*shapes.box((c0[0], c0[1], top), (c0[0] + wall, c1[1], h)), S),            # left
-               (*shapes.box((c1[0] - wall, c0[1], top), (c1[0], c1[1], h)), S),            # right
+               (*shapes.box((c0[0], c0[1] + wall, top), (c0[0] + wall, c1[1] - wall, h)), S),  # left
+               (*shapes.box((c1[0] - wall, c0[1] + wall, top), (c1[0], c1[1] - wall, h)), S),  # right
                (*shapes.box((c0[0], c0[1], top), (-1.3, c0[1] + wall, h)), S),             # front left
                (*shapes.box((1.3, c0[1], top), (c1[0], c0[1] + wall, h)), S),              # front right
                (*shapes.box((-1.3, c0[1], top + 4.5), (1.3, c0[1] + wall, h)), S)]         # lintel

@@ -9,7 +9,8 @@ widest axis of its box, so the tree is balanced: depth ⌈log₂ n⌉, 2n − 1 
 is vectorised over each level (one ``argsort`` of the n lights per level), O(n log² n) in all.
 
 **Slices** (``make_slices``): gather points grouped by a kd-tree over position (in units of the scene
-diagonal) and normal, at most ``size`` points and ``SLICE_EXTENT`` of the diagonal wide each, split
+diagonal) and normal, at most ``size`` points (per point: the smallest of a slice's points holds)
+and ``SLICE_EXTENT`` of the diagonal wide each, split
 one level at a time. A slice is bounded by the box of its points, the cone of its shading normals
 and the largest diffuse reflectance ρ/π of its receivers (``SliceBounds``).
 
@@ -293,9 +294,10 @@ def _lobe_amplitudes(gp, rows):
     return k, np.stack([alpha, coat_a], 1)
 
 
-def make_slices(position, normal, scale: float, size: int, extent: float = SLICE_EXTENT) -> np.ndarray:
+def make_slices(position, normal, scale: float, size, extent: float = SLICE_EXTENT) -> np.ndarray:
     """Labels (m,) int64 in 0..S−1 grouping gather points (position, normal (m, 3) float32) into
-    slices of at most ``size`` points, each at most ``extent`` · scale wide along every axis: a
+    slices of at most ``size`` points (an int, or (m,) int64 per point: a slice holds at most the
+    smallest size of its points), each at most ``extent`` · scale wide along every axis: a
     kd-tree over (position / scale, normal × NORMAL_WEIGHT), each slice that breaks either rule
     split at its median along its widest feature, all slices of a level at once (a slice's bound
     holds for its whole box, so a slice across a depth edge would bound lights near either side
@@ -307,12 +309,14 @@ def make_slices(position, normal, scale: float, size: int, extent: float = SLICE
                            normal.astype(np.float64) * NORMAL_WEIGHT], 1)
     order = np.arange(m, dtype=np.int64)
     bounds = np.array([0, m], np.int64)  # slices are order[bounds[k]:bounds[k+1]]
-    size = max(1, int(size))
+    per_point = np.ndim(size) > 0
+    size = np.maximum(np.asarray(size, np.int64), 1) if per_point else max(1, int(size))
     while True:
         s, e = bounds[:-1], bounds[1:]
         f = feat[order]
         ext = np.maximum.reduceat(f, s, axis=0) - np.minimum.reduceat(f, s, axis=0)
-        big = ((e - s) > size) | (((e - s) > 1) & (ext[:, :3].max(1) > extent))
+        limit = np.minimum.reduceat(size[order], s) if per_point else size
+        big = ((e - s) > limit) | (((e - s) > 1) & (ext[:, :3].max(1) > extent))
         if not np.any(big):
             break
         ss, ee, ext = s[big], e[big], ext[big]

@@ -4,8 +4,9 @@ Lightcuts (Walter et al. 2005) with Yuksel's stochastic representatives (2019), 
 similar gather points instead of per pixel, built on the tree of ``core.light_tree``:
 
 1. **Tree and slices.** A balanced tree over the lights, and slices of at most ``SLICE_POINTS``
-   gather points at most ``light_tree.SLICE_EXTENT`` of the scene wide (a kd-tree over position
-   and normal), each with a bound on its receivers.
+   gather points (``GLOSSY_SLICE_POINTS`` where a slice holds a sharp glossy receiver) at most
+   ``light_tree.SLICE_EXTENT`` of the scene wide (a kd-tree over position and normal), each with
+   a bound on its receivers.
 2. **Pilot.** Per slice a cut of ``PILOT_SIZE`` nodes, refined by bound alone (the largest first),
    and one representative per node (below) shade the slice's points: Î_i, an unbiased but noisy
    estimate of every gather point's radiance, used only to set the threshold of step 3.
@@ -39,7 +40,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from . import light_tree, matrix
+from . import brdf, light_tree, matrix
 from .lights import DIRECTIONAL, LUMINANCE
 from .stats import phase
 
@@ -47,6 +48,8 @@ if TYPE_CHECKING:
     from .solve_context import SolveContext
 
 SLICE_POINTS = 64  # gather points per slice (at most): one cut per slice
+GLOSSY_SLICE_POINTS = 16  # at most, in slices that hold a sharp glossy receiver (its lobe's bound narrows with
+SHARP_ALPHA = 0.15  # the slice): a GGX lobe (base or coat) of α below this (roughness 0.39; Principled's is 0.5)
 PILOT_SIZE = 32  # nodes of the pilot cut per slice: shadow rays per gather point spent on the threshold
 IMPORTANCE = True  # representatives drawn ∝ light_tree.node_importance (False: ∝ luminance alone)
 CHUNK_ENTRIES = 1 << 19  # (slice, node) entries of the cuts handled at once (memory bound)
@@ -212,6 +215,20 @@ def light_tree_of(lights, check=None) -> light_tree.LightTree:
     return tree
 
 
+def slice_points(gp):
+    """The slices' size limit: SLICE_POINTS, or where some receiver has a sharp GGX lobe (base or
+    coat of α < SHARP_ALPHA), per gather point (m,) int64 with GLOSSY_SLICE_POINTS for those: a
+    lobe's bound (``light_tree.glossy_bound``) is over the cones of light and view directions of the
+    slice's box, so a smaller slice bounds a narrow highlight more tightly."""
+    if not gp.glossy:
+        return SLICE_POINTS
+    has_base, coat_alpha = brdf.lobe_rows(gp.f0)
+    sharp = (has_base & (gp.alpha < SHARP_ALPHA)) | ((coat_alpha > 0) & (coat_alpha < SHARP_ALPHA))
+    if not np.any(sharp):
+        return SLICE_POINTS
+    return np.where(sharp, GLOSSY_SLICE_POINTS, SLICE_POINTS).astype(np.int64)
+
+
 def _members(labels: np.ndarray, S: int):
     """(order (m,) gather points sorted by slice, first (S + 1,) offsets into it)."""
     order = np.argsort(labels, kind="stable")
@@ -288,7 +305,7 @@ def solve(ctx: SolveContext) -> LightcutsResult:
         progress(0.0, "Light tree")
     with phase(stats, "tree"):
         tree = light_tree_of(lights, ctx.tracer.check_cancel)
-        labels = light_tree.make_slices(gp.position, gp.normal, ctx.scale, SLICE_POINTS)
+        labels = light_tree.make_slices(gp.position, gp.normal, ctx.scale, slice_points(gp))
         S = int(labels.max()) + 1
         sb = light_tree.slice_bounds(gp, labels)
         order, first = _members(labels, S)

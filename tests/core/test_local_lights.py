@@ -12,7 +12,7 @@ import sys
 import numpy as np
 import pytest
 
-from core import light_tree, lightcuts, matrix, shapes
+from core import brdf, light_tree, lightcuts, matrix, shapes
 from core.errors import RenderCancelled
 from core.lights import LUMINANCE
 from core.render import render
@@ -199,6 +199,29 @@ def test_slices_are_small_and_do_not_straddle_depth_edges():
     for s in range(labels.max() + 1):
         pts = p.gp.position[labels == s]
         assert np.ptp(pts, axis=0).max() <= light_tree.SLICE_EXTENT * p.scale + 1e-6 or len(pts) == 1
+
+
+def test_sharp_glossy_receivers_get_smaller_slices():
+    # a slice holds at most the smallest size of its points: GLOSSY_SLICE_POINTS where it holds a
+    # receiver with a GGX lobe sharper than SHARP_ALPHA, SLICE_POINTS elsewhere
+    scene = glossy_scene(res=32)
+    scene.materials.roughness[0] = 0.6  # a rough floor (α 0.36), the sharp metal and coated boxes
+    p = Prepared(scene)
+    sizes = lightcuts.slice_points(p.gp)
+    sharp = sizes == lightcuts.GLOSSY_SLICE_POINTS
+    coat_alpha = brdf.lobe_rows(p.gp.f0)[1]  # the coated box: base α 0.25, coat α 0.01
+    assert np.array_equal(sharp, (p.gp.alpha < lightcuts.SHARP_ALPHA) | (coat_alpha > 0))
+    assert np.any(p.gp.alpha[sharp] >= lightcuts.SHARP_ALPHA) and not np.all(sharp)
+    labels = light_tree.make_slices(p.gp.position, p.gp.normal, p.scale, sizes, extent=1.0)  # sizes alone
+    count = np.bincount(labels)
+    holds_sharp = np.bincount(labels, weights=sharp) > 0
+    assert count[holds_sharp].max() <= lightcuts.GLOSSY_SLICE_POINTS < count[~holds_sharp].max()
+    assert count.max() <= lightcuts.SLICE_POINTS
+    assert lightcuts.slice_points(Prepared(occluded_scene(20, 16)).gp) == lightcuts.SLICE_POINTS  # Lambert only
+    rough = glossy_scene(res=16)
+    rough.materials.roughness[:] = 0.5  # Principled's default roughness: α 0.25, no smaller slices
+    rough.materials.coat_weight[:] = 0
+    assert lightcuts.slice_points(Prepared(rough).gp) == lightcuts.SLICE_POINTS
 
 
 # -- the solver ------------------------------------------------------------------------------------

@@ -211,16 +211,18 @@ SETTINGS: tuple[Setting, ...] = (
     Setting(
         "temporal", str, "PER_FRAME", "Temporal",
         "How the frames of an animation share Row-Column Sampling's work: Per Frame samples and "
-        "clusters every frame on its own; Tensor clusters the lights once per chunk of frames, in "
-        "lights and time, and keeps each cluster's representative over its frames (less flicker)",
+        "clusters every frame on its own; Tensor clusters the lights once per chunk of frames, by "
+        "their light in all its frames, and keeps each cluster's representative over the chunk "
+        "(less flicker)",
         items=(("PER_FRAME", "Per Frame",
                 "Every frame sampled and clustered on its own, as a still: where anything moves, the "
                 "clusters and the noise pattern change from frame to frame (flicker)"),
                ("TENSOR", "Tensor",
-                "Tensor clustering (Hasan et al. 2008): rows at every frame of a chunk, lights clustered "
-                "once per chunk in lights x time, each representative kept over its frames. Less "
-                "flicker; the chunk's rows are computed when its first frame renders, and its reduced "
-                "matrix takes Frame Chunk times MRCS's memory. With Row-Column Sampling, or with "
+                "Tensor clustering (Hasan et al. 2008): Rows rows at every frame of a chunk, each frame "
+                "at its own places in the image, the lights clustered once per chunk by their light in "
+                "all its frames, each representative kept over the chunk. Less flicker, and fewer Rows "
+                "suffice than per frame; the chunk's rows are computed when its first frame renders, and "
+                "its reduced matrix takes Frame Chunk times MRCS's memory. With Row-Column Sampling, or with "
                 "Automatic, which chooses on each chunk's first frame: Row-Column Sampling with the rows "
                 "and columns it reached there, or, if it keeps Lightcuts or brute force, every frame "
                 "rendered by Automatic on its own. Other solvers render every frame on their own")),

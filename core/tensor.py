@@ -7,9 +7,14 @@ frame, :func:`chunk_frames`), as matrix row-column sampling (``core.mrcs``) exte
 1. **Rows** (:func:`plan_chunk`). Every frame of the chunk is rendered up to its gather points by
    ``core.render.render`` itself (its solve hook takes the rows instead of solving), one pass at a
    time, so the light set (VPLs included, regenerated per frame from the same random numbers) and
-   the gather points are those the frame's own render sees. Each frame's rows are the same ≈ r
-   tiles as MRCS's, and in each tile the gather point whose *pixel* has the smallest key, the keys
-   drawn once per pass for the whole chunk: a pixel that does not change is sampled at every frame.
+   the gather points are those the frame's own render sees. The image is cut into ≈ T · r tiles
+   (T the chunk's frames, r = ``rows``) and each frame samples its own ≈ r of them
+   (:func:`tile_groups`, a balanced random assignment that is the same for every chunk), in each
+   the gather point whose *pixel* has the smallest key (the keys drawn once per pass): the chunk's
+   rows cover T × as many places as one frame's r rows, at one frame's r · n rays per frame, so
+   that the chunk's clustering sees the lights that matter anywhere in the image (a light no row
+   sees is left out: on the benchmark's hall, Rows 38 and 900 columns over chunks of 8 frames
+   erred 28.9 % with the same 38 tiles at every frame, 23.2 % with each frame's own).
    ``matrix.reduced_matrix`` gives frame t's reduced columns ρ_jt ∈ R^{3 r_t}; the reduced tensor
    R (slots × Σ_t 3 r_t, float32) puts the frames side by side, so light j's row is
    [ρ_j0 | ρ_j1 | …] and a range of frames is a range of columns. A *slot* is a light identity
@@ -38,9 +43,12 @@ frame, :func:`chunk_frames`), as matrix row-column sampling (``core.mrcs``) exte
    cluster some of whose frames have none is split in time between the frames that have one and
    those that do not, and one whose frames have none is kept.
    A time split never raises the cost (Minkowski: W² ≥ W_left² + W_right²) and lowers it only when
-   the lights' relative contributions change over the range: in a static chunk every frame's rows
-   are the same, no time split gains anything (below ``TIME_TOLERANCE``), and the chunk is clustered
-   once, as one MRCS clustering of frame_chunk × the rows.
+   the lights' relative contributions change over the range. A render's frames sample different
+   tiles (step 1), so the norms change over the frames even where nothing moves, and a time split
+   would follow the tiles, not time: ``plan_chunk`` clusters with light splits only
+   (``split_in_time=False``; ``INTERLEAVE``), every cluster over the whole chunk, each
+   representative kept over the chunk (a static chunk renders the same image at every frame).
+   ``tensor_clustering`` keeps the time splits for rows sampled at the same tiles in every frame.
 4. **Representatives**: one per cluster, drawn ∝ the members' norms over the cluster's range by an
    exponential race on one uniform per slot identity (``tensor_clustering.tensor_representatives``),
    the same numbers in every chunk, so that the representatives carry over chunk boundaries.
@@ -89,6 +97,7 @@ from .tensor_clustering import frame_norms2, slot_uniforms, tensor_clustering, t
 
 PER_FRAME, TENSOR = "PER_FRAME", "TENSOR"
 TENSOR_SOLVER = "MRCS"  # the solver tensor clustering extends; other solvers render each frame on its own
+INTERLEAVE = True  # the frames of a chunk sample different tiles (``tile_groups``), no time splits
 AUTO = "AUTO"  # chooses once per chunk, on its first frame: MRCS's rows and columns, or frames on their own
 
 
@@ -146,17 +155,42 @@ def pixel_keys(seed: int, pass_index: int, pixels: int) -> np.ndarray:
     return np.random.default_rng(ss).random(int(pixels))
 
 
-def tile_rows(gp, window, n_rows: int, key: np.ndarray) -> np.ndarray:
+def tile_grid(window, tiles: int) -> tuple[int, int]:
+    """(nx, ny): the grid of ≈ ``tiles`` image tiles of ``mrcs.pick_rows`` over the window."""
+    w, h = max(window.width, 1), max(window.height, 1)
+    nx = max(1, int(round(np.sqrt(tiles * w / h))))
+    return nx, max(1, int(round(tiles / nx)))
+
+
+def tile_groups(seed: int, pass_index: int, tiles: int, frames: int) -> np.ndarray:
+    """(tiles,) int64 in 0 … frames − 1: the frame of a chunk of ``frames`` frames whose rows each
+    image tile holds (a balanced random assignment, from the rows stream's child ``SeedSequence(seed,
+    spawn_key=(rows key, k, 1))``: the same for every chunk of that length)."""
+    ss = np.random.SeedSequence(int(seed), spawn_key=(PHASE_KEYS["rows"], int(pass_index), 1))
+    return np.random.default_rng(ss).permutation(int(tiles)) % max(int(frames), 1)
+
+
+def tile_rows(gp, window, n_rows: int, key: np.ndarray, groups: np.ndarray | None = None, frame: int = 0,
+              frames: int = 1) -> np.ndarray:
     """Indices (≤ n_rows,) int64 of gather points, one in each of ≈ n_rows image tiles (the tiles
     of ``mrcs.pick_rows``): the one whose pixel has the smallest ``key`` (pixels,) (tiles without a
-    gather point are skipped)."""
+    gather point are skipped). groups: (nx · ny,) ``tile_groups`` of the grid ``tile_grid(window,
+    frames · n_rows)``: the image is cut into ≈ frames · n_rows tiles instead (T = frames, the
+    chunk's length) and only those of group ``frame`` are sampled (≈ n_rows of them), so that the frames of a chunk
+    sample different tiles and the chunk's rows cover T × as many."""
     if len(gp) == 0:
         return np.zeros(0, np.int64)
     w, h = max(window.width, 1), max(window.height, 1)
-    nx = max(1, int(round(np.sqrt(n_rows * w / h))))
-    ny = max(1, int(round(n_rows / nx)))
+    nx, ny = tile_grid(window, n_rows if groups is None else n_rows * frames)
     py, px = np.divmod(gp.pixel, w)
     tile = (py * ny // h) * nx + (px * nx // w)
+    if groups is not None:
+        mine = groups[tile] == frame
+        sub = np.flatnonzero(mine)
+        order = sub[np.lexsort((gp.pixel[sub], key[gp.pixel[sub]], tile[sub]))]
+        first = np.ones(len(order), bool)
+        first[1:] = tile[order][1:] != tile[order][:-1]
+        return np.sort(order[first])
     order = np.lexsort((gp.pixel, key[gp.pixel], tile))
     first = np.ones(len(order), bool)
     first[1:] = tile[order][1:] != tile[order][:-1]
@@ -235,14 +269,18 @@ class _Rows:
     """The rows of one pass, gathered frame by frame: a render solve hook (``core.render``) that
     samples the frame's rows and returns no light."""
 
-    def __init__(self, settings: RenderSettings, pass_index: int):
-        self.settings, self.pass_index = settings, pass_index
+    def __init__(self, settings: RenderSettings, pass_index: int, frame: int = 0, frames: int = 1):
+        self.settings, self.pass_index, self.frame, self.frames = settings, pass_index, frame, frames
         self.rho, self.luminance, self.ids = None, None, None
         self.n_lights = 0
 
     def __call__(self, ctx, pass_index):
         key = pixel_keys(self.settings.seed, self.pass_index, ctx.window.pixels)
-        rows = tile_rows(ctx.gp, ctx.window, self.settings.rows, key)
+        groups = None
+        if INTERLEAVE and self.frames > 1:
+            nx, ny = tile_grid(ctx.window, self.settings.rows * self.frames)
+            groups = tile_groups(self.settings.seed, self.pass_index, nx * ny, self.frames)
+        rows = tile_rows(ctx.gp, ctx.window, self.settings.rows, key, groups, self.frame, self.frames)
         if ctx.stats is not None:
             ctx.stats.rows = len(rows)
         with phase(ctx.stats, "rows"):
@@ -382,7 +420,7 @@ def _plan_chunk(scenes: Sequence, settings: RenderSettings, frames: Sequence | N
                 if progress is not None:
                     progress((k * T + t + f) / (passes * T) * 0.95,
                              f"Tensor: frame {frames[t]} ({t + 1}/{T}) " + message)
-            hook = _Rows(settings, k)
+            hook = _Rows(settings, k, t, T)
             out = render(scenes[t], gather_settings, say, cancelled, solve=hook, passes=[k])
             if k == 0:
                 plan.digests.append(scene_digest(scenes[t]))
@@ -403,7 +441,8 @@ def _plan_chunk(scenes: Sequence, settings: RenderSettings, frames: Sequence | N
         def check():
             if cancelled is not None and cancelled():
                 raise RenderCancelled()
-        tc = tensor_clustering(R, offsets, Q, settings.columns, brightness, streams.clustering, check, in_place=True)
+        tc = tensor_clustering(R, offsets, Q, settings.columns, brightness, streams.clustering, check, in_place=True,
+                               split_in_time=not INTERLEAVE)
         del R
         slot, weight = tensor_representatives(tc, Q, slot_uniforms(representative_salt(settings.seed, k), ids))
         plan.passes.append(PassPlan(slot, weight, tc.first, tc.last, np.array(rows), np.array(lights), ids,

@@ -107,12 +107,14 @@ def time_split_costs(R, offsets, Q, members, a: int, u: int, b: int) -> tuple[fl
 
 def tensor_clustering(R: np.ndarray, offsets: np.ndarray, Q: np.ndarray, n_columns: int,
                       brightness: np.ndarray, rng: np.random.Generator, check=None,
-                      in_place: bool = False) -> TensorClusters:
+                      in_place: bool = False, split_in_time: bool = True) -> TensorClusters:
     """Cluster the slots × frames of the reduced tensor R (n, D) float32 (frame t in the columns
     offsets[t]:offsets[t + 1], Q = ``frame_norms2``) into rectangles, at most ``n_columns`` of them
     holding any one frame (module docstring, step 3). brightness: (n,) float64, the order in which
     unseen slots get spare columns (their largest light luminance over the frames). check() is
-    called every 64 splits (cancellation). in_place: the seen rows may be moved to the front of R
+    called every 64 splits (cancellation). split_in_time: False keeps every cluster over all the
+    frames (light splits only: for frames whose rows lie at different pixels, where a change of
+    the norms over the frames is no change in time). in_place: the seen rows may be moved to the front of R
     (``clustering.compact``) instead of copied out; R is garbage afterwards."""
     n, T = Q.shape
     norms = np.sqrt(Q.sum(1))
@@ -161,7 +163,7 @@ def tensor_clustering(R: np.ndarray, offsets: np.ndarray, Q: np.ndarray, n_colum
         can_light = len(m) >= 2 and bool(free.all())
         unlock = len(m) >= 2 and bool(free.any()) and not free.all()
         split_t = None
-        if b > a and (can_light or unlock):
+        if split_in_time and b > a and (can_light or unlock):
             allowed = None if can_light else free[:-1] != free[1:]
             u, gain_t, W2 = best_time_split(q, m, a, b, allowed)
             if unlock or gain_t > TIME_TOLERANCE * W2:

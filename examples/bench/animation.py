@@ -3,27 +3,35 @@ with a moving occluder (core only, no Blender).
 
     python examples/bench/animation.py [--lights 20000] [--width 320 --height 240] [--frames 24]
                                        [--chunk 8] [--columns 450,900,1800] [--rows 300]
+                                       [--configs TEMPORAL:rows:columns,…] [--reference-share 1]
+                                       [--seeds 0] [--threads 2] [--brute-force-cpu] [--refs-only]
 
 The scene is the hall (examples/scenes/hall.py: n point lights low between stone blocks) with a
 5 m tall wall segment, 4 m wide, sliding across the hall in front of the camera over the frames, so
-that every frame's visibility changes. Each configuration renders every frame (``core.tensor
-.render_animation``: a chunk's clustering is computed when its first frame renders, and its time
-counts in that frame), and is compared with the per-frame brute-force reference R (cached in
-.cache/bench/):
+that every frame's visibility changes. Each configuration (both MRCS; ``--configs`` lists them as
+PER_FRAME:300:900,TENSOR:38:900, …, else --rows × each of --columns for both) renders every frame
+(``core.tensor.render_animation``: a chunk's clustering is computed when its first frame renders,
+and its time counts in that frame), and is compared with the per-frame brute-force reference R
+(cached in .cache/bench/; with ``--reference-share s`` brute force only at a fixed random share s
+of the pixels, the same in every frame, and every error measured there: the references then cost
+s of the whole image's, and brute force's time per frame is extrapolated from them):
 
 - error: the relative L2 ‖I_t − R_t‖ / ‖R_t‖ on linear RGB, averaged over the frames;
 - flicker (temporal error): the relative L2 of the frame-to-frame change against the reference's,
   ‖(I_t − I_{t−1}) − (R_t − R_{t−1})‖ / ‖R_t‖, averaged over t = 1 … T − 1 (0 for an image that
-  is wrong the same way in every frame; a solver whose error changes from frame to frame flickers);
+  is wrong the same way in every frame; a solver whose error changes from frame to frame flickers),
+  and apart over the frame pairs that straddle a chunk boundary and those inside a chunk;
 - seconds per frame: wall time of the whole sequence over its frames, and its CPU time (the
-  process's, which other processes' load moves less); the equal-time table uses the CPU time.
+  process's, which other processes' load moves less); the comparisons use the CPU time;
+- shadow rays per frame, the error estimate's held-out rays included.
 
 With ``--seeds 0,1,…`` each configuration renders the sequence once per seed, and every number is
 the mean over the seeds (a chunk's clustering is one draw for all its frames, so one seed's mean
 error over 24 frames rests on three draws only).
 
-Results go to out/bench/animation.csv, and a table (every configuration, then Tensor interpolated
-log–log at each Per Frame configuration's time: equal time) is printed.
+Results go to out/bench/animation.csv, and tables are printed: every configuration; at equal error
+(Per Frame's CPU time and flicker interpolated log–log at each Tensor point's error: the time and
+flicker ratios, and brute force's CPU time over Tensor's); at equal CPU time.
 """
 from __future__ import annotations
 

@@ -80,6 +80,28 @@ def test_chunks_are_counted_from_the_start_frame():
     assert tensor.chunks(7, 3) == [range(0, 3), range(3, 6), range(6, 7)]
 
 
+def test_the_frames_of_a_chunk_sample_different_tiles():
+    # r rows per frame at T frames: the chunk's rows cover ≈ T · r tiles, each frame ≈ r of them,
+    # so its clustering sees the lights of T × as many places as one frame's rows (at one frame's cost)
+    from core.gather import Window
+    window = Window(0, 0, 64, 48)
+    pixel = np.arange(64 * 48)
+    gp = type("GatherPixels", (), {"pixel": pixel, "__len__": lambda self: len(pixel)})()
+    key = tensor.pixel_keys(0, 0, len(pixel))
+    T, r = 4, 30
+    nx, ny = tensor.tile_grid(window, T * r)
+    groups = tensor.tile_groups(0, 0, nx * ny, T)
+    assert np.bincount(groups, minlength=T).max() - np.bincount(groups, minlength=T).min() <= 1
+    picked = [tensor.tile_rows(gp, window, r, key, groups, t, T) for t in range(T)]
+    assert all(abs(len(p) - r) <= 2 for p in picked)
+    union = np.concatenate(picked)
+    assert len(np.unique(union)) == len(union) and abs(len(union) - T * r) <= 4
+    tile = (union // 64 * ny // 48) * nx + (union % 64 * nx // 64)
+    assert len(np.unique(tile)) == len(union)  # one row per tile
+    # the same for every chunk: the assignment depends on the seed and the pass only
+    np.testing.assert_array_equal(groups, tensor.tile_groups(0, 0, nx * ny, T))
+
+
 def test_tensor_applies_to_mrcs_only():
     assert tensor.applies(tensor_settings()) and not tensor.applies(RenderSettings())
     assert not tensor.applies(tensor_settings(solver="VISIBILITY_CLUSTERING"))

@@ -4,17 +4,22 @@ One pass of AUTO is a sequence of **refinements**, each a complete, independent 
 gather points by a registered solver at a budget that doubles from one refinement to the next:
 
 1. **Brute force where it is cheaper.** With n lights and m gather points, when m · n shadow rays
-   are at most ``BRUTE_FORCE_SHARE`` × the first refinements' rays, the pass is brute force:
+   are at most ``BRUTE_FORCE_SHARE`` × the first refinements' work (``predicted_work``: the CPU
+   cost model below, in brute-force rays), the pass is brute force:
    exact, and no dearer.
 2. **The first refinement measures the matrix.** MRCS with ``FIRST_ROWS`` rows and
    ``FIRST_COLUMNS`` columns, then Lightcuts with cut size ``FIRST_CUT``. After the first, the
-   held-out pixels of the error estimate are drawn from its image and shaded exactly
-   (``core.error_estimate``: the same pixels, rays and stream the render's estimate uses, so the
-   render adopts them and pays nothing more). Each refinement's own squared error e_k² on them
-   gives its efficiency 1 / (e_k² · rays_k): MRCS wins where the reduced matrix is low rank (a
+   held-out pixels of the error estimate are drawn from its image and their exact radiance
+   subsampled (``core.error_estimate``: the same pixels, rays and stream the render's estimate
+   uses, so the render adopts them and pays nothing more). Each refinement's own squared error e_k²
+   on them gives its efficiency 1 / (e_k² · work_k), work_k its CPU time predicted by the cost
+   model (``cost``: rays, MRCS's clustering, Lightcuts' overhead, weighted by constants a bench
+   measured, in brute-force rays; counted, so deterministic): MRCS wins where the reduced matrix is low rank (a
    few clusters of lights explain every pixel: sky, sun, area lights, indirect light), Lightcuts
    where lights are local (a light matters to a few pixels only: the hall, the street). The more
-   efficient solver is kept for the refinements that follow.
+   efficient solver is kept for the refinements that follow. With ``LOCALITY_RULE`` the column
+   locality of MRCS's first rows chooses instead (``locality_choice``) and the other solver's step
+   is skipped (off: docs/benchmarks.md says why).
 3. **Refinements** double the kept solver's budget (MRCS: rows and columns; Lightcuts: the cut size,
    its cut error falling by √2), each with the streams where the last one left them: new rows where
    the last image was least certain ("row/column alternation": MRCS's rows are drawn half in
@@ -55,10 +60,23 @@ FIRST_ROWS, FIRST_COLUMNS = 100, 300   # MRCS's first refinement
 FIRST_CUT, FIRST_CUT_ERROR = 100, 0.04  # Lightcuts' first refinement
 GROWTH = 2                             # budget factor from one refinement to the next
 MAX_REFINEMENTS = 12                   # 2^11 × the first budget at most
-BRUTE_FORCE_SHARE = 2.0                # brute force when m · n ≤ this × the first refinements' rays
+BRUTE_FORCE_SHARE = 2.0                # brute force when m · n ≤ this × the first refinements' work
 IMPORTANCE_ROWS = 0.5                  # share of MRCS's rows drawn where the last images disagree
-BOUND_COST = 0.5                       # a light-tree bound evaluation, in shadow rays (AUTO's work)
+# AUTO's CPU cost model: a refinement's work in brute-force rays (one unit: the CPU time brute force
+# of the scene spends per shadow ray it casts, its shading and its skipped elements included), from
+# counted quantities only, so that the choices do not depend on the machine's load. Fitted by
+# examples/bench/auto_cost.py (least squares, non-negative, on brute force and 4 refinements of
+# each solver on the five quick bench scenes, 2026-12-15 09:46-09:59 UTC, load 23-29; Lightcuts'
+# ray weight held at 1, which the fit left free gave 0: its cost there is nearly all overhead).
+RAY_COST = {"MRCS": 1.9, "LIGHTCUTS": 1.0, "BRUTE_FORCE": 1.0}  # per shadow ray cast
+SKIP_COST = 0.0                        # per element evaluated without a ray (in brute force's unit already)
+BOUND_COST = 0.0                       # per light-tree node bound (the fit: no cost apart from the overhead)
+CLUSTER_COST = 0.0011                  # per MRCS rows × lights × clusters (its clustering)
+ANALYTIC_COST = {"LIGHTCUTS": 0.11}    # per gather point × sample of an analytic emitter (the exact factor)
+REFINEMENT_COST = {"MRCS": 0.0, "LIGHTCUTS": 5.1e6}  # fixed per refinement (Lightcuts: pilot, slices, cuts)
 ROW_BYTES = 1 << 29                    # MRCS's rows grow while the reduced matrix stays below 512 MB
+LOCALITY_RULE = False                  # choose the solver by column locality instead of a step of each
+LOCAL_BELOW, DIRECTIONAL_ABOVE = 0.25, 0.95  # the rule's thresholds (docs/benchmarks.md)
 
 
 @dataclass
@@ -66,7 +84,7 @@ class Refinement:
     """One refinement: the solver and budget it ran with, its shadow rays, wall and CPU seconds
     (the process's), its squared error estimated on the held-out pixels (absolute, Σ over pixels
     of ‖ΔI‖²) and relative (``relative``: its image's own estimated relative error), and its work
-    (``work``: rays and bounds, what AUTO's choices compare, deterministic)."""
+    (``work``: ``cost`` of its ``counts``, what AUTO's choices compare, deterministic)."""
     solver: str
     budget: dict
     rays: int
@@ -75,6 +93,7 @@ class Refinement:
     cpu: float = 0.0
     work: float = 0.0
     relative: float = float("inf")
+    counts: dict = field(default_factory=dict)
 
 
 @dataclass
@@ -83,7 +102,8 @@ class AutoResult:
     estimate's held-out pixels (None when exact); estimate: the pass's estimated relative error;
     exact: brute force made it exact; solver: the solver AUTO kept; refinements: what ran, in order;
     stopped: '' when it reached its target, else why it stopped ('Esc', 'time limit');
-    warnings: user-facing messages."""
+    warnings: user-facing messages; measure: MRCS's first rows' column locality, directional share
+    and the locality rule's choice (``locality_choice``)."""
     radiance: np.ndarray
     held_out: error_estimate.HeldOut | None
     estimate: float
@@ -92,6 +112,7 @@ class AutoResult:
     refinements: list = field(default_factory=list)
     stopped: str = ""
     warnings: list = field(default_factory=list)
+    measure: dict = field(default_factory=dict)
 
 
 def mrcs_budget(k: int, n: int = 0) -> dict:
@@ -117,6 +138,20 @@ def predicted_rays(solver: str, budget: dict, m: int, n: int) -> int:
     return m * min(n, lightcuts.PILOT_SIZE + budget["cut_size"])
 
 
+def _model_counts(solver: str, budget: dict, m: int, n: int, analytic: int) -> dict:
+    """The cost model's counts a refinement has by its budget: MRCS's clustering (rows × lights ×
+    clusters) and the analytic emitters' exact factors (gather points × their samples)."""
+    if solver == "MRCS":
+        return dict(cluster=min(budget["rows"], m) * n * min(budget["columns"], n), analytic=m * analytic)
+    return dict(analytic=m * analytic)
+
+
+def predicted_work(solver: str, budget: dict, m: int, n: int, analytic: int = 0) -> float:
+    """``cost`` of a refinement predicted from its budget (``predicted_rays``, ``_model_counts``)."""
+    counts = _model_counts(solver, budget, m, n, analytic)
+    return cost(solver, dict(rays=predicted_rays(solver, budget, m, n), **counts))
+
+
 def _mrcs_rows(ctx: SolveContext, n_rows: int, disagreement: np.ndarray | None):
     """MRCS's rows for a refinement: (indices (r,), row weights (r,)). Without ``disagreement``
     MRCS's own tiles (weight 1); with it (per gather point, ≥ 0), a share IMPORTANCE_ROWS of them
@@ -140,12 +175,33 @@ def _mrcs_rows(ctx: SolveContext, n_rows: int, disagreement: np.ndarray | None):
     return rows, weight
 
 
-def _mrcs_refinement(ctx: SolveContext, budget: dict, disagreement) -> np.ndarray:
-    """One MRCS refinement (``mrcs.solve``'s steps with AUTO's rows): radiance (m, 3) float64."""
+def locality_choice(locality: float, directional: float) -> str | None:
+    """The solver the measured rule of docs/benchmarks.md ('Which scenes Lightcuts is for') picks
+    from MRCS's first rows: Lightcuts where the lights are local (column locality below
+    ``LOCAL_BELOW``), MRCS where the light matters widely and comes from directional lights
+    (directional share at least ``DIRECTIONAL_ABOVE``), else None (both are tried)."""
+    if locality < LOCAL_BELOW:
+        return "LIGHTCUTS"
+    if directional >= DIRECTIONAL_ABOVE:
+        return "MRCS"
+    return None
+
+
+def _mrcs_refinement(ctx: SolveContext, budget: dict, disagreement, measure: dict | None = None):
+    """One MRCS refinement (``mrcs.solve``'s steps with AUTO's rows): radiance (m, 3) float64.
+    measure: a dict that gets the rows' ``locality`` and ``directional`` share and the rule's
+    ``choice`` (``locality_choice``); with LOCALITY_RULE and the choice Lightcuts, the refinement
+    stops after its rows and returns None (no clustering, no columns)."""
     gp, lights, tracer, delta, stats = ctx.gp, ctx.lights, ctx.tracer, ctx.delta, ctx.stats
     rows, weight = _mrcs_rows(ctx, budget["rows"], disagreement)
     with phase(stats, "rows"):
         rho = matrix.reduced_matrix(gp.subset(rows), lights, tracer, delta, stats)
+    if measure is not None:
+        measure["locality"] = lightcuts.column_locality(rho)
+        measure["directional"] = lightcuts.directional_share(rho, lights)
+        measure["choice"] = locality_choice(measure["locality"], measure["directional"])
+        if LOCALITY_RULE and measure["choice"] == "LIGHTCUTS":
+            return None
     with phase(stats, "cluster"):
         if weight is not None:
             rho.reshape(len(rho), len(rows), 3)[:] *= weight.astype(np.float32)[None, :, None]
@@ -192,7 +248,8 @@ def solve(ctx: SolveContext) -> AutoResult:
             ctx.progress(float(min(max(f, 0.0), 1.0)), msg)
 
     first = [("MRCS", mrcs_budget(0, n)), ("LIGHTCUTS", lightcuts_budget(0, n))]
-    if m * n <= BRUTE_FORCE_SHARE * sum(predicted_rays(s, b, m, n) for s, b in first):
+    analytic = int(np.count_nonzero(lights.emitter >= 0))
+    if m * n <= BRUTE_FORCE_SHARE * sum(predicted_work(s, b, m, n, analytic) for s, b in first):
         say(0.0, "Brute force (cheaper than refining)")
         radiance = matrix.brute_force(dataclasses.replace(ctx, settings=settings)).radiance
         if stats is not None:
@@ -211,6 +268,8 @@ def solve(ctx: SolveContext) -> AutoResult:
     step = {"MRCS": 0, "LIGHTCUTS": 0}
     disagreement = None
     exact = False
+    measure: dict = {}  # MRCS's first rows: column locality, directional share, the rule's choice
+    rule = None         # the solver the locality rule chose (LOCALITY_RULE)
 
     def combine():
         """Images weighted by 1/ê_k², their errors over the whole image (``image_errors``), and the
@@ -266,17 +325,25 @@ def solve(ctx: SolveContext) -> AutoResult:
                 solver, budget = kept, SCHEDULES[kept](step[kept], n)
                 if _brute_force_is_cheaper(done, kept, target, brute_work):
                     say(0.95, "Brute force (cheaper than refining further)")
-                    t, r0 = time.perf_counter(), _rays(stats)
+                    t, r0, c0, k0 = time.perf_counter(), _rays(stats), time.process_time(), _counts(stats)
                     images, exact = [matrix.shade_sum(gp, lights, ctx.tracer, ctx.delta, stats)], True
-                    done.append(Refinement("BRUTE_FORCE", {}, _rays(stats) - r0, time.perf_counter() - t, 0.0))
+                    counts = {key: v - k0[key] for key, v in _counts(stats).items()}
+                    done.append(Refinement("BRUTE_FORCE", {}, _rays(stats) - r0, time.perf_counter() - t, 0.0,
+                                           time.process_time() - c0, cost("BRUTE_FORCE", counts), 0.0, counts))
                     combined, estimate = images[0], 0.0
                     if ctx.preview is not None:
                         ctx.preview(combined)
                     break
             say(1.0 - 0.5 ** (len(done) + 1), f"Refinement {len(done) + 1}: {_describe(solver, budget)}")
-            t, r0, c0, w0 = time.perf_counter(), _rays(stats), time.process_time(), _work(stats)
-            image = (_mrcs_refinement(ctx, budget, disagreement) if solver == "MRCS"
-                     else _lightcuts_refinement(ctx, budget))
+            t, r0, c0, k0 = time.perf_counter(), _rays(stats), time.process_time(), _counts(stats)
+            image = (_mrcs_refinement(ctx, budget, disagreement, measure if not done and not measure else None)
+                     if solver == "MRCS" else _lightcuts_refinement(ctx, budget))
+            if LOCALITY_RULE and measure.get("choice") and not rule:
+                rule = kept = measure["choice"]  # the rows' locality chose: the other solver's step is skipped
+                plan = [p for p in plan if p[0] == kept]
+                if image is None:  # local lights: MRCS stopped after its rows
+                    step["MRCS"] += 1
+                    continue
             step[solver] += 1
             cpu = time.process_time() - c0
             if held is None:  # the held-out pixels, drawn from the first image
@@ -284,15 +351,18 @@ def solve(ctx: SolveContext) -> AutoResult:
                     held = error_estimate.held_out(gp, image, ctx.window.width, lights, ctx.tracer, ctx.delta,
                                                    ctx.streams.estimate, stats,
                                                    solver_rays=sum(predicted_rays(s, b, m, n) for s, b in first))
-                    brute_work = held.full_rays * m / max(len(held.index), 1)
+                    lit = held.full_rays * m / max(len(held.index), 1)  # brute force's rays, predicted
+                    brute_work = cost("BRUTE_FORCE", dict(rays=lit, skipped=m * n - lit))
             diff = held.exact - image[held.index]
             raw2 = float(np.sum(held.weight * np.sum(diff * diff, 1)))
             error2, relative = _scores(ctx, held, image)
             if images:
                 disagreement = np.sum((image - images[-1]) ** 2, 1)
             images.append(image)
+            counts = {key: v - k0[key] for key, v in _counts(stats).items()}
+            counts.update(_model_counts(solver, budget, m, n, analytic))
             done.append(Refinement(solver, budget, _rays(stats) - r0, time.perf_counter() - t, error2, cpu,
-                                   _work(stats) - w0, relative))
+                                   cost(solver, counts), relative, counts))
             combined, estimate = combine()
             while error_estimate.noisy(held.exact - combined[held.index], held.weight, held.noise):
                 more = error_estimate.resample(held, gp, lights, ctx.tracer, ctx.delta, ctx.streams.estimate, stats,
@@ -303,7 +373,7 @@ def solve(ctx: SolveContext) -> AutoResult:
                 for r, im in zip(done, images):
                     r.error2, r.relative = _scores(ctx, held, im)
                 combined, estimate = combine()
-            if len(done) == len(first):  # the first refinements measured both solvers
+            if len(done) == len(first) and not rule:  # the first refinements measured both solvers
                 kept = _more_efficient(done)
             if ctx.preview is not None:
                 ctx.preview(combined)
@@ -323,7 +393,8 @@ def solve(ctx: SolveContext) -> AutoResult:
     if held is not None and not exact:
         held = dataclasses.replace(held, estimate=estimate)  # the render reports AUTO's own (combine())
     return AutoResult(combined, None if exact else held, 0.0 if exact else estimate, exact,
-                      "BRUTE_FORCE" if exact and done[-1].solver == "BRUTE_FORCE" else kept, done, stopped)
+                      "BRUTE_FORCE" if exact and done[-1].solver == "BRUTE_FORCE" else kept, done, stopped,
+                      measure=measure)
 
 
 def _scores(ctx: SolveContext, held: error_estimate.HeldOut, image: np.ndarray) -> tuple[float, float]:
@@ -345,11 +416,21 @@ def _rays(stats) -> int:
     return 0 if stats is None else stats.rays_cast
 
 
-def _work(stats) -> float:
-    """Work so far in ray units: shadow rays cast and, at BOUND_COST each, light-tree bounds
-    (Lightcuts' cuts): what AUTO's choices compare. Counted, not timed, so that they do not depend
-    on the machine's load and the same seed gives the same image."""
-    return 0.0 if stats is None else stats.rays_cast + BOUND_COST * stats.bound_evaluations
+def _counts(stats) -> dict:
+    """What the cost model counts so far: shadow rays cast, elements skipped, light-tree bounds."""
+    if stats is None:
+        return dict(rays=0, skipped=0, bounds=0)
+    return dict(rays=stats.rays_cast, skipped=stats.rays_skipped, bounds=stats.bound_evaluations)
+
+
+def cost(solver: str, counts: dict) -> float:
+    """A refinement's work in brute-force rays from its counts (rays, skipped, bounds, cluster:
+    MRCS's rows × lights × clusters; analytic: gather points × analytic emitters' samples) by the
+    calibrated model (the constants above): CPU time predicted from what was counted, not timed,
+    so the same seed makes the same choices."""
+    return (RAY_COST.get(solver, 1.0) * counts.get("rays", 0) + SKIP_COST * counts.get("skipped", 0)
+            + BOUND_COST * counts.get("bounds", 0) + CLUSTER_COST * counts.get("cluster", 0)
+            + ANALYTIC_COST.get(solver, 0.0) * counts.get("analytic", 0) + REFINEMENT_COST.get(solver, 0.0))
 
 
 def _more_efficient(done: list) -> str:

@@ -22,6 +22,7 @@ truth, log–log, with the 2× band), and prints both tables with the load avera
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import sys
 import time
@@ -38,6 +39,9 @@ import trees  # noqa: E402
 
 sys.path.insert(0, os.path.join(ROOT, "tests", "core"))
 import kinds  # noqa: E402
+
+from core import auto as core_auto  # noqa: E402
+from core.solvers import SOLVERS  # noqa: E402
 
 
 def _box():
@@ -91,9 +95,19 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--no-sweep", action="store_true", help="AUTO only")
     ap.add_argument("--no-auto", action="store_true", help="the estimate's sweep only")
+    ap.add_argument("--locality-rule", choices=["off", "on", "both"], default="off",
+                    help="AUTO with core.auto.LOCALITY_RULE off, on, or each in turn (side by side)")
     ap.add_argument("--brute-force-cpu", action="store_true", help="time brute force afresh (CPU) beside AUTO")
     a = ap.parse_args(argv)
     os.makedirs(OUT, exist_ok=True)
+    last = {}
+
+    def spy(ctx, solve=SOLVERS["AUTO"].solve):
+        last["result"] = res = solve(ctx)
+        return res
+
+    SOLVERS["AUTO"] = dataclasses.replace(SOLVERS["AUTO"], solve=spy)
+    rules = {"off": [False], "on": [True], "both": [False, True]}[a.locality_rule]
     est_rows, auto_rows = [], []
     for name in a.scenes:
         scene, light_set = SCENES[name]()
@@ -116,15 +130,22 @@ def main(argv=None):
             print(f"  {solver:<22} {kw!s:<42} true {100 * true:6.2f} %  est {100 * est:6.2f} %  "
                   f"ratio {row['ratio']:.2f}  estimate rays {row['estimate_rays'] / max(row['solver_rays'], 1):.0%}"
                   f" of the solver's", flush=True)
-        for target in ([] if a.no_auto else a.targets):
+        for rule, target in [(r, t) for r in rules for t in ([] if a.no_auto else a.targets)]:
+            core_auto.LOCALITY_RULE = rule
             out, sec, cpu = _timed(scene, RenderSettings(**{**base.__dict__, "solver": "AUTO", "target_error": target}))
             true = rel_l2(out.combined, ref)
-            row = dict(scene=name, target=target, seconds=round(sec, 2), cpu=round(cpu, 2), true=true,
-                       estimate=out.stats.error_estimate, auto=out.stats.auto, brute_force_seconds=round(ref_sec, 2),
-                       brute_force_cpu=round(bf_cpu, 2), load=os.getloadavg()[0])
+            measure = getattr(last.get("result"), "measure", {}) or {}
+            row = dict(scene=name, target=target, locality_rule=rule, seconds=round(sec, 2), cpu=round(cpu, 2),
+                       true=true, estimate=out.stats.error_estimate, auto=out.stats.auto,
+                       brute_force_seconds=round(ref_sec, 2), brute_force_cpu=round(bf_cpu, 2),
+                       solver_rays=out.stats.rays_cast, estimate_rays=out.stats.estimate_rays,
+                       locality=measure.get("locality", float("nan")),
+                       directional=measure.get("directional", float("nan")), load=os.getloadavg()[0])
             auto_rows.append(row)
-            print(f"  AUTO {100 * target:4.1f} %: {sec:6.1f} s wall, {cpu:6.1f} s CPU, true {100 * true:6.2f} %, "
-                  f"est {100 * row['estimate']:6.2f} %  ({out.stats.auto}; load {row['load']:.1f})", flush=True)
+            print(f"  AUTO {100 * target:4.1f} %{' (rule)' if rule else ''}: {sec:6.1f} s wall, {cpu:6.1f} s CPU, "
+                  f"true {100 * true:6.2f} %, est {100 * row['estimate']:6.2f} %, held-out rays "
+                  f"{row['estimate_rays'] / max(row['solver_rays'], 1):.0%}, L {row['locality']:.3f}, "
+                  f"d {row['directional']:.2f}  ({out.stats.auto}; load {row['load']:.1f})", flush=True)
     if est_rows:
         write_csv(os.path.join(OUT, "auto_estimate.csv"), est_rows)
         plot(os.path.join(OUT, "auto_estimate.png"), est_rows)

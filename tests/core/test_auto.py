@@ -21,6 +21,14 @@ def kind(request):
     return request.param, scene, light_set, ref
 
 
+@pytest.fixture(autouse=True)
+def refine(monkeypatch):
+    """The small scenes of these tests are cheaper by brute force than by AUTO's two first
+    refinements under the CPU cost model (``auto.cost``), so AUTO would brute-force them from the
+    start: the tests of the refinements make it refine (the brute-force tests put it back)."""
+    monkeypatch.setattr(auto, "BRUTE_FORCE_SHARE", 0.0)
+
+
 def _auto(scene, light_set, **kw):
     return render(scene, RenderSettings(solver="AUTO", **light_set, **kw))
 
@@ -84,7 +92,8 @@ def test_the_first_two_refinements_measure_which_solver_to_keep(monkeypatch):
             assert best.solver == "LIGHTCUTS"
 
 
-def test_brute_force_where_it_is_cheaper_than_refining():
+def test_brute_force_where_it_is_cheaper_than_refining(monkeypatch):
+    monkeypatch.setattr(auto, "BRUTE_FORCE_SHARE", 2.0)
     scene = occluded_scene(60, 24)  # 60 lights: one column each is less than the first refinement
     out = render(scene, RenderSettings(solver="AUTO"))
     ref = render(scene, RenderSettings(solver="BRUTE_FORCE"))
@@ -152,3 +161,32 @@ def test_auto_does_not_depend_on_the_thread_count():
     b = _auto(scene, light_set, target_error=0.02, threads=2)
     np.testing.assert_array_equal(a.combined, b.combined)
     assert a.stats.auto == b.stats.auto and a.stats.error_estimate == b.stats.error_estimate
+
+
+def test_brute_force_where_the_cost_model_says_the_first_refinements_cost_more(monkeypatch):
+    """The local-lights kind (1500 lights, 48×36): brute force's m · n rays cost less CPU than
+    MRCS 100 × 300 and Lightcuts 100 are predicted to (Lightcuts' overhead alone is 5.1 M
+    brute-force rays), so AUTO brute-forces it from the start; the predictions are counts."""
+    monkeypatch.setattr(auto, "BRUTE_FORCE_SHARE", 2.0)
+    scene, light_set = refining("local lights")
+    m, n = 48 * 36, 1500
+    first = [("MRCS", auto.mrcs_budget(0, n)), ("LIGHTCUTS", auto.lightcuts_budget(0, n))]
+    rays = sum(auto.predicted_rays(s, b, m, n) for s, b in first)
+    work = sum(auto.predicted_work(s, b, m, n) for s, b in first)
+    assert 2.0 * rays < m * n <= 2.0 * work  # by rays alone AUTO would refine
+    out = _auto(scene, light_set, target_error=0.02)
+    ref = render(scene, RenderSettings(solver="BRUTE_FORCE", **light_set))
+    np.testing.assert_array_equal(out.combined, ref.combined)
+    assert "brute force" in out.stats.auto and out.stats.error_estimate == 0.0
+
+
+def test_the_cost_model_weighs_what_a_refinement_counted():
+    """work = Σ weight · count (core/auto.py's calibrated constants): a Lightcuts refinement's
+    overhead and rays, MRCS's rays at their weight and its clustering, brute force's rays at 1."""
+    assert auto.cost("BRUTE_FORCE", dict(rays=1000)) == 1000
+    assert auto.cost("MRCS", dict(rays=1000, cluster=10 ** 6)) == pytest.approx(
+        auto.RAY_COST["MRCS"] * 1000 + auto.CLUSTER_COST * 10 ** 6)
+    lc = auto.cost("LIGHTCUTS", dict(rays=1000, bounds=500, analytic=200))
+    assert lc == pytest.approx(auto.RAY_COST["LIGHTCUTS"] * 1000 + auto.BOUND_COST * 500
+                               + auto.ANALYTIC_COST["LIGHTCUTS"] * 200 + auto.REFINEMENT_COST["LIGHTCUTS"])
+    assert auto.RAY_COST["MRCS"] > 1.0 and auto.REFINEMENT_COST["LIGHTCUTS"] > 0  # dearer than a brute-force ray

@@ -66,14 +66,16 @@ IMPORTANCE_ROWS = 0.5                  # share of MRCS's rows drawn where the la
 # of the scene spends per shadow ray it casts, its shading and its skipped elements included), from
 # counted quantities only, so that the choices do not depend on the machine's load. Fitted by
 # examples/bench/auto_cost.py (least squares, non-negative, on brute force and 4 refinements of
-# each solver on the five quick bench scenes, 2026-12-15 09:46-09:59 UTC, load 23-29; Lightcuts'
-# ray weight held at 1, which the fit left free gave 0: its cost there is nearly all overhead).
+# each solver on the five quick bench scenes, 2026-12-15 09:46-09:59 UTC, load 23-29). Lightcuts'
+# ray weight is held at 1 (left free, the fit gives 0): at these sizes its cost is the overhead of
+# its many small tasks (a profile: geometry terms and analytic emitters' exact factors per slice),
+# per gather point and more per gather point and analytic emitter.
 RAY_COST = {"MRCS": 1.9, "LIGHTCUTS": 1.0, "BRUTE_FORCE": 1.0}  # per shadow ray cast
 SKIP_COST = 0.0                        # per element evaluated without a ray (in brute force's unit already)
-BOUND_COST = 0.0                       # per light-tree node bound (the fit: no cost apart from the overhead)
+BOUND_COST = 0.0                       # per light-tree node bound (the fit: nothing apart from the overhead)
 CLUSTER_COST = 0.0011                  # per MRCS rows × lights × clusters (its clustering)
-ANALYTIC_COST = {"LIGHTCUTS": 0.11}    # per gather point × sample of an analytic emitter (the exact factor)
-REFINEMENT_COST = {"MRCS": 0.0, "LIGHTCUTS": 5.1e6}  # fixed per refinement (Lightcuts: pilot, slices, cuts)
+POINT_COST = {"LIGHTCUTS": 712.0}      # per gather point (Lightcuts: pilot, slices, cuts, small tasks)
+EMITTER_POINT_COST = {"LIGHTCUTS": 811.0}  # per gather point × analytic emitter (its exact factors per task)
 ROW_BYTES = 1 << 29                    # MRCS's rows grow while the reduced matrix stays below 512 MB
 LOCALITY_RULE = False                  # choose the solver by column locality instead of a step of each
 LOCAL_BELOW, DIRECTIONAL_ABOVE = 0.25, 0.95  # the rule's thresholds (docs/benchmarks.md)
@@ -138,17 +140,19 @@ def predicted_rays(solver: str, budget: dict, m: int, n: int) -> int:
     return m * min(n, lightcuts.PILOT_SIZE + budget["cut_size"])
 
 
-def _model_counts(solver: str, budget: dict, m: int, n: int, analytic: int) -> dict:
-    """The cost model's counts a refinement has by its budget: MRCS's clustering (rows × lights ×
-    clusters) and the analytic emitters' exact factors (gather points × their samples)."""
+def _model_counts(solver: str, budget: dict, m: int, n: int, emitters: int) -> dict:
+    """The cost model's counts a refinement has by its budget and the pass: MRCS's clustering (rows
+    × lights × clusters), the gather points and the gather points × analytic emitters."""
+    counts = dict(points=m, emitter_points=m * emitters)
     if solver == "MRCS":
-        return dict(cluster=min(budget["rows"], m) * n * min(budget["columns"], n), analytic=m * analytic)
-    return dict(analytic=m * analytic)
+        counts["cluster"] = min(budget["rows"], m) * n * min(budget["columns"], n)
+    return counts
 
 
-def predicted_work(solver: str, budget: dict, m: int, n: int, analytic: int = 0) -> float:
-    """``cost`` of a refinement predicted from its budget (``predicted_rays``, ``_model_counts``)."""
-    counts = _model_counts(solver, budget, m, n, analytic)
+def predicted_work(solver: str, budget: dict, m: int, n: int, emitters: int = 0) -> float:
+    """``cost`` of a refinement predicted from its budget (``predicted_rays``, ``_model_counts``;
+    emitters: the analytic emitters among the lights)."""
+    counts = _model_counts(solver, budget, m, n, emitters)
     return cost(solver, dict(rays=predicted_rays(solver, budget, m, n), **counts))
 
 
@@ -248,8 +252,8 @@ def solve(ctx: SolveContext) -> AutoResult:
             ctx.progress(float(min(max(f, 0.0), 1.0)), msg)
 
     first = [("MRCS", mrcs_budget(0, n)), ("LIGHTCUTS", lightcuts_budget(0, n))]
-    analytic = int(np.count_nonzero(lights.emitter >= 0))
-    if m * n <= BRUTE_FORCE_SHARE * sum(predicted_work(s, b, m, n, analytic) for s, b in first):
+    emitters = len(np.unique(lights.emitter[lights.emitter >= 0]))
+    if m * n <= BRUTE_FORCE_SHARE * sum(predicted_work(s, b, m, n, emitters) for s, b in first):
         say(0.0, "Brute force (cheaper than refining)")
         radiance = matrix.brute_force(dataclasses.replace(ctx, settings=settings)).radiance
         if stats is not None:
@@ -360,7 +364,7 @@ def solve(ctx: SolveContext) -> AutoResult:
                 disagreement = np.sum((image - images[-1]) ** 2, 1)
             images.append(image)
             counts = {key: v - k0[key] for key, v in _counts(stats).items()}
-            counts.update(_model_counts(solver, budget, m, n, analytic))
+            counts.update(_model_counts(solver, budget, m, n, emitters))
             done.append(Refinement(solver, budget, _rays(stats) - r0, time.perf_counter() - t, error2, cpu,
                                    cost(solver, counts), relative, counts))
             combined, estimate = combine()
@@ -425,12 +429,13 @@ def _counts(stats) -> dict:
 
 def cost(solver: str, counts: dict) -> float:
     """A refinement's work in brute-force rays from its counts (rays, skipped, bounds, cluster:
-    MRCS's rows × lights × clusters; analytic: gather points × analytic emitters' samples) by the
-    calibrated model (the constants above): CPU time predicted from what was counted, not timed,
-    so the same seed makes the same choices."""
+    MRCS's rows × lights × clusters; points: gather points; emitter_points: gather points ×
+    analytic emitters) by the calibrated model (the constants above): CPU time predicted from what
+    was counted, not timed, so the same seed makes the same choices."""
     return (RAY_COST.get(solver, 1.0) * counts.get("rays", 0) + SKIP_COST * counts.get("skipped", 0)
             + BOUND_COST * counts.get("bounds", 0) + CLUSTER_COST * counts.get("cluster", 0)
-            + ANALYTIC_COST.get(solver, 0.0) * counts.get("analytic", 0) + REFINEMENT_COST.get(solver, 0.0))
+            + POINT_COST.get(solver, 0.0) * counts.get("points", 0)
+            + EMITTER_POINT_COST.get(solver, 0.0) * counts.get("emitter_points", 0))
 
 
 def _more_efficient(done: list) -> str:

@@ -112,7 +112,8 @@ def main(argv=None):
     for name in a.scenes:
         scene, light_set = SCENES[name]()
         base = RenderSettings(threads=a.threads, seed=a.seed, **light_set)
-        ref, ref_sec, _, _ = reference(scene, f"auto_{name}", a.threads, base)
+        # "d32": references rendered since the ray offset became 32 float32 steps (main 5efc10e)
+        ref, ref_sec, _, _ = reference(scene, f"auto_d32_{name}", a.threads, base)
         bf_cpu = float("nan")
         if a.brute_force_cpu:  # brute force timed afresh in this run, beside AUTO (the cache's time had another load)
             _, ref_sec, bf_cpu = _timed(scene, RenderSettings(**{**base.__dict__, "solver": "BRUTE_FORCE"}))

@@ -11,7 +11,8 @@ renders through ``bpy.ops.render.render``:
    L2 against brute force of its own light set), its estimated error (the stats line's
    ``est. error``) and its error against converged Cycles;
 2. Cycles at 1, 2, 4, … samples until its error against converged Cycles is below the smallest
-   AUTO reached against it, or at the converged count: wall and CPU time and that error;
+   AUTO reached against it, or at the converged count: wall and CPU time and that error (each
+   render cached in .cache/bench/ with its times and load, so a rerun of AUTO alone reuses them);
 3. the wall and CPU time Cycles needs for AUTO's true error (log–log interpolated between its
    sample counts; None where it never got there, below the converged renders' own noise), and for
    AUTO's error against converged Cycles (the light set's bias included).
@@ -58,7 +59,7 @@ def run(name, spec, targets, threads, log):
     def make_ref():
         img, sec, stats = evt.render_rowcol(scene, "BRUTE_FORCE", spec.rowcol, threads)
         return dict(image=img, seconds=sec, stats=np.array(stats), load=evt._loadavg(), cpu=evt.CPU["last"])
-    ref = evt.cached(os.path.join(evt.CACHE, f"evt_{tag}_bf_{setting_key}_t{threads}.npz"), make_ref)
+    ref = evt.cached(os.path.join(evt.CACHE, f"autocyc_d32_{tag}_bf_{setting_key}_t{threads}.npz"), make_ref)
     conv = []
     for seed in (101, 102):
         def make_conv(seed=seed):
@@ -87,8 +88,14 @@ def run(name, spec, targets, threads, log):
     floor = min(r["true"] for r in rows)
     spp = 1
     while spp <= spec.converged_spp:
-        img, sec = evt.render_cycles(scene, spp, 7, spec.bounces, threads)
-        p = dict(spp=spp, seconds=sec, cpu=evt.CPU["last"], error=rel_l2(img, cyc), load=evt._loadavg())
+        def make_point(spp=spp):
+            img, sec = evt.render_cycles(scene, spp, 7, spec.bounces, threads)
+            return dict(image=img, seconds=sec, cpu=evt.CPU["last"], load=evt._loadavg())
+        c = evt.cached(os.path.join(evt.CACHE, f"autocyc_{tag}_cycles_{spp}spp_s7_b{spec.bounces}_t{threads}"
+                                               f"_{bpy.app.version_string}.npz"), make_point)
+        p = dict(spp=spp, seconds=float(c["seconds"]), cpu=float(c["cpu"]), error=rel_l2(c["image"], cyc),
+                 load=float(c["load"]))
+        sec = p["seconds"]
         curve.append(p)
         log(f"  Cycles {spp:4d} spp: {sec:6.1f} s wall, {p['cpu']:6.1f} s CPU, vs converged {100 * p['error']:5.2f} %"
             f" (load {p['load']:.1f})")

@@ -10,7 +10,8 @@ bpy = pytest.importorskip("bpy")
 
 
 def _sky_scene(width=48, height=36):
-    """A plane and a cube under a uniform sky of 2048 directions: enough lights that AUTO refines."""
+    """A plane and a cube under a uniform sky of 8192 directions: enough lights that AUTO refines
+    (with fewer, brute force costs less CPU than its first refinements: core.auto.cost)."""
     scene = U.reset_scene(width, height)
     U.add_plane(6.0, material=U.diffuse_material("Grey"))
     U.add_cube(size=1.0, location=(0.3, 0.0, 0.5))
@@ -18,7 +19,7 @@ def _sky_scene(width=48, height=36):
     U.set_world((0.8, 0.9, 1.0))
     props = scene.rowcol
     props.solver = 'AUTO'
-    props.light_budget = 2048
+    props.light_budget = 8192
     return scene
 
 

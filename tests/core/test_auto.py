@@ -165,8 +165,9 @@ def test_auto_does_not_depend_on_the_thread_count():
 
 def test_brute_force_where_the_cost_model_says_the_first_refinements_cost_more(monkeypatch):
     """The local-lights kind (1500 lights, 48×36): brute force's m · n rays cost less CPU than
-    MRCS 100 × 300 and Lightcuts 100 are predicted to (Lightcuts' overhead alone is 5.1 M
-    brute-force rays), so AUTO brute-forces it from the start; the predictions are counts."""
+    MRCS 100 × 300 and Lightcuts 100 are predicted to (Lightcuts' overhead per gather point alone
+    is hundreds of brute-force rays), so AUTO brute-forces it from the start, where by rays alone
+    it would refine; the predictions are counts."""
     monkeypatch.setattr(auto, "BRUTE_FORCE_SHARE", 2.0)
     scene, light_set = refining("local lights")
     m, n = 48 * 36, 1500
@@ -181,12 +182,17 @@ def test_brute_force_where_the_cost_model_says_the_first_refinements_cost_more(m
 
 
 def test_the_cost_model_weighs_what_a_refinement_counted():
-    """work = Σ weight · count (core/auto.py's calibrated constants): a Lightcuts refinement's
-    overhead and rays, MRCS's rays at their weight and its clustering, brute force's rays at 1."""
-    assert auto.cost("BRUTE_FORCE", dict(rays=1000)) == 1000
+    """work = Σ weight · count (core/auto.py's calibrated constants): Lightcuts' rays and its
+    overhead per gather point (and per gather point and analytic emitter), MRCS's rays at their
+    weight and its clustering, brute force's rays at 1; a refinement's predicted work from its
+    budget is the same sum over its predicted counts."""
+    assert auto.cost("BRUTE_FORCE", dict(rays=1000, points=10)) == 1000
     assert auto.cost("MRCS", dict(rays=1000, cluster=10 ** 6)) == pytest.approx(
         auto.RAY_COST["MRCS"] * 1000 + auto.CLUSTER_COST * 10 ** 6)
-    lc = auto.cost("LIGHTCUTS", dict(rays=1000, bounds=500, analytic=200))
+    lc = auto.cost("LIGHTCUTS", dict(rays=1000, bounds=500, points=10, emitter_points=20))
     assert lc == pytest.approx(auto.RAY_COST["LIGHTCUTS"] * 1000 + auto.BOUND_COST * 500
-                               + auto.ANALYTIC_COST["LIGHTCUTS"] * 200 + auto.REFINEMENT_COST["LIGHTCUTS"])
-    assert auto.RAY_COST["MRCS"] > 1.0 and auto.REFINEMENT_COST["LIGHTCUTS"] > 0  # dearer than a brute-force ray
+                               + auto.POINT_COST["LIGHTCUTS"] * 10 + auto.EMITTER_POINT_COST["LIGHTCUTS"] * 20)
+    assert auto.RAY_COST["MRCS"] > 1.0 and auto.POINT_COST["LIGHTCUTS"] > 0  # dearer than a brute-force ray
+    m, n, budget = 1000, 5000, auto.lightcuts_budget(0)
+    assert auto.predicted_work("LIGHTCUTS", budget, m, n, 2) == pytest.approx(auto.cost(
+        "LIGHTCUTS", dict(rays=auto.predicted_rays("LIGHTCUTS", budget, m, n), points=m, emitter_points=2 * m)))

@@ -355,7 +355,7 @@ def test_auto_chooses_once_per_chunk_on_its_first_frame():
     assert all("AUTO kept brute force" in o.stats.temporal for o in outs) and not outs[0].warnings
     # many lights: AUTO keeps MRCS on the first frame, and the chunk is clustered once with its rows
     # and summed columns: the frames are those of Tensor MRCS with these settings, near AUTO's target
-    big = moving(occluded_scene(3000, 32), 3)
+    big = moving(occluded_scene(6000, 48), 3)  # many: brute force costs more CPU than refining (core.auto.cost)
     plan = tensor.plan_chunk(big, s)
     mrcs = plan.solve_settings
     assert not plan.per_frame and mrcs.solver == "MRCS" and f"MRCS {mrcs.rows}×{mrcs.columns}" in plan.auto

@@ -63,19 +63,20 @@ MAX_REFINEMENTS = 12                   # 2^11 × the first budget at most
 BRUTE_FORCE_SHARE = 2.0                # brute force when m · n ≤ this × the first refinements' work
 IMPORTANCE_ROWS = 0.5                  # share of MRCS's rows drawn where the last images disagree
 # AUTO's CPU cost model: a refinement's work in brute-force rays (one unit: the CPU time brute force
-# of the scene spends per shadow ray it casts, its shading and its skipped elements included), from
-# counted quantities only, so that the choices do not depend on the machine's load. Fitted by
+# spends per shadow ray it casts, its shading and its skipped elements included), from counted
+# quantities only, so that the choices do not depend on the machine's load. Fitted by
 # examples/bench/auto_cost.py (least squares, non-negative, on brute force and 4 refinements of
-# each solver on the five quick bench scenes, 2026-12-15 09:46-09:59 UTC, load 23-29). Lightcuts'
-# ray weight is held at 1 (left free, the fit gives 0): at these sizes its cost is the overhead of
-# its many small tasks (a profile: geometry terms and analytic emitters' exact factors per slice),
-# per gather point and more per gather point and analytic emitter.
+# each solver on the five quick bench scenes, 2026-12-15 09:46-09:59 UTC, load 23-29): MRCS in
+# each scene's own unit; Lightcuts' overhead in seconds (129 µs per gather point, 157 µs per gather
+# point and analytic emitter: its many small tasks' geometry terms and exact factors, which a
+# profile shows to be nearly all of its cost at these sizes; its rays at weight 1, left free the
+# fit gives them 0), converted at the scenes' median brute-force ray, 198 ns (137-927 ns).
 RAY_COST = {"MRCS": 1.9, "LIGHTCUTS": 1.0, "BRUTE_FORCE": 1.0}  # per shadow ray cast
 SKIP_COST = 0.0                        # per element evaluated without a ray (in brute force's unit already)
 BOUND_COST = 0.0                       # per light-tree node bound (the fit: nothing apart from the overhead)
 CLUSTER_COST = 0.0011                  # per MRCS rows × lights × clusters (its clustering)
-POINT_COST = {"LIGHTCUTS": 712.0}      # per gather point (Lightcuts: pilot, slices, cuts, small tasks)
-EMITTER_POINT_COST = {"LIGHTCUTS": 811.0}  # per gather point × analytic emitter (its exact factors per task)
+POINT_COST = {"LIGHTCUTS": 652.0}      # per gather point (Lightcuts: pilot, slices, cuts, small tasks)
+EMITTER_POINT_COST = {"LIGHTCUTS": 793.0}  # per gather point × analytic emitter (its exact factors per task)
 ROW_BYTES = 1 << 29                    # MRCS's rows grow while the reduced matrix stays below 512 MB
 LOCALITY_RULE = False                  # choose the solver by column locality instead of a step of each
 LOCAL_BELOW, DIRECTIONAL_ABOVE = 0.25, 0.95  # the rule's thresholds (docs/benchmarks.md)

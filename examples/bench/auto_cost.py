@@ -1,5 +1,5 @@
 """Calibrate AUTO's CPU cost model (core/auto.py: RAY_COST, SKIP_COST, BOUND_COST, CLUSTER_COST,
-ANALYTIC_COST, REFINEMENT_COST) on the quick bench scenes of examples/bench/auto.py, core only.
+POINT_COST, EMITTER_POINT_COST) on the quick bench scenes of examples/bench/auto.py, core only.
 
     OMP_NUM_THREADS=1 .venv/bin/python examples/bench/auto_cost.py [--scenes hall street temple trees box]
                                                                    [--threads 2] [--refinements 4]
@@ -7,12 +7,14 @@ ANALYTIC_COST, REFINEMENT_COST) on the quick bench scenes of examples/bench/auto
 For each scene: brute force (the solver alone timed: CPU seconds of the process, all threads, with
 its shadow rays and skipped elements), then AUTO twice with its solver forced, MRCS and Lightcuts,
 never finished by brute force, ``--refinements`` refinements each: every refinement's CPU time
-and its counts (rays, skipped elements, light-tree bounds, MRCS's rows × lights × clusters).
+and its counts (rays, skipped elements, light-tree bounds, MRCS's rows × lights × clusters, gather
+points, gather points × analytic emitters).
 
 The fit (``fit``), by least squares with non-negative coefficients, of each solve's CPU time in
 units of its scene's brute-force CPU time per ray (which folds in that scene's ray cost and its
-skipped elements): MRCS = a_m · rays + c · cluster + e_m · analytic + f_m; Lightcuts = rays +
-b · bounds + e_l · analytic + f_l (analytic: gather points × samples of analytic emitters).
+skipped elements): MRCS = a_m · rays + c · cluster; Lightcuts = rays + p · points + e ·
+emitter_points (gather points, and gather points × analytic emitters), its overhead fitted in
+seconds and converted at the median scene's unit.
 Writes out/bench/auto_cost.csv (every timed solve) and prints the constants to paste into
 core/auto.py, with each solve's predicted against measured CPU time and the load average.
 """
@@ -58,7 +60,8 @@ def collect(names, threads: int, refinements: int) -> list[dict]:
         r0, s0, c0 = st.rays_cast, st.rays_skipped, time.process_time()
         res = original_brute(ctx)
         rows.append(dict(scene=ctx_name[0], solver="BRUTE_FORCE", cpu=time.process_time() - c0,
-                         rays=st.rays_cast - r0, skipped=st.rays_skipped - s0, bounds=0, cluster=0, analytic=0,
+                         rays=st.rays_cast - r0, skipped=st.rays_skipped - s0, bounds=0, cluster=0, points=0,
+                         emitter_points=0,
                          m=len(ctx.gp), n=len(ctx.lights), load=os.getloadavg()[0]))
         return res
 
@@ -67,7 +70,8 @@ def collect(names, threads: int, refinements: int) -> list[dict]:
         for r in res.refinements:
             rows.append(dict(scene=ctx_name[0], solver=r.solver, cpu=r.cpu, rays=r.counts.get("rays", 0),
                              skipped=r.counts.get("skipped", 0), bounds=r.counts.get("bounds", 0),
-                             cluster=r.counts.get("cluster", 0), analytic=r.counts.get("analytic", 0),
+                             cluster=r.counts.get("cluster", 0), points=r.counts.get("points", 0),
+                             emitter_points=r.counts.get("emitter_points", 0),
                              m=len(ctx.gp), n=len(ctx.lights),
                              load=os.getloadavg()[0]))
         return res
@@ -92,24 +96,23 @@ def collect(names, threads: int, refinements: int) -> list[dict]:
 
 
 def fit(rows: list[dict]) -> dict:
-    """The model's constants from the timed solves: each solve's CPU time in its scene's unit, the
-    CPU time per shadow ray of the scene's brute force (its skipped elements folded in), fitted per
-    solver by non-negative least squares: MRCS on rays, clustering (rows × lights × clusters),
-    analytic elements and a constant; Lightcuts on bounds, analytic elements and a constant with
-    its rays at weight 1 (left free, the fit gives them 0: at these sizes its cost is overhead)."""
+    """The model's constants from the timed solves, by non-negative least squares. A scene's unit is
+    its brute force's CPU time per shadow ray (its skipped elements folded in). MRCS: each solve's
+    CPU time in its scene's unit on rays and clustering (rows × lights × clusters). Lightcuts: its
+    CPU time less its rays at the scene's unit (weight 1: left free, the fit gives them 0), in
+    seconds, on gather points and gather points × analytic emitters (its small tasks' overhead),
+    converted to units at the median of the scenes' units."""
     unit = {r["scene"]: r["cpu"] / max(r["rays"], 1) for r in rows if r["solver"] == "BRUTE_FORCE"}
-
-    def design(solver, keys, fixed_rays=None):
-        sel = [r for r in rows if r["solver"] == solver and r["scene"] in unit]
-        a = np.array([[1.0 if k == "one" else float(r[k]) for k in keys] for r in sel])
-        y = np.array([r["cpu"] / unit[r["scene"]] - (fixed_rays or 0.0) * float(r["rays"]) for r in sel])
-        return a, y
-
-    ray_m, cluster, analytic_m, fixed_m = _nnls(*design("MRCS", ["rays", "cluster", "analytic", "one"]))
-    bound, analytic_l, fixed_l = _nnls(*design("LIGHTCUTS", ["bounds", "analytic", "one"], fixed_rays=1.0))
-    return dict(unit=unit, RAY_COST={"MRCS": ray_m, "LIGHTCUTS": 1.0, "BRUTE_FORCE": 1.0}, SKIP_COST=0.0,
-                BOUND_COST=bound, CLUSTER_COST=cluster, ANALYTIC_COST={"MRCS": analytic_m, "LIGHTCUTS": analytic_l},
-                REFINEMENT_COST={"MRCS": fixed_m, "LIGHTCUTS": fixed_l})
+    median = float(np.median(list(unit.values())))
+    mrcs = [r for r in rows if r["solver"] == "MRCS" and r["scene"] in unit]
+    ray_m, cluster = _nnls(np.array([[float(r["rays"]), float(r["cluster"])] for r in mrcs]),
+                           np.array([r["cpu"] / unit[r["scene"]] for r in mrcs]))
+    lc = [r for r in rows if r["solver"] == "LIGHTCUTS" and r["scene"] in unit]
+    point, emitter_point = _nnls(np.array([[float(r["points"]), float(r["emitter_points"])] for r in lc]),
+                                 np.array([r["cpu"] - float(r["rays"]) * unit[r["scene"]] for r in lc]))
+    return dict(unit=unit, median_unit=median, RAY_COST={"MRCS": ray_m, "LIGHTCUTS": 1.0, "BRUTE_FORCE": 1.0},
+                SKIP_COST=0.0, BOUND_COST=0.0, CLUSTER_COST=cluster, POINT_COST={"LIGHTCUTS": point / median},
+                EMITTER_POINT_COST={"LIGHTCUTS": emitter_point / median})
 
 
 def main(argv=None):
@@ -123,12 +126,12 @@ def main(argv=None):
     model = fit(rows)
     print("\nbrute force's CPU per ray: " + ", ".join(f"{k} {1e9 * v:.0f} ns" for k, v in model["unit"].items())
           + "; in those units:")
-    for key in ("RAY_COST", "SKIP_COST", "BOUND_COST", "CLUSTER_COST", "ANALYTIC_COST", "REFINEMENT_COST"):
+    for key in ("RAY_COST", "SKIP_COST", "BOUND_COST", "CLUSTER_COST", "POINT_COST", "EMITTER_POINT_COST"):
         v = model[key]
         print(f"  {key} = " + (repr({k: float(f'{x:.3g}') for k, x in v.items()}) if isinstance(v, dict)
                                else f"{v:.3g}"))
     for k, v in model.items():
-        if k != "unit":
+        if k not in ("unit", "median_unit"):
             setattr(auto, k, v)
     print("\nscene   solver       CPU s  predicted s  (rays, skipped, bounds, cluster)")
     for r in rows:

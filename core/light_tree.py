@@ -31,8 +31,12 @@ lobe and a coat) adds K_s · D_max(θ_min) to f_s · cos_s(C) wherever cos_s(C) 
 lobe's D · Vis · cos θ_i · F over the node's box:
 
 - cos θ_i · Vis ≤ 1 / (2 Λ_o) with Λ_o = √(α² + (1 − α²) cos²θ_o) (the height-correlated Smith
-  term without its light side) and F ≤ the positive parts of the descriptor's colours with their
-  Fresnel factors at their maxima: K_s = max over the slice's receivers of their product;
+  term without its light side), and F ≤ the positive parts of the descriptor's colours (each
+  term's largest over the slice, ``GlossyBounds.k``) times their Fresnel factors at their maxima
+  (c = 0: 1, and 6⁶/7⁷ for c(1 − c)⁶): K_s. With ``FRESNEL_AT_C_MIN`` they are taken at c_min
+  instead: c = h·ω_o = cos(∠(ω_i, ω_o)/2) ≥ c_min = cos(γ/2) (γ below), and (1 − c)⁵, s(c; η) and
+  F_d(c; η_c) fall with c (s and F_d at c_min only where the slice's receivers share one η, else
+  1; c(1 − c)⁶ at most c_min(1 − c_min)⁶ for c_min > 1/7) — a tighter bound, off by default;
 - θ_min, a lower bound on the angle between the normal and the half vector h of any pair of light
   direction ω_i (the cone of directions from the slice's box to the node's: half angle
   asin(r/d), r the two boxes' radii summed, d between their centres) and view direction ω_o (the
@@ -70,6 +74,8 @@ from .lights import DIRECTIONAL, LightSet
 BAND = 0.25  # a round splits every node whose bound is ≥ BAND × the slice's largest (greedy within 4×)
 NORMAL_WEIGHT = 0.3  # slice features: a normal flip weighs as much as 0.6 scene diagonals (as LightSlice)
 SLICE_EXTENT = 0.05  # a slice's box is at most this fraction of the scene diagonal wide along each axis
+FRESNEL_AT_C_MIN = False  # glossy_bound's Fresnel factors at the entry's smallest h·ω_o (True; tighter, but measured
+# worse on Principled's default material, docs/benchmarks.md) or at c = 0, their maxima (False)
 BOUND_CHUNK = 1 << 20  # (slice, node) entries per vectorised bound evaluation (memory bound)
 
 
@@ -253,28 +259,32 @@ class SliceBounds:
 @dataclass
 class GlossyBounds:
     """The glossy lobes of S slices (module docstring, ``glossy_bound``): view (S, 3) float64 unit axis
-    of the view directions' cone, cos_v (S,) float64 the cosine of its half angle; per lobe (base GGX,
-    coat) amplitude k (S, 2) float64 ≥ 0 [1/sr·sr], the largest (F bound / 2Λ_o) of the slice's
-    receivers (0: no such lobe), and alpha_lo, alpha_hi (S, 2) float64 the range of its α."""
+    of the view directions' cone, cos_v (S,) float64 the cosine of its half angle; k (S, 5) float64
+    ≥ 0, the largest over the slice's receivers of each term's max_rgb colour / (2Λ_o) (``TERMS``:
+    the base lobe's 1, (1 − c)⁵, s(c; η) and c(1 − c)⁶ terms, the coat's F_d(c; η_c)); per lobe
+    (base, coat) alpha_lo, alpha_hi (S, 2) the range of its α and eta_lo, eta_hi (S, 2) of its η
+    (over the receivers that have the lobe)."""
     view: np.ndarray
     cos_v: np.ndarray
     k: np.ndarray
     alpha_lo: np.ndarray
     alpha_hi: np.ndarray
+    eta_lo: np.ndarray
+    eta_hi: np.ndarray
 
     def subset(self, index) -> "GlossyBounds":
         return GlossyBounds(self.view[index], self.cos_v[index], self.k[index], self.alpha_lo[index],
-                            self.alpha_hi[index])
+                            self.alpha_hi[index], self.eta_lo[index], self.eta_hi[index])
 
 
-_F82_MAX = 6.0 ** 6 / 7.0 ** 7  # the largest c (1 − c)⁶ over c ∈ [0, 1]
+TERMS = ("d", "schlick", "real", "f82", "coat")  # the columns of GlossyBounds.k
+_F82_MAX = 6.0 ** 6 / 7.0 ** 7  # the largest c (1 − c)⁶ over c ∈ [0, 1], at c = 1/7
 
 
 def _lobe_amplitudes(gp, rows):
-    """Per receiver rows (k,): (k (k, 2) float64, α (k, 2) float64) of the base GGX lobe and the coat:
-    the amplitude max_rgb F bound / (2 Λ_o) (``brdf.lobe_terms``' colours with each Fresnel factor at
-    its maximum: (1 − c)⁵ ≤ 1, s ≤ 1, c(1 − c)⁶ ≤ 6⁶/7⁷, F_d ≤ 1, negative colours as 0) and each
-    lobe's α (0 amplitude: no such lobe)."""
+    """Per receiver rows (k,): (k (k, 5) float64 ≥ 0, α (k, 2), η (k, 2)): each term's max_rgb colour
+    of ``brdf.lobe_terms`` (negative colours as 0) over 2Λ_o (``TERMS``; 0: no such term), and the
+    base lobe's and the coat's α and η (η 1 where the base lobe has no dielectric specular)."""
     normal = gp.normal[rows].astype(np.float64)
     view = gp.view[rows].astype(np.float64)
     mu = np.clip(np.einsum("ij,ij->i", normal, view), 1e-4, 1)  # as lobe_terms clips n·v
@@ -283,15 +293,15 @@ def _lobe_amplitudes(gp, rows):
     if lobe.shape[1] == 3:
         lobe = brdf._schlick_lobe(lobe, alpha, mu)
     pos = np.maximum(lobe, 0)
-    f = (pos[:, brdf._C1] + pos[:, brdf._C5] + pos[:, brdf._CS] + _F82_MAX * pos[:, brdf._C82]).max(1)
-    f = np.where(np.any(lobe[:, :brdf._ETA] != 0, axis=1), f, 0.0)
-    coat_w = pos[:, brdf._COAT_W]
+    base = np.any(lobe[:, :brdf._ETA] != 0, axis=1)
     coat_a = np.maximum(lobe[:, brdf._COAT_ALPHA], brdf.ALPHA_MIN)
 
     def lam(a):
-        return np.sqrt(a * a + (1 - a * a) * mu * mu)
-    k = np.stack([f / (2 * lam(alpha)), coat_w / (2 * lam(coat_a))], 1)
-    return k, np.stack([alpha, coat_a], 1)
+        return 2 * np.sqrt(a * a + (1 - a * a) * mu * mu)
+    cols = [pos[:, part].max(1) * base / lam(alpha) for part in (brdf._C1, brdf._C5, brdf._CS, brdf._C82)]
+    k = np.stack(cols + [pos[:, brdf._COAT_W] / lam(coat_a)], 1)
+    eta = np.stack([np.maximum(lobe[:, brdf._ETA], 1), np.maximum(lobe[:, brdf._COAT_ETA], 1)], 1)
+    return k, np.stack([alpha, coat_a], 1), eta
 
 
 def make_slices(position, normal, scale: float, size, extent: float = SLICE_EXTENT) -> np.ndarray:
@@ -352,7 +362,7 @@ def slice_bounds(gp, labels: np.ndarray) -> SliceBounds:
     f = np.maximum.reduceat(refl, first)
     glossy = None
     if gp.glossy:
-        k, alpha = _lobe_amplitudes(gp, order)
+        k, alpha, eta = _lobe_amplitudes(gp, order)
         vw = gp.view[order].astype(np.float64)
         vmean = np.add.reduceat(vw, first, axis=0)
         vlen = np.linalg.norm(vmean, axis=1)
@@ -360,10 +370,12 @@ def slice_bounds(gp, labels: np.ndarray) -> SliceBounds:
         cos_v = np.minimum.reduceat(np.einsum("ij,ij->i", vw, np.repeat(vaxis, np.diff(np.r_[first, len(order)]),
                                                                           axis=0)), first)
         cos_v = np.where(vlen > 1e-6, np.clip(cos_v - 1e-6, -1.0, 1.0), -1.0)
-        big = np.where(k > 0, alpha, np.inf)
-        small = np.where(k > 0, alpha, 0.0)
+        has = np.stack([k[:, :4].max(1) > 0, k[:, 4] > 0], 1)  # the base lobe, the coat
         glossy = GlossyBounds(vaxis, cos_v, np.maximum.reduceat(k, first, axis=0),
-                              np.minimum.reduceat(big, first, axis=0), np.maximum.reduceat(small, first, axis=0))
+                              np.minimum.reduceat(np.where(has, alpha, np.inf), first, axis=0),
+                              np.maximum.reduceat(np.where(has, alpha, 0.0), first, axis=0),
+                              np.minimum.reduceat(np.where(has, eta, np.inf), first, axis=0),
+                              np.maximum.reduceat(np.where(has, eta, 0.0), first, axis=0))
     return SliceBounds(lo, hi, axis.astype(np.float32), cos_n.astype(np.float32), sin_n.astype(np.float32), f,
                        glossy)
 
@@ -402,6 +414,7 @@ def glossy_bound(tree: LightTree, sb: SliceBounds, fs, fn) -> np.ndarray:
     k = gb.k[fs]
     out = np.zeros(len(fs))
     on = np.flatnonzero(np.any(k > 0, axis=1))
+    k = k[on]
     if not len(on):
         return out
     s, nd = fs[on], fn[on]
@@ -424,9 +437,19 @@ def glossy_bound(tree: LightTree, sb: SliceBounds, fs, fn) -> np.ndarray:
     theta = np.clip(angle - th_n - spread, 0, np.pi / 2)
     cos2, sin2 = np.cos(theta) ** 2, np.sin(theta) ** 2
     tan2 = sin2 / np.maximum(cos2, 1e-300)
+    # the Fresnel factors at c = h·ω_o = cos(∠(ω_i, ω_o)/2) ≥ c_min: (1 − c)⁵, s(c; η) and F_d(c; η_c)
+    # fall with c; s and F_d are not monotone in η, so they are taken at c_min only where the
+    # slice's receivers share one η (else their bound 1)
+    c_min = np.where(gamma < np.pi, np.cos(np.minimum(gamma, np.pi) / 2), 0.0) if FRESNEL_AT_C_MIN else np.zeros(len(s))
+    one_eta = gb.eta_hi[s] - gb.eta_lo[s] <= 1e-6 * gb.eta_hi[s]
+    with np.errstate(invalid="ignore"):
+        real = np.where(one_eta[:, 0], brdf.fresnel_s(c_min, np.minimum(gb.eta_lo[s, 0], 1e6)), 1.0)
+        coat = np.where(one_eta[:, 1], brdf.fresnel_dielectric(c_min, np.maximum(gb.eta_lo[s, 1], 1)), 1.0)
+    f82 = np.where(c_min <= 1 / 7, _F82_MAX, c_min * (1 - c_min) ** 6)
+    amps = (k[:, 0] + k[:, 1] * (1 - c_min) ** 5 + k[:, 2] * np.minimum(real, 1) + k[:, 3] * f82,
+            k[:, 4] * np.minimum(coat, 1))
     total = np.zeros(len(on))
-    for lobe in range(k.shape[1]):  # (a lobe no receiver has: α range (inf, 0), amplitude 0, left out)
-        amp = k[on, lobe]
+    for lobe, amp in enumerate(amps):  # (a lobe no receiver has: α range (inf, 0), amplitude 0, left out)
         with np.errstate(invalid="ignore", over="ignore"):
             x = np.clip(tan2, gb.alpha_lo[s, lobe] ** 2, gb.alpha_hi[s, lobe] ** 2)  # α² of the largest D at θ
             dmax = x / (np.pi * (cos2 * x + sin2) ** 2)

@@ -113,11 +113,18 @@ def glossy_scene(res=24, n_lights=300, seed=7) -> Scene:
                  camera=Camera.look_at([0, -6, 3], [0, 0, 0], fov_y=0.8), resolution=(res, res))
 
 
-def test_glossy_bounds_hold_every_lobe_of_every_light_at_every_point_of_a_slice():
+@pytest.mark.parametrize("fresnel_at_c_min", [False, True])
+def test_glossy_bounds_hold_every_lobe_of_every_light_at_every_point_of_a_slice(fresnel_at_c_min, monkeypatch):
     # the GGX lobes' bound (light_tree.glossy_bound) over the node's cone of directions: every
     # element's f·G (Lambert, base lobe and coat, light by light) is at most its node's bound at its
-    # slice, and the bound is not loose everywhere (the worst ratio is near 1)
-    for scene in (glossy_scene(), hall.build(400, 24, 18, glossy=True)):
+    # slice, and the bound is not loose everywhere (the worst ratio is near 1: measured 0.9998 and
+    # 0.995 on the first two scenes; the diffuse bound alone is exceeded 2834× and 54×), with the
+    # Fresnel factors at their maxima or at each entry's smallest h·ω_o
+    default = glossy_scene()
+    default.materials.roughness[:], default.materials.metallic[:] = 0.5, 0  # Principled's defaults: the
+    default.materials.coat_weight[:] = 0  # Fresnel factors' bound at the pair's smallest h·ω_o matters most
+    monkeypatch.setattr(light_tree, "FRESNEL_AT_C_MIN", fresnel_at_c_min)
+    for scene in (glossy_scene(), hall.build(400, 24, 18, glossy=True), default):
         p = Prepared(scene)
         assert p.gp.glossy
         tree = light_tree.build(p.lights)

@@ -5,7 +5,8 @@
 
 REFERENCE and every IMAGE are ``.npy`` or ``.npz`` files of (h, w, 3|4) linear RGB, row 0 at the
 bottom (``error_vs_time.py``'s cached references hold theirs under ``image``; an ``.npz`` of two
-Cycles seeds may be given as ``a.npz+b.npz`` for their mean). The region is the size × size
+Cycles seeds may be given as ``a.npz+b.npz`` for their mean; ``LABEL=IMAGE@REF`` measures that
+image against its own reference REF, e.g. a scene before a change against its own Cycles). The region is the size × size
 window (clipped to the image) whose squared error summed over every IMAGE is largest. The figure's
 top row is the reference and each image in the window, its bottom row each image's signed
 difference from the reference (red brighter, blue darker; the scale is the largest difference of
@@ -55,11 +56,15 @@ def main(argv=None) -> int:
 
     from core.png import linear_to_srgb
     ref = load(a.reference)
-    images = [(label, load(path)) for label, path in (s.rsplit("=", 1) for s in a.images)]
-    err2 = sum(((img - ref) ** 2).sum(-1) for _, img in images)
+    images, refs = [], []
+    for label, spec in (s.rsplit("=", 1) for s in a.images):
+        path, _, own = spec.partition("@")
+        images.append((label, load(path)))
+        refs.append(load(own) if own else ref)
+    err2 = sum(((img - r) ** 2).sum(-1) for (_, img), r in zip(images, refs))
     y0, x0, h, w = worst_window(err2, a.size)
     win = (slice(y0, y0 + h), slice(x0, x0 + w))
-    diffs = [(img - ref)[win].mean(-1) for _, img in images]
+    diffs = [(img - r)[win].mean(-1) for (_, img), r in zip(images, refs)]
     top = max(float(np.abs(d).max()) for d in diffs) or 1.0
     n = len(images) + 1
     fig, axes = plt.subplots(2, n, figsize=(2.2 * n, 4.6), dpi=100, squeeze=False)
@@ -70,9 +75,9 @@ def main(argv=None) -> int:
         ax.axis("off")
     show(axes[0, 0], ref, f"{a.reference_label}\nwindow x {x0}–{x0 + w}, y {y0}–{y0 + h} (from the bottom)")
     axes[1, 0].axis("off")
-    for k, ((label, img), d) in enumerate(zip(images, diffs), start=1):
-        whole = np.linalg.norm(img - ref) / np.linalg.norm(ref)
-        local = np.linalg.norm((img - ref)[win]) / np.linalg.norm(ref[win])
+    for k, ((label, img), d, r) in enumerate(zip(images, diffs, refs), start=1):
+        whole = np.linalg.norm(img - r) / np.linalg.norm(r)
+        local = np.linalg.norm((img - r)[win]) / np.linalg.norm(r[win])
         show(axes[0, k], img, f"{label}\n{whole:.2%} (window {local:.2%})")
         axes[1, k].imshow(d[::-1], cmap="RdBu_r", vmin=-top, vmax=top, interpolation="nearest")
         axes[1, k].set_title(f"{label} − reference\n(±{top:.3g})", fontsize=7)

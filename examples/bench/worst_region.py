@@ -49,6 +49,9 @@ def main(argv=None) -> int:
     ap.add_argument("--scale", type=int, default=4)
     ap.add_argument("--exposure", type=float, default=1.0)
     ap.add_argument("--reference-label", default="converged Cycles")
+    ap.add_argument("--window", default="", help="X,Y: the window's corner (from the bottom left) instead of the worst")
+    ap.add_argument("--window-only", action="store_true", help="titles without the whole image's error (for "
+                                                                  "images rendered in the window alone)")
     a = ap.parse_args(argv)
     import matplotlib
     matplotlib.use("Agg")
@@ -63,6 +66,8 @@ def main(argv=None) -> int:
         refs.append(load(own) if own else ref)
     err2 = sum(((img - r) ** 2).sum(-1) for (_, img), r in zip(images, refs))
     y0, x0, h, w = worst_window(err2, a.size)
+    if a.window:
+        x0, y0 = (int(c) for c in a.window.split(","))
     win = (slice(y0, y0 + h), slice(x0, x0 + w))
     diffs = [(img - r)[win].mean(-1) for (_, img), r in zip(images, refs)]
     top = max(float(np.abs(d).max()) for d in diffs) or 1.0
@@ -78,7 +83,8 @@ def main(argv=None) -> int:
     for k, ((label, img), d, r) in enumerate(zip(images, diffs, refs), start=1):
         whole = np.linalg.norm(img - r) / np.linalg.norm(r)
         local = np.linalg.norm((img - r)[win]) / np.linalg.norm(r[win])
-        show(axes[0, k], img, f"{label}\n{whole:.2%} (window {local:.2%})")
+        show(axes[0, k], img, f"{label}\n" + (f"window {local:.2%}" if a.window_only else
+                                               f"{whole:.2%} (window {local:.2%})"))
         axes[1, k].imshow(d[::-1], cmap="RdBu_r", vmin=-top, vmax=top, interpolation="nearest")
         axes[1, k].set_title(f"{label} − reference\n(±{top:.3g})", fontsize=7)
         axes[1, k].axis("off")

@@ -13,6 +13,8 @@ import pytest
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "..", "examples", "scenes"))
 
+import hdri  # noqa: E402
+
 from core import shapes  # noqa: E402
 
 import temple  # noqa: E402
@@ -54,7 +56,8 @@ def test_the_check_finds_overlapping_boxes():
     assert not twin_faces(v, t)  # side by side: coplanar neighbours, touching faces face apart
 
 
-@pytest.mark.parametrize("name", ["temple"])
+@pytest.mark.parametrize("name", ["temple", "hdri"])
 def test_example_scene_has_no_twin_faces(name):
-    v, t, _ = {"temple": temple.geometry}[name]()
-    assert twin_faces(v, t) == []
+    # (the trees have none either: 338,764 triangles take half a minute to check)
+    s = {"temple": temple.build, "hdri": hdri.build}[name](32, 24)
+    assert twin_faces(s.vertices, s.triangles) == []

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from core import solvers
-from core.render import render
+from core.render import ray_offset, render
 from core.scene import PointLights
 from core.settings import RenderSettings
 from core.solve_context import SolveContext
@@ -66,7 +66,7 @@ def test_render_calls_the_registered_solve_and_passes_its_warnings_on(monkeypatc
     assert out.stats.solver == "MRCS" and "fake: a warning" in out.warnings
     assert ctx.settings.rows == 5 and ctx.streams.seed == 3 and ctx.stats is out.stats
     assert len(ctx.lights) == out.stats.lights == 200 and len(ctx.gp) == out.stats.gather_points
-    assert ctx.scale == pytest.approx(scene.diagonal()) and ctx.delta == pytest.approx(1e-5 * ctx.scale)
+    assert ctx.scale == pytest.approx(scene.diagonal()) and ctx.delta == pytest.approx(ray_offset(scene))
     assert ctx.window.as_tuple() == out.window
 
 

@@ -267,6 +267,34 @@ def cycles_render(scene, path, samples, seed, diffuse_bounces=0, filter_width=1.
     return rgba(render_still(scene, path))[..., :3].astype(np.float64)
 
 
+def cycles_pair(scene, tmp_path, name, samples, diffuse_bounces=0, filter_width=1.5):
+    """Cycles' reference as two independent renders (seeds 1 and 2, ``cycles_render``'s settings),
+    written to ``tmp_path``/``name``_1.exr and _2.exr: ((h, w, 3), (h, w, 3)) float64, whose mean is
+    the reference and whose difference is its noise (``cycles_noise``)."""
+    return tuple(cycles_render(scene, tmp_path / f"{name}_{seed}.exr", samples, seed, diffuse_bounces, filter_width)
+                 for seed in (1, 2))
+
+
+def cycles_noise(c1, c2) -> tuple[float, float]:
+    """The noise of the mean c of two independent Cycles renders ``c1``, ``c2`` (h, w, 3):
+    (σ_rel = ‖c1 − c2‖ / (2‖c‖), σ_mean of its mean brightness, relative)."""
+    c = 0.5 * (c1 + c2)
+    sigma = np.linalg.norm(c1 - c2) / (2 * np.linalg.norm(c))
+    return sigma, abs(c1.mean() - c2.mean()) / (2 * c.mean()) + sigma / math.sqrt(c.size)
+
+
+def rowcol_export_render(scene, **settings):
+    """Export ``scene`` through the add-on (engine set to RowCol) and render it with ``core.render``:
+    brute force unless ``settings`` (RenderSettings fields) say otherwise. Returns ((h, w, 3) float64
+    linear RGB, row 0 at the bottom; the ExportResult)."""
+    from rowcol.core.render import render
+    from rowcol.core.settings import RenderSettings
+    scene.render.engine = 'ROWCOL'
+    ex = export_current(scene)
+    out = render(ex.scene, RenderSettings(**{"solver": "BRUTE_FORCE", **settings}))
+    return out.combined[..., :3].astype(np.float64), ex
+
+
 def assert_close_to_cycles(r, c1, c2, model, mean_model=None, digits=4):
     """Assert RowCol's image ``r`` matches Cycles, whose two seeds ``c1``, ``c2`` (h, w, 3) give
     its noise: σ_rel = ‖c1 − c2‖ / (2‖c‖) of their mean c, σ_mean of the mean brightness. Passes
@@ -276,8 +304,7 @@ def assert_close_to_cycles(r, c1, c2, model, mean_model=None, digits=4):
     c = 0.5 * (c1 + c2)
     assert c.mean() > 1e-4, "Cycles rendered a black image: the test scene is wrong"
     assert r.shape == c.shape, (r.shape, c.shape)
-    sigma = np.linalg.norm(c1 - c2) / (2 * np.linalg.norm(c))
-    sigma_mean = abs(c1.mean() - c2.mean()) / (2 * c.mean()) + sigma / math.sqrt(c.size)
+    sigma, sigma_mean = cycles_noise(c1, c2)
     err = np.linalg.norm(r - c) / np.linalg.norm(c)
     ratio = r.mean() / c.mean()
     msg = (f"rel L2 {err:.{digits}f} (Cycles noise {sigma:.{digits}f}, model {model}), "

@@ -43,15 +43,10 @@ def posts_scene():
 
 
 def test_gather_points_through_the_narrow_filter_converge_to_cycles_pixel(tmp_path):
-    from rowcol.core.render import render
-    from rowcol.core.settings import RenderSettings
     scene = posts_scene()
-    c1, c2 = (au.cycles_render(scene, tmp_path / f"posts_{s}.exr", 64, s, filter_width=0.01) for s in (1, 2))
-    scene.render.engine = 'ROWCOL'
-    ex = au.export_current(scene)
+    c1, c2 = au.cycles_pair(scene, tmp_path, "posts", 64, filter_width=0.01)
+    (one, ex), (many, _) = (au.rowcol_export_render(scene, pixel_samples=n) for n in (1, 64))
     assert ex.scene.filter_width == pytest.approx(0.01)
-    one, many = (render(ex.scene, RenderSettings(solver="BRUTE_FORCE", pixel_samples=n)).combined[..., :3]
-                 .astype(np.float64) for n in (1, 64))
     err_many, _ = au.assert_close_to_cycles(many, c1, c2, MODEL)
     c = 0.5 * (c1 + c2)
     err_one = np.linalg.norm(one - c) / np.linalg.norm(c)

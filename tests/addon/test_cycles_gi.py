@@ -80,12 +80,10 @@ def rowcol_image(ex, clamp, seed, compensation=0):
 
 def test_cornell_box_direct_light_against_cycles(tmp_path):
     scene = cornell_scene()
-    c1, c2 = (au.cycles_render(scene, tmp_path / f"cycles_direct_{seed}.exr", CYCLES_SAMPLES, seed,
-                               diffuse_bounces=0, filter_width=0.01) for seed in (1, 2))
+    c1, c2 = au.cycles_pair(scene, tmp_path, "cycles_direct", CYCLES_SAMPLES, filter_width=0.01)
     cyc = 0.5 * (c1 + c2)
     norm, mean = np.linalg.norm(cyc), cyc.mean()
-    sigma = np.linalg.norm(c1 - c2) / (2 * norm)
-    sigma_mean = abs(c1.mean() - c2.mean()) / (2 * mean) + sigma / math.sqrt(cyc.size)
+    sigma, sigma_mean = au.cycles_noise(c1, c2)
     assert sigma < 0.005, "Cycles is not converged enough for this test"
 
     from rowcol.core.render import render
@@ -254,12 +252,10 @@ def test_corner_compensation_converges_to_cycles(tmp_path):
     from rowcol.core.render import render
     from rowcol.core.settings import RenderSettings
     scene = corner_scene()
-    c1, c2 = (au.cycles_render(scene, tmp_path / f"cycles_corner_{seed}.exr", CYCLES_SAMPLES, seed,
-                               diffuse_bounces=1, filter_width=0.01) for seed in (1, 2))
+    c1, c2 = au.cycles_pair(scene, tmp_path, "cycles_corner", CYCLES_SAMPLES, diffuse_bounces=1, filter_width=0.01)
     cyc = 0.5 * (c1 + c2)
     norm, mean = np.linalg.norm(cyc), cyc.mean()
-    sigma = np.linalg.norm(c1 - c2) / (2 * norm)
-    sigma_mean = abs(c1.mean() - c2.mean()) / (2 * mean) + sigma / math.sqrt(cyc.size)
+    sigma, sigma_mean = au.cycles_noise(c1, c2)
     print(f"\nCycles corner (one bounce, {CYCLES_SAMPLES} spp × 2): noise {sigma:.4f}, mean {mean:.5f}")
     assert sigma < 0.005, "Cycles is not converged enough for this test"
     scene.render.engine = 'ROWCOL'

@@ -61,19 +61,16 @@ def near_light_scene(base, roughness, metallic):
     return scene
 
 
-def rowcol_image(scene, glossy_ratio=True):
+def rowcol_image(scene, glossy_ratio=True, pixel_samples=1):
+    """RowCol's brute force at 64 lamp samples, with the glossy lobes' own ratio (ltc.ENABLED) or
+    without."""
     from rowcol.core import ltc
-    from rowcol.core.render import render
-    from rowcol.core.settings import RenderSettings
-    scene.render.engine = 'ROWCOL'
-    ex = au.export_current(scene)
     old = ltc.ENABLED
     ltc.ENABLED = glossy_ratio
     try:
-        out = render(ex.scene, RenderSettings(solver="BRUTE_FORCE", light_budget=64, pixel_samples=1))
+        return au.rowcol_export_render(scene, light_budget=64, pixel_samples=pixel_samples)[0]
     finally:
         ltc.ENABLED = old
-    return out.combined[..., :3].astype(np.float64)
 
 
 CASES = {
@@ -87,8 +84,7 @@ CASES = {
 @pytest.mark.parametrize("case", list(CASES))
 def test_glossy_plane_near_an_area_light(tmp_path, case):
     scene = near_light_scene(*CASES[case])
-    c1 = au.cycles_render(scene, tmp_path / "c1.exr", CYCLES_SAMPLES, 1, filter_width=FILTER_WIDTH)
-    c2 = au.cycles_render(scene, tmp_path / "c2.exr", CYCLES_SAMPLES, 2, filter_width=FILTER_WIDTH)
+    c1, c2 = au.cycles_pair(scene, tmp_path, "c", CYCLES_SAMPLES, filter_width=FILTER_WIDTH)
     before = rowcol_image(scene, glossy_ratio=False)
     c = 0.5 * (c1 + c2)
     print(f"{case}: before (one ratio for both lobes) rel L2 {np.linalg.norm(before - c) / np.linalg.norm(c):.4f}, "
@@ -110,23 +106,9 @@ def test_cornell_box_with_glossy_objects(tmp_path):
         ob = bpy.data.objects[name]
         for slot in range(len(ob.data.materials)):
             ob.data.materials[slot] = mat
-    c1 = au.cycles_render(scene, tmp_path / "c1.exr", CYCLES_SAMPLES, 1)
-    c2 = au.cycles_render(scene, tmp_path / "c2.exr", CYCLES_SAMPLES, 2)
+    c1, c2 = au.cycles_pair(scene, tmp_path, "c", CYCLES_SAMPLES)
     c = 0.5 * (c1 + c2)
-    images = {}
-    for glossy in (False, True):
-        from rowcol.core import ltc
-        from rowcol.core.render import render
-        from rowcol.core.settings import RenderSettings
-        scene.render.engine = 'ROWCOL'
-        ex = au.export_current(scene)
-        old = ltc.ENABLED
-        ltc.ENABLED = glossy
-        try:
-            out = render(ex.scene, RenderSettings(solver="BRUTE_FORCE", light_budget=64, pixel_samples=64))
-        finally:
-            ltc.ENABLED = old
-        images[glossy] = out.combined[..., :3].astype(np.float64)
+    images = {glossy: rowcol_image(scene, glossy, pixel_samples=64) for glossy in (False, True)}
     before = images[False]
     print(f"cornell: before (one ratio for both lobes) rel L2 {np.linalg.norm(before - c) / np.linalg.norm(c):.4f}, "
           f"mean ratio {before.mean() / c.mean():.4f}")

@@ -78,17 +78,11 @@ def plane_scene(light, view, **material):
 
 
 def rowcol_image(scene):
-    from rowcol.core.render import render
-    from rowcol.core.settings import RenderSettings
-    scene.render.engine = 'ROWCOL'
-    ex = au.export_current(scene)
-    out = render(ex.scene, RenderSettings(solver="BRUTE_FORCE", light_budget=64, pixel_samples=1))
-    return out.combined[..., :3].astype(np.float64)
+    return au.rowcol_export_render(scene, light_budget=64, pixel_samples=1)[0]
 
 
 def compare(scene, tmp_path, model=MODEL, model_mean=MODEL_MEAN):
-    c1 = au.cycles_render(scene, tmp_path / "c1.exr", CYCLES_SAMPLES, 1, filter_width=FILTER_WIDTH)
-    c2 = au.cycles_render(scene, tmp_path / "c2.exr", CYCLES_SAMPLES, 2, filter_width=FILTER_WIDTH)
+    c1, c2 = au.cycles_pair(scene, tmp_path, "c", CYCLES_SAMPLES, filter_width=FILTER_WIDTH)
     assert (0.5 * (c1 + c2)).mean() > 1e-3, "Cycles rendered a black image: the test scene is wrong"
     return au.assert_close_to_cycles(rowcol_image(scene), c1, c2, model, model_mean, digits=5)
 

@@ -35,13 +35,9 @@ def sheet_scene():
 
 
 def test_a_sheet_a_millimetre_over_a_large_ground_shadows_it_as_in_cycles(tmp_path):
-    from rowcol.core.render import render
-    from rowcol.core.settings import RenderSettings
     scene = sheet_scene()
-    c1, c2 = (au.cycles_render(scene, tmp_path / f"sheet_{s}.exr", 16, s, filter_width=0.01) for s in (1, 2))
-    scene.render.engine = 'ROWCOL'
-    ex = au.export_current(scene)
-    r = render(ex.scene, RenderSettings(solver="BRUTE_FORCE")).combined[..., :3].astype(np.float64)
+    c1, c2 = au.cycles_pair(scene, tmp_path, "sheet", 16, filter_width=0.01)
+    r, _ = au.rowcol_export_render(scene)
     centre = slice(RES // 2 - 4, RES // 2 + 4)
     lit = r[:, :3].mean()
     assert lit > 0.4, "the ground around the sheet is sunlit (ρ E / π = 0.48)"

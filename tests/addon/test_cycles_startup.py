@@ -41,8 +41,7 @@ def test_startup_scene_matches_cycles(tmp_path):
     from rowcol.core.settings import RenderSettings
     scene = startup_scene()
     assert {ob.type for ob in scene.objects} == {'MESH', 'LIGHT', 'CAMERA'}, "not the startup file"
-    c1 = au.cycles_render(scene, tmp_path / "c1.exr", CYCLES_SAMPLES, 1)
-    c2 = au.cycles_render(scene, tmp_path / "c2.exr", CYCLES_SAMPLES, 2)
+    c1, c2 = au.cycles_pair(scene, tmp_path, "c", CYCLES_SAMPLES)
     c = 0.5 * (c1 + c2)
     sigma = np.linalg.norm(c1 - c2) / (2 * np.linalg.norm(c))
     scene.render.engine = 'ROWCOL'

@@ -73,8 +73,7 @@ def rowcol_baked(scene, light_budget=256, pixel_samples=1, environment_lights=10
 
 def compare(scene, tmp_path, model, mean_model, **kw):
     """Cycles (two seeds) against RowCol's baked export; returns (rel L2, mean ratio, export)."""
-    c1 = au.cycles_render(scene, tmp_path / "cycles_1.exr", CYCLES_SAMPLES, 1)
-    c2 = au.cycles_render(scene, tmp_path / "cycles_2.exr", CYCLES_SAMPLES, 2)
+    c1, c2 = au.cycles_pair(scene, tmp_path, "cycles", CYCLES_SAMPLES)
     r, ex = rowcol_baked(scene, **kw)
     return (*au.assert_close_to_cycles(r, c1, c2, model, mean_model), ex)
 

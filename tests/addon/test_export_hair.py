@@ -426,8 +426,7 @@ def test_hair_patch_coverage_and_shadow_match_cycles(tmp_path):
     So ‖R − C‖ ≤ 3·√(σ_C² + σ_R²)·‖C‖ + 5 %·‖H‖ per pixel, and the means within 3 σ_mean +
     3 %·|mean H|. Radii off by a factor 2 change the image by ‖H‖ and fail by a wide margin."""
     scene = hair_patch_scene()
-    c1 = U.cycles_render(scene, tmp_path / "c1.exr", CYCLES_SAMPLES, 1)
-    c2 = U.cycles_render(scene, tmp_path / "c2.exr", CYCLES_SAMPLES, 2)
+    c1, c2 = U.cycles_pair(scene, tmp_path, "c", CYCLES_SAMPLES)
     c = 0.5 * (c1 + c2)
     r1, r2 = rowcol_image(scene, 0), rowcol_image(scene, 1)
     r = 0.5 * (r1 + r2)

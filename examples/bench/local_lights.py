@@ -106,8 +106,10 @@ def time_to(points, target: float):
     return points[0][0] if points and points[0][1] <= target else None
 
 
-def plot(path: str, title: str, curves: dict, reference_seconds: float) -> None:
-    """Two log–log panels: relative L2 and hot spots (99.9th percentile) against wall time."""
+def plot(path: str, title: str, curves: dict, reference_seconds: float, clock: str = "wall time") -> None:
+    """Two log–log panels: relative L2 and hot spots (99.9th percentile) against ``clock`` seconds
+    ("wall time" or "CPU time"), with brute force's time (skipped when NaN) and issue 12's aims.
+    ``curves`` maps a label to [(seconds, relative L2, hot spots), ...]."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -117,14 +119,17 @@ def plot(path: str, title: str, curves: dict, reference_seconds: float) -> None:
                          (axes[1], 2, "99.9th percentile of per-pixel relative error")):
         for i, (solver, pts) in enumerate(curves.items()):
             ax.plot([p[0] for p in pts], [max(p[k], 1e-5) for p in pts], "o-", color=f"C{i}", label=solver)
-        ax.axvline(reference_seconds, color="grey", ls="--", lw=1, label=f"brute force ({reference_seconds:.0f} s)")
+        known = reference_seconds == reference_seconds
+        if known:
+            ax.axvline(reference_seconds, color="grey", ls="--", lw=1,
+                       label=f"brute force ({reference_seconds:.0f} s)")
         for target, factor in AIMS if k == 1 else ((HOT_SPOT_AIM, None),):
             ax.axhline(target, color="k", ls=":", lw=0.8)
-            if factor:
+            if factor and known:
                 ax.axvline(reference_seconds / factor, color="k", ls=":", lw=0.8)
         ax.set_xscale("log")
         ax.set_yscale("log")
-        ax.set_xlabel("wall time [s]")
+        ax.set_xlabel(f"{clock} [s]" + (" (all threads)" if clock.startswith("CPU") else ""))
         ax.set_ylabel(label)
         ax.grid(True, which="both", alpha=0.3)
     axes[0].legend(fontsize=8)

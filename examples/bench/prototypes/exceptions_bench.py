@@ -25,7 +25,7 @@ from common import OUT, RenderSettings, reference, rel_l2, render, write_csv  # 
 # isort: split
 
 import mrcs_exceptions  # noqa: E402
-from local_lights import QUICK_SCENES, SCENES, hot_spots, time_to  # noqa: E402
+from local_lights import QUICK_SCENES, SCENES, hot_spots, plot, time_to  # noqa: E402
 
 LIGHTCUTS = [dict(cut_size=1000, cut_error=0.04), dict(cut_size=1000, cut_error=0.02),
              dict(cut_size=1000, cut_error=0.01), dict(cut_size=2000, cut_error=0.005)]
@@ -46,31 +46,6 @@ def run(scene, method: str, kw: dict, seed: int, threads: int = 2):
     cpu, wall = time.process_time(), time.perf_counter()
     out = render(scene, settings, solve=hook)
     return out.combined, time.perf_counter() - wall, time.process_time() - cpu, out.stats
-
-
-def plot(path, title, curves, brute_cpu):
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.4), dpi=110)
-    for ax, k, label in ((axes[0], 1, "relative L2 vs brute force"),
-                         (axes[1], 2, "99.9th percentile of per-pixel relative error")):
-        for i, (method, pts) in enumerate(curves.items()):
-            ax.plot([p[0] for p in pts], [max(p[k], 1e-5) for p in pts], "o-", color=f"C{i}", label=method)
-        if brute_cpu == brute_cpu:
-            ax.axvline(brute_cpu, color="grey", ls="--", lw=1, label=f"brute force ({brute_cpu:.0f} s CPU)")
-        ax.axhline(0.02 if k == 1 else 0.2, color="k", ls=":", lw=0.8)
-        ax.set_xscale("log")
-        ax.set_yscale("log")
-        ax.set_xlabel("CPU time [s] (all threads)")
-        ax.set_ylabel(label)
-        ax.grid(True, which="both", alpha=0.3)
-    axes[0].legend(fontsize=8)
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
 
 
 def main(argv=None):
@@ -106,7 +81,8 @@ def main(argv=None):
                 print(f"| {method} | {text} | {sec:.1f} s | {cpu:.1f} s | {load:.1f} | {st.rays_cast / 1e6:.1f} M "
                       f"| {err:.4f} | {hot:.3f} |", flush=True)
         write_csv(os.path.join(OUT, f"exceptions_{key}.csv"), rows)
-        plot(os.path.join(OUT, f"exceptions_{key}.png"), f"{name}: {n} lights, {w}×{h}", curves, brute_cpu)
+        plot(os.path.join(OUT, f"exceptions_{key}.png"), f"{name}: {n} lights, {w}×{h}", curves, brute_cpu,
+             clock="CPU time")
         for method, pts in curves.items():
             reach = []
             for target in (0.02, 0.01):

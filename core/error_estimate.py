@@ -205,17 +205,21 @@ def unshadowed_luminance(gp, lights, tracer, out: np.ndarray) -> None:
         pass
 
 
-def _systematic(cdf: np.ndarray, draws: np.ndarray, xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Systematic draws on each row of cdf (g, n) float64 (cumulative, last column > 0): draws[i]
-    of them on row i with offset xi[i] in [0, 1). Returns (row (D,), column (D,)) int64 of the
-    D = Σ draws draws, row by row."""
-    g, n = cdf.shape
-    flat = (cdf / cdf[:, -1:] + np.arange(g)[:, None]).reshape(-1)
-    row = np.repeat(np.arange(g), draws)
-    s = np.arange(len(row)) - np.repeat(np.cumsum(draws) - draws, draws)
-    u = (xi[row] + s) / draws[row] + row
-    at = np.searchsorted(flat, u, side="right") - row * n
-    return row, np.clip(at, 0, n - 1)
+def _systematic_row(u: np.ndarray, draws: int, xi: tuple) -> tuple[np.ndarray, np.ndarray]:
+    """Two independent systematic halves of ``draws`` draws each over one point's unshadowed
+    luminances u (n,) float32 ≥ 0 (some > 0), with probability u_j / Σu, offsets xi (2,) in [0, 1).
+    Returns (lights (l,) int64 drawn in either half, ascending; weight (2, l) float64: each half's
+    count / (draws · p_j)). One float64 cumulative sum of the row and a search of its 2 · draws
+    offsets: O(n + draws log n) per point, no (points × lights) temporary."""
+    cdf = np.cumsum(u, dtype=np.float64)
+    total = cdf[-1]
+    steps = np.arange(draws, dtype=np.float64)
+    picks = [np.minimum(np.searchsorted(cdf, (x + steps) / draws * total, side="right"), len(u) - 1) for x in xi]
+    col, inverse = np.unique(np.concatenate(picks), return_inverse=True)
+    weight = np.stack([np.bincount(inverse[:draws], minlength=len(col)),
+                       np.bincount(inverse[draws:], minlength=len(col))]).astype(np.float64)
+    weight *= total / (draws * u[col].astype(np.float64))
+    return col.astype(np.int64), weight
 
 
 def _shade_pairs(gp, lights, tracer, delta, parts):
@@ -288,25 +292,9 @@ def subsampled_radiance(gp, lights, tracer, delta: float, rng: np.random.Generat
         for r in np.flatnonzero(few & (positive > 0)):  # ≤ HELD_OUT points: their exact rows
             idx = np.flatnonzero(u[r])
             parts.append((a + r, idx, np.ones((2, len(idx)))))
-        many = np.flatnonzero(~few)
-        if not len(many):
-            continue
-        cdf = np.cumsum(u[many], axis=1, dtype=np.float64)
-        draws = h[many]
-        keys, count = [], []
-        for side in range(2):
-            row, col = _systematic(cdf, draws, xi[a + many, side])
-            keys.append(row * n + col)
-        pair, inverse = np.unique(np.concatenate(keys), return_inverse=True)
-        d = len(keys[0])
-        count = [np.bincount(inverse[:d], minlength=len(pair)), np.bincount(inverse[d:], minlength=len(pair))]
-        row, col = np.divmod(pair, n)
-        weight = np.stack(count).astype(np.float64)
-        weight *= cdf[row, -1] / (draws[row] * u[many[row], col].astype(np.float64))
-        bounds = np.searchsorted(row, np.arange(len(many) + 1))
-        for t, r in enumerate(many):  # ≤ HELD_OUT points: their sampled lights, in point order
-            span = slice(bounds[t], bounds[t + 1])
-            parts.append((a + r, col[span], weight[:, span]))
+        for r in np.flatnonzero(~few):  # ≤ HELD_OUT points: their sampled lights, in point order
+            col, weight = _systematic_row(u[r], int(h[r]), (xi[a + r, 0], xi[a + r, 1]))
+            parts.append((a + r, col, weight))
     parts.sort(key=lambda part: part[0])
     batches, batch, size = [], [], 0
     for part in parts:

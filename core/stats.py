@@ -144,7 +144,9 @@ class RenderStats:
         """One line for Blender's stats bar and the CLI."""
         parts = [f"{self.solver} {self.total_seconds:.2f} s"
                  + (f" ({self.phase_breakdown()})" if self.phase_seconds else ""),
-                 f"{self.rays_cast / 1e6:.2f} M rays ({self.rays_skipped / 1e6:.2f} M skipped)",
+                 f"{self.rays_cast / 1e6:.2f} M rays"
+                 + (f" + {self.estimate_rays / 1e6:.2f} M estimate rays" if self.estimate_rays else "")
+                 + f" ({self.rays_skipped / 1e6:.2f} M skipped)",
                  f"{self.lights} lights" + (f" ({self.vpls} VPLs)" if self.vpls else "")]
         if self.structure:
             parts.append(self.structure.format(rows=self.rows, clusters=self.clusters)

@@ -71,6 +71,9 @@ def test_the_estimate_is_on_the_stats_line_and_its_rays_apart_from_the_solver_s(
     assert st.rays_cast + st.rays_skipped <= 20 * n + 40 * m
     assert 0 < st.estimate_rays <= error_estimate.HELD_OUT * n
     assert "error estimate" in st.report()
+    # the stats line's shadow-ray total names the estimate's rays beside the solver's
+    assert (f"{st.rays_cast / 1e6:.2f} M rays + {st.estimate_rays / 1e6:.2f} M estimate rays "
+            f"({st.rays_skipped / 1e6:.2f} M skipped)") in st.summary()
 
 
 def test_the_estimate_does_not_depend_on_the_thread_count():

@@ -21,7 +21,7 @@ from .settings import RenderSettings
 from .solve_context import SolveContext
 from .solvers import REFERENCE_SOLVER, SOLVERS
 from .stats import RenderStats
-from .streams import Streams, compensation_rng, light_pass_rng
+from .streams import Streams, compensation_rng, light_pass_rng, vpl_pass_rng
 from .visibility import RayTracer
 
 __all__ = ["render", "RenderOutput", "RenderCancelled", "SceneError", "ray_offset", "clean_geometry"]
@@ -97,9 +97,10 @@ def _cheaper_solver(solver: str, settings: RenderSettings, n_lights: int, stats:
 
 
 def _with_vpls(scene: Scene, settings: RenderSettings, lights: LightSet, tracer, tracer_triangles, delta: float,
-               diagonal: float, streams: Streams, stats: RenderStats, warnings: list, say) -> tuple[LightSet, vpl.VPLs]:
+               diagonal: float, rng, stats: RenderStats, say) -> tuple[LightSet, vpl.VPLs]:
     """The direct light set with the VPLs of indirect light appended (docs/architecture.md §4), so every solver
-    clusters and shades them together, and the VPLs; no light path at all without indirect bounces (§6)."""
+    clusters and shades them together, and the VPLs; no light path at all without indirect bounces (§6).
+    rng: the pass's light-path stream (``streams.vpl_pass_rng``); ``pass_vpl_paths`` paths are traced."""
     if settings.indirect_bounces <= 0:
         stats.skip("indirect bounces = 0: no light paths traced")
         return lights, vpl.VPLs.empty()
@@ -108,12 +109,18 @@ def _with_vpls(scene: Scene, settings: RenderSettings, lights: LightSet, tracer,
         return lights, vpl.VPLs.empty()
     say(0.0, "Light paths")
     with stats.phase("vpl"):
-        v = vpl.trace(scene, tracer, tracer_triangles, settings.vpl_count, settings.indirect_bounces,
-                      settings.clamp, delta, streams.vpl, stats, diagonal)
-    stats.vpls = len(v.lights)
-    if v.dropped:
-        warnings.append(f"{v.dropped} virtual point lights with non-finite values were left out")
+        v = vpl.trace(scene, tracer, tracer_triangles, pass_vpl_paths(settings), settings.indirect_bounces,
+                      settings.clamp, delta, rng, stats, diagonal)
+    if not stats.vpls:
+        stats.vpls = len(v.lights)  # the first pass's (every pass draws as many paths)
     return LightSet.concatenate([lights, v.lights]), v
+
+
+def pass_vpl_paths(settings: RenderSettings) -> int:
+    """The light paths each pixel-sample pass traces: ``vpl_count``, in every pass. Each pass draws
+    its own (``streams.vpl_pass_rng``), so the VPLs' noise falls as 1/√passes like the rest of the
+    pixel samples' (issue 11; docs/benchmarks.md compares this with vpl_count/passes per pass)."""
+    return int(settings.vpl_count)
 
 
 def pass_light_set(scene: Scene, settings: RenderSettings, first_sample: int, cache: dict) -> LightSet:
@@ -329,17 +336,25 @@ def render(scene: Scene, settings: RenderSettings | None = None, progress=None, 
             catcher_tracer = RayTracer(scene.vertices, casters, settings.threads, settings.chunk_rays, cancelled,
                                        stats if len(casters) else None, pool=shadow.pool, clock=shadow.clock)
     try:
-        lights, vpls = _with_vpls(scene, settings, lights, shadow, keep[scene.casts_shadow[keep]], delta, diagonal,
-                                  streams, stats, warnings, say)
-        # the light the VPL clamp removes, put back after every solve (core/vpl_compensation.py)
-        compensation = vpl_compensation.ClampCompensation.build(
-            scene, direct_lights, vpls, settings.indirect_bounces, settings.clamp_compensation, settings.clamp,
-            diagonal, shadow, keep[scene.casts_shadow[keep]], delta, stats)
-        stats.lights = len(lights)
-        redraw = has_sampled_emitters(scene)  # else every pass's draw would be the same light set
         n = settings.pixel_samples
         passes_only = None if passes is None else set(passes)
         passes = sample_passes(n)
+        path_casters = keep[scene.casts_shadow[keep]]  # what light paths hit (scene triangle indices)
+
+        def pass_indirect(first_sample, direct, say_pass):
+            """(the pass's light set, its VPLs, its clamp compensation or None): the light paths of the
+            pass whose first sample is ``first_sample``, drawn from its own stream (the first pass's is
+            the ``vpl`` stream: a one-sample render keeps its image), appended to its direct lights
+            ``direct``, and the light the VPL clamp removes, put back after the pass's solve
+            (core/vpl_compensation.py) from these VPLs."""
+            with_vpls, v = _with_vpls(scene, settings, direct, shadow, path_casters, delta, diagonal,
+                                      vpl_pass_rng(settings.seed, first_sample), stats, say_pass)
+            comp = vpl_compensation.ClampCompensation.build(
+                scene, direct, v, settings.indirect_bounces, settings.clamp_compensation, settings.clamp,
+                diagonal, shadow, path_casters, delta, stats)
+            return with_vpls, v, comp
+
+        redraw = has_sampled_emitters(scene)  # else every pass's draw would be the same light set
         stats.pixel_samples, stats.passes = n, len(passes)
         win = render_window(scene)
         with stats.phase("gather"):
@@ -353,13 +368,17 @@ def render(scene: Scene, settings: RenderSettings | None = None, progress=None, 
                 continue
             if k:
                 shadow.check_cancel()  # Esc between passes, before the next camera rays
-            pass_lights, pass_direct = lights, direct_lights
+            pass_direct = direct_lights
             if redraw and samples[0] > 0:
                 with stats.phase("lights"):
                     pass_direct = pass_light_set(scene, settings, samples[0], light_cache)
-                    pass_lights = LightSet.concatenate([pass_direct, vpls.lights]) if len(vpls.lights) else pass_direct
             label = "" if len(passes) == 1 else f"Sample {samples[-1] + 1}/{n}: "
             lo, hi = k / len(passes), (k + 1) / len(passes)  # this pass's share of the progress
+            # every pass its own light paths (issue 11): their noise averages out over the pixel samples
+            pass_lights, pass_vpls, pass_compensation = pass_indirect(
+                samples[0], pass_direct, lambda f, m, lo=lo, label=label: say(lo, label + m))
+            if not done:
+                stats.lights = len(pass_lights)  # the first pass traced: its direct lights and VPLs
             say(lo, label + "Camera rays")
             with stats.phase("gather"):
                 gp, film = gather(scene, cam_tracer, n, streams.pixels, camera_triangles=cam_sel, samples=samples,
@@ -382,7 +401,7 @@ def render(scene: Scene, settings: RenderSettings | None = None, progress=None, 
             radiance, solved, new_warnings, res = _solve_pass(gp, film, pass_lights, shadow, delta, diagonal, settings,
                                                               streams, stats, progress_k, show,
                                                               None if solve is None else lambda ctx, k=k: solve(ctx, k),
-                                                              vpl.light_identities(len(pass_direct), vpls))
+                                                              vpl.light_identities(len(pass_direct), pass_vpls))
             solver = solved or solver
             pass_warnings += [w for w in new_warnings if k == 0 or w not in pass_warnings]
             stopped = getattr(res, "stopped", "")  # AUTO ended early (Esc): its last complete refinement
@@ -392,9 +411,9 @@ def render(scene: Scene, settings: RenderSettings | None = None, progress=None, 
                                   exact=solved == REFERENCE_SOLVER or getattr(res, "exact", False),
                                   own=getattr(res, "held_out", None))
             finish = not stopped and not rows_only  # the pass's image is wanted
-            if compensation is not None and len(gp) and finish:  # after the estimate: not the solver's error
+            if pass_compensation is not None and len(gp) and finish:  # after the estimate: not the solver's error
                 with stats.phase("compensation"):
-                    radiance = radiance + compensation.radiance(gp, compensation_rng(settings.seed, k + 1),
+                    radiance = radiance + pass_compensation.radiance(gp, compensation_rng(settings.seed, k + 1),
                                                                   lambda f, m, p=progress_k: p(1.0, m))
             unshadowed = None if not finish else _unshadowed(gp, film, pass_direct, catcher_tracer, delta, diagonal,
                                                              settings, stats)
@@ -403,7 +422,7 @@ def render(scene: Scene, settings: RenderSettings | None = None, progress=None, 
                 stats.nonfinite_values += bad
                 total = combined.astype(np.float64) if total is None else total + combined
             done += len(samples)
-            del gp, film, radiance, show, res  # one pass's gather points at a time
+            del gp, film, radiance, show, res, pass_lights, pass_vpls, pass_compensation  # one pass's at a time
             if stopped:
                 stats.stopped = stopped
                 break
@@ -412,6 +431,8 @@ def render(scene: Scene, settings: RenderSettings | None = None, progress=None, 
                 shown = time.perf_counter()
         stats.solver = solver
         warnings += pass_warnings
+        if stats.vpl_dropped:  # over every pass's light paths
+            warnings.append(f"{stats.vpl_dropped} virtual point lights with non-finite values were left out")
         brighten = n / done if passes_only is None and done else 1.0  # passes left out by a stop
         combined = finish_film(total * brighten, scene.film_transparent)
         stats.error_estimate = estimate.value(combined, brighten)

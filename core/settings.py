@@ -189,7 +189,8 @@ SETTINGS: tuple[Setting, ...] = (
         "vpl_count", int, 10000, "VPL Count",
         "Light paths traced from the emitters for indirect light, each leaving one virtual "
         "point light per bounce; more = smoother indirect light (fewer blotches), cost more "
-        "lights (matrix columns) for the solver to cluster and shade",
+        "lights (matrix columns) for the solver to cluster and shade. Every pixel sample traces "
+        "this many paths of its own, so more Pixel Samples smooth indirect light too",
         min=1, max=100_000_000, soft_min=100, soft_max=200_000, panel=INDIRECT, order=1,
         active_when="indirect_bounces"),
     Setting(

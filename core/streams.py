@@ -18,7 +18,12 @@ sampled emitters (``core.render``), so that the samples' discretisation averages
 as fine noise instead of the same steps in every pass (issue 11, part 4): the pass whose first
 sample is s draws from ``light_pass_rng(seed, s)``, the ``lights`` stream itself for s = 0 (a render
 of one pass keeps its image) and ``SeedSequence([seed, LIGHT_PASS_STREAM, s])`` beyond (entropy
-words of their own, as the light paths' and the clamp compensation's, so no phase's child).
+words of their own, as the light paths' and the clamp compensation's, so no phase's child). The
+light paths are drawn per pass in the same way (issue 11): the pass whose first sample is s traces
+its own VPLs from ``vpl_pass_rng(seed, s)``, the ``vpl`` stream itself for s = 0 and
+``SeedSequence([seed, VPL_PASS_STREAM, s])`` beyond, so the VPLs' noise averages out over the
+pixel samples, and pass s draws the same paths in every frame of an animation (``core.tensor``
+matches them by ``vpl.light_identities`` within a pass).
 
 Every draw happens on the main thread in a fixed order, so the same seed gives the same image at any
 thread count.
@@ -39,6 +44,7 @@ PHASE_KEYS = {
 }
 LIGHT_PASS_STREAM = 0x4C5053  # "LPS": the later passes' light sets' word, next to the seed and the first sample
 VPL_STREAM = 0x56504C  # "VPL": the light paths' entropy word next to the render seed (not a spawn key)
+VPL_PASS_STREAM = 0x565050  # "VPP": the later passes' light paths' word, next to the seed and the first sample
 COMPENSATION_STREAM = 0x564243  # "VBC": the VPL clamp compensation's word, next to the seed and the pass
 
 
@@ -65,6 +71,15 @@ def phase_rng(seed: int, phase: str) -> np.random.Generator:
 def vpl_rng(seed: int) -> np.random.Generator:
     """A fresh generator for the light paths of render seed ``seed`` (≥ 0)."""
     return np.random.default_rng(np.random.SeedSequence([int(seed), VPL_STREAM]))
+
+
+def vpl_pass_rng(seed: int, first_sample: int) -> np.random.Generator:
+    """A fresh generator for the light paths of the pass whose first pixel sample is
+    ``first_sample`` (≥ 0) in a render of seed ``seed``: ``vpl_rng(seed)`` for the first pass (a
+    one-sample render keeps its image), a stream of its own for each later one."""
+    if int(first_sample) <= 0:
+        return vpl_rng(seed)
+    return np.random.default_rng(np.random.SeedSequence([int(seed), VPL_PASS_STREAM, int(first_sample)]))
 
 
 def compensation_rng(seed: int, index: int) -> np.random.Generator:

@@ -12,6 +12,9 @@ map's light is exact in colour too (``core.lights.environment_channels``).
 """
 from __future__ import annotations
 
+import hashlib
+import threading
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
@@ -21,8 +24,10 @@ from .analytic import LUMINANCE, luminance
 ENV_TOLERANCE = 1e-3  # an environment's irradiance table must be this close to the convolution
 ENV_ROWS = 128  # rows of the cells an environment map is integrated over (``map_cells``)
 ENV_TABLES = (32, 64, 128)  # rows of the irradiance table over θ ∈ [0, π] tried, coarse first
-CONVOLVE_PART = 4096  # directions per float32 partial sum of the cosine convolution
+CONVOLVE_PART = 2048  # directions per float32 partial sum of the cosine convolution (a tile's columns)
+CONVOLVE_BLOCK = 32  # normals per tile of the cosine convolution (32 × 2048 float32: 256 KB)
 ENV_PEAKS = 256  # a map's brightest cells kept as exact terms beside the table, at most
+TABLES_KEPT = 8  # irradiance tables kept across renders (keyed by their map's cells: a map's 3 channels, twice)
 
 
 def _table_normals(r):
@@ -46,27 +51,35 @@ def lookup_table(table, n):
             + fy * ((1 - fx) * table[i0 + 1, j0] + fx * table[i0 + 1, j0 + 1]))
 
 
-def _convolve(normals, directions, weights, chunk=1 << 22, part=CONVOLVE_PART):
+def _convolve(normals, directions, weights, block=CONVOLVE_BLOCK, part=CONVOLVE_PART):
     """Σ_t w_t max(0, n·d_t) (g,) float64 for normals (g, 3) over directions (t, 3) with weights (t,).
 
-    The cosines and the sums over ``part`` directions are float32 (a float32 cosine is within 6e-8
-    of the float64 one, a part's sum within ~1e-6 relative, far below ``ENV_TOLERANCE``; this halves
-    the table's build), the parts' sums float64. No BLAS call: numpy's own loops, on the calling
-    thread (a threaded BLAS spins its threads on a busy machine: 8× the CPU time measured under load).
-    """
+    Tiled: ``block`` normals × ``part`` directions at a time, so that the cosine tile (256 KB of
+    float32) stays in the L2 cache through its five passes (measured 2.5× faster than whole rows of
+    directions, which left the cache at every pass). The cosines and each tile's sum over its
+    ``part`` directions are float32 (a float32 cosine is within 6e-8 of the float64 one, a part's
+    sum within ~1e-6 relative, far below ``ENV_TOLERANCE``), the parts' sums float64. No BLAS call:
+    numpy's own loops, on the calling thread (a threaded BLAS spins its threads on a busy machine:
+    8× the CPU time measured under load)."""
     out = np.zeros(len(normals))
     d32 = np.asarray(directions, np.float32)
-    dx, dy, dz = (np.ascontiguousarray(d32[:, i]) for i in range(3))
     w32 = np.asarray(weights, np.float32)
-    step = max(1, chunk // max(len(directions), 1))
-    for a in range(0, len(normals), step):
-        n32 = np.asarray(normals[a:a + step], np.float32)
-        cos = n32[:, 0:1] * dx
-        cos += n32[:, 1:2] * dy
-        cos += n32[:, 2:3] * dz
-        np.maximum(cos, np.float32(0), out=cos)
-        for b in range(0, len(d32), part):
-            out[a:a + step] += np.einsum("ij,j->i", cos[:, b:b + part], w32[b:b + part])
+    n32 = np.asarray(normals, np.float32)
+    cos = np.empty((block, part), np.float32)
+    term = np.empty((block, part), np.float32)
+    for b in range(0, len(d32), part):
+        dx, dy, dz = (np.ascontiguousarray(d32[b:b + part, i]) for i in range(3))
+        wp, p = w32[b:b + part], min(part, len(d32) - b)
+        for a in range(0, len(n32), block):
+            nb = n32[a:a + block]
+            c, t = cos[:len(nb), :p], term[:len(nb), :p]
+            np.multiply(nb[:, 0:1], dx, out=c)
+            np.multiply(nb[:, 1:2], dy, out=t)
+            c += t
+            np.multiply(nb[:, 2:3], dz, out=t)
+            c += t
+            np.maximum(c, np.float32(0), out=c)
+            out[a:a + len(nb)] += np.einsum("ij,j->i", c, wp)
     return out
 
 
@@ -146,6 +159,10 @@ class EnvironmentIrradiance:
         return out
 
 
+_TABLES: OrderedDict = OrderedDict()  # digest of (d, w) → EnvironmentIrradiance | None
+_TABLES_LOCK = threading.Lock()
+
+
 def environment_irradiance(scene, channel: int | None = None) -> EnvironmentIrradiance | None:
     """The irradiance of ``scene``'s environment map (its luminance, or with ``channel`` (0 R, 1 G,
     2 B) LUMINANCE[channel] × that channel's), or None when it cannot be reproduced to
@@ -156,7 +173,12 @@ def environment_irradiance(scene, channel: int | None = None) -> EnvironmentIrra
     table of r rows (node spacing Δ = π/r) is second order where E is smooth, but a cell c puts a
     kink of size w_c on its terminator n·d_c = 0, which the table misses by up to w_c Δ/4: the
     cells whose kink alone would cost a quarter of the tolerance (at most ``ENV_PEAKS`` of them)
-    are kept as exact terms, the rest go into the table, for r in ``ENV_TABLES``, coarse first."""
+    are kept as exact terms, the rest go into the table, for r in ``ENV_TABLES``, coarse first.
+
+    The last ``TABLES_KEPT`` results are kept across renders, keyed by a digest of the cells and of
+    the constants above (so a re-render, or an animation's next frame, under an unchanged world
+    reuses its tables: 2–3.5 s of CPU on a 1k map's three channels); the result is the same either
+    way."""
     from . import environment
     if not environment.has_environment(scene):
         return None
@@ -165,18 +187,46 @@ def environment_irradiance(scene, channel: int | None = None) -> EnvironmentIrra
     if not np.any(keep):
         return None
     d, w = d[keep], w[keep]
+    key = hashlib.blake2b(np.ascontiguousarray(d).tobytes() + np.ascontiguousarray(w).tobytes()
+                          + repr((ENV_TOLERANCE, ENV_TABLES, ENV_PEAKS)).encode(), digest_size=16).digest()
+    with _TABLES_LOCK:
+        if key in _TABLES:
+            _TABLES.move_to_end(key)
+            return _TABLES[key]
+    env = _fit(d, w)
+    with _TABLES_LOCK:
+        _TABLES[key] = env
+        while len(_TABLES) > TABLES_KEPT:
+            _TABLES.popitem(last=False)
+    return env
+
+
+def _fit(d, w) -> EnvironmentIrradiance | None:
+    """``environment_irradiance``'s table for the cells d (c, 3), w (c,) > 0, or None. A table of
+    2r rows holds the one of r rows at its even nodes: where both keep the same peaks, only the
+    other three quarters of the finer table's nodes are convolved."""
     k = np.arange(1024) + 0.5
     z = 1 - 2 * k / len(k)
     ang = np.pi * (3 - np.sqrt(5)) * k
     test = np.stack([np.sqrt(1 - z * z) * np.cos(ang), np.sqrt(1 - z * z) * np.sin(ang), z], 1)
     exact = _convolve(test, d, w)
     limit = ENV_TOLERANCE * np.max(exact)
+    coarse = None  # (r, peak mask, table) of the last table tried
     for r in ENV_TABLES:
         peak = w * (np.pi / r) / 4 > limit / 4
         if peak.sum() > ENV_PEAKS:
             continue
-        table = _convolve(_table_normals(r).reshape(-1, 3), d[~peak], w[~peak]).reshape(r + 1, 2 * r + 1)
+        normals = _table_normals(r)
+        if coarse is not None and 2 * coarse[0] == r and np.array_equal(coarse[1], peak):
+            new = np.ones(normals.shape[:2], bool)
+            new[::2, ::2] = False
+            table = np.empty(normals.shape[:2])
+            table[::2, ::2] = coarse[2]
+            table[new] = _convolve(normals[new], d[~peak], w[~peak])
+        else:
+            table = _convolve(normals.reshape(-1, 3), d[~peak], w[~peak]).reshape(r + 1, 2 * r + 1)
         env = EnvironmentIrradiance(table, d[peak], w[peak])
         if np.max(np.abs(env(test) - exact)) <= limit:
             return env
+        coarse = (r, peak, table)
     return None

@@ -213,7 +213,8 @@ class PassPlan:
     float64 over the frames ``first`` … ``last`` (k,) int64 (indices into the chunk); ``rows``
     (T,) the sampled rows per frame; ``lights`` (T,) the frames' light counts; ``ids`` (n,) int64
     each slot's light identity (``vpl.light_identities``); plus the clustering's cost, splits and
-    seen slots."""
+    seen slots, and whether the clustering could split in time (not when the frames sample
+    different tiles, ``INTERLEAVE``)."""
     slot: np.ndarray
     weight: np.ndarray
     first: np.ndarray
@@ -225,6 +226,7 @@ class PassPlan:
     light_splits: int = 0
     time_splits: int = 0
     seen: int = 0
+    split_in_time: bool = False
 
     def at(self, t: int):
         """(slots (k_t,), weights (k_t,)) of the clusters that hold frame t."""
@@ -260,8 +262,14 @@ class ChunkPlan:
         a, b = self.frames[0], self.frames[-1]
         if self.per_frame:
             return f"tensor chunk {a}–{b}, {self.auto}"
-        splits = sum(p.time_splits for p in self.passes)
-        out = f"tensor chunk {a}–{b}, {splits} time split{'s' if splits != 1 else ''}"
+        light = sum(p.light_splits for p in self.passes)
+        out = f"tensor chunk {a}–{b}, {light} light split{'s' if light != 1 else ''}"
+        if any(p.split_in_time for p in self.passes):
+            splits = sum(p.time_splits for p in self.passes)
+            out += f", {splits} time split{'s' if splits != 1 else ''}"
+        elif len(self.frames) > 1:
+            # the frames sample different tiles (INTERLEAVE): a cut in time would follow the tiles
+            out += ", clusters span the chunk (its frames sample different tiles: no time splits)"
         return out + (f", {self.auto}" if self.auto else "")
 
 
@@ -441,12 +449,13 @@ def _plan_chunk(scenes: Sequence, settings: RenderSettings, frames: Sequence | N
         def check():
             if cancelled is not None and cancelled():
                 raise RenderCancelled()
+        in_time = not INTERLEAVE
         tc = tensor_clustering(R, offsets, Q, settings.columns, brightness, streams.clustering, check, in_place=True,
-                               split_in_time=not INTERLEAVE)
+                               split_in_time=in_time)
         del R
         slot, weight = tensor_representatives(tc, Q, slot_uniforms(representative_salt(settings.seed, k), ids))
         plan.passes.append(PassPlan(slot, weight, tc.first, tc.last, np.array(rows), np.array(lights), ids,
-                                    float(tc.cost.sum()), tc.light_splits, tc.time_splits, tc.seen))
+                                    float(tc.cost.sum()), tc.light_splits, tc.time_splits, tc.seen, in_time))
         plan.seconds["tensor cluster"] = plan.seconds.get("tensor cluster", 0.0) + time.perf_counter() - t1
         t0 = time.perf_counter()
     return plan

@@ -39,6 +39,7 @@ import argparse
 import copy
 import dataclasses
 import os
+import re
 import sys
 import time
 
@@ -155,45 +156,203 @@ def subset_reference(scene, key: str, threads: int, mask: np.ndarray):
     return out.combined.reshape(-1, 4), sec, cpu
 
 
-def run(scenes, settings, refs, label, seeds, mask=None):
-    """One configuration over ``seeds`` (each a whole sequence): the means over seeds. Flicker is
-    also split into the frame pairs that straddle a chunk boundary (t a multiple of the chunk) and
+class MeasuredColumns:
+    """While active (``with``), every ``matrix.shade_sum`` over a whole image's gather points (the
+    columns of MRCS and of Tensor's frames, ``len(gp) == pixels``) shades only the gather points of
+    the measured pixels (``mask``) and leaves the others 0. A pixel's value is its own gather point's
+    (one per pixel), and a column's value at a gather point does not depend on the others, so the
+    measured pixels get the values of a whole-image render, for ≈ share × the columns' rays; the
+    rows and clustering are the whole image's. The columns' CPU seconds and rays are counted
+    (``cpu``, ``rays``), so that a whole image's CPU time is cpu_run + (1/share − 1) · cpu (checked
+    against whole-image renders with ``--time-frames``)."""
+
+    def __init__(self, mask: np.ndarray):
+        self.mask, self.cpu, self.rays, self._orig = mask, 0.0, 0, None
+
+    def __enter__(self):
+        self._orig = matrix.shade_sum
+
+        def shade_sum(gp, lights, tracer, delta, stats=None, progress=None, preview=None):
+            if len(gp) != len(self.mask):
+                return self._orig(gp, lights, tracer, delta, stats, progress, preview)
+            c, r = time.process_time(), 0 if stats is None else stats.rays_cast + stats.rays_skipped
+            sel = np.flatnonzero(self.mask[gp.pixel])
+            out = np.zeros((len(gp), 3))
+            out[sel] = self._orig(gp.subset(sel), lights, tracer, delta, stats, progress, None)
+            self.cpu += time.process_time() - c
+            self.rays += 0 if stats is None else stats.rays_cast + stats.rays_skipped - r
+            return out
+
+        matrix.shade_sum = shade_sum
+        return self
+
+    def __exit__(self, *exc):
+        matrix.shade_sum = self._orig
+
+
+def run_path(key: str, tag: str, label: str, seed: int) -> str:
+    """Where one configuration's sequence for one seed is kept (.cache/bench/anim_runs/<key>/<tag>/)."""
+    return os.path.join(CACHE, "anim_runs", key, tag, f"{label.replace(' ', '_').replace('×', 'x')}_s{seed}.npz")
+
+
+def render_sequence(scenes, settings, mask, path, measured_only=False):
+    """Render the sequence with ``settings`` (``tensor.render_animation``) and keep in ``path`` what the
+    tables need: the images at the mask's pixels (T, P, 4) float32, wall and CPU seconds of the whole
+    sequence, rays, clusterings, light and time splits, the summed wall seconds per phase, the load
+    average before and after. A kept run is read back instead of rendered (so configurations can run
+    in separate processes and be reported together, ``--report``)."""
+    if os.path.exists(path):
+        z = np.load(path, allow_pickle=True)
+        return {k: z[k] for k in z.files}
+    load0 = os.getloadavg()[0]
+    columns = MeasuredColumns(mask) if measured_only else None
+    t, c = time.perf_counter(), time.process_time()
+    if columns is None:
+        outs = tensor.render_animation(scenes, settings)
+    else:
+        with columns:
+            outs = tensor.render_animation(scenes, settings)
+    wall, cpu = time.perf_counter() - t, time.process_time() - c
+    measured_cpu = cpu
+    if columns is not None:  # the whole image's columns: (1/share − 1) × the measured pixels' more
+        more = len(mask) / max(int(mask.sum()), 1) - 1.0
+        cpu += more * columns.cpu
+        rays_more = int(more * columns.rays)
+    else:
+        rays_more = 0
+    images = np.stack([o.combined.reshape(-1, 4)[mask] if mask is not None else o.combined.reshape(-1, 4)
+                       for o in outs]).astype(np.float32)
+    phases: dict = {}
+    for o in outs:
+        for k, v in o.stats.phase_seconds.items():
+            phases[k] = phases.get(k, 0.0) + v
+    light_splits = time_splits = 0
+    for o in outs:  # the stats line of the frame that clustered its chunk: "…, N light splits, M time splits, …"
+        if o.stats.temporal.endswith("clustered"):
+            found = dict((w, int(n)) for n, w in re.findall(r"(\d+) (light|time) splits?", o.stats.temporal))
+            light_splits += found.get("light", 0)
+            time_splits += found.get("time", 0)
+    rec = dict(images=images, wall=wall, cpu=cpu,
+               rays=sum(o.stats.rays_cast + o.stats.estimate_rays for o in outs) + rays_more,
+               clusterings=sum(o.stats.clusterings for o in outs), light_splits=light_splits,
+               time_splits=time_splits, phase_names=np.array(list(phases)),
+               phase_seconds=np.array(list(phases.values())),
+               load=np.array([load0, os.getloadavg()[0]]), measured_cpu=measured_cpu,
+               columns_cpu=0.0 if columns is None else columns.cpu,
+               columns_rays=0 if columns is None else columns.rays,
+               measured_only=measured_only)
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    np.savez(path, **rec)
+    return rec
+
+
+def run(scenes, settings, refs, label, seeds, mask=None, key="", tag="run", render_missing=True, measured_only=False):
+    """One configuration over ``seeds`` (each a whole sequence, kept by :func:`render_sequence`): the
+    means over seeds, or None when a seed's run is not kept and ``render_missing`` is False. Flicker
+    is also split into the frame pairs that straddle a chunk boundary (t a multiple of the chunk) and
     those inside a chunk."""
-    seconds, cpu, errors, flickers, clusterings, splits = [], [], [], [], 0, 0
-    at_boundary, inside, rays = [], [], 0
+    seconds, cpu, errors, flickers, clusterings, splits, lsplits = [], [], [], [], 0, 0, 0
+    at_boundary, inside, rays, loads, phases = [], [], 0, [], {}
     boundary = np.arange(1, len(scenes)) % max(settings.frame_chunk, 1) == 0
     for seed in seeds:
-        s = dataclasses.replace(settings, seed=seed)
-        t, c = time.perf_counter(), time.process_time()
-        outs = tensor.render_animation(scenes, s)
-        seconds.append((time.perf_counter() - t) / len(scenes))
-        cpu.append((time.process_time() - c) / len(scenes))
-        images = [o.combined.reshape(-1, 4)[mask] if mask is not None else o.combined for o in outs]
+        path = run_path(key, tag, label, seed)
+        if not render_missing and not os.path.exists(path):
+            return None
+        rec = render_sequence(scenes, dataclasses.replace(settings, seed=seed), mask, path, measured_only)
+        if refs is None:  # --render-only: kept for a later --report
+            continue
+        n = len(scenes)
+        seconds.append(float(rec["wall"]) / n)
+        cpu.append(float(rec["cpu"]) / n)
+        images = list(rec["images"])
         errors.append([rel_l2(i, r) for i, r in zip(images, refs)])
         terms = flicker_terms(images, refs)
         flickers.append(float(np.mean(terms)))
         at_boundary += list(terms[boundary])
         inside += list(terms[~boundary])
-        clusterings += sum(o.stats.clusterings for o in outs)
-        rays += sum(o.stats.rays_cast + o.stats.estimate_rays for o in outs)
-        splits += sum(int(o.stats.temporal.split(", ")[1].split()[0]) for o in outs
-                      if o.stats.temporal.endswith("clustered"))
+        clusterings += int(rec["clusterings"])
+        rays += int(rec["rays"])
+        splits += int(rec["time_splits"])
+        lsplits += int(rec["light_splits"])
+        loads += list(rec["load"])
+        for k, v in zip(rec["phase_names"], rec["phase_seconds"]):
+            phases[str(k)] = phases.get(str(k), 0.0) + float(v) / (n * len(seeds))
+    if refs is None:
+        print(f"  {label}: kept for --report", flush=True)
+        return None
     row = dict(config=label, temporal=settings.temporal, rows=settings.rows, columns=settings.columns,
                seeds=len(seeds), seconds_per_frame=round(float(np.mean(seconds)), 3),
                cpu_seconds_per_frame=round(float(np.mean(cpu)), 3),
+               cpu_spread=round(float(np.ptp(cpu)) / 2, 3),
                error=round(float(np.mean(errors)), 5), error_max=round(float(np.max(errors)), 5),
+               error_spread=round(float(np.ptp(np.mean(errors, 1))) / 2, 5),
                flicker=round(float(np.mean(flickers)), 5),
                flicker_boundary=round(float(np.mean(at_boundary)), 5) if at_boundary else None,
                flicker_inside=round(float(np.mean(inside)), 5) if inside else None,
                rays_per_frame=rays // (len(seeds) * len(scenes)), clusterings=clusterings // len(seeds),
-               time_splits=splits // len(seeds))
+               light_splits=lsplits // len(seeds), time_splits=splits // len(seeds),
+               load=f"{min(loads):.0f}–{max(loads):.0f}",
+               phases="; ".join(f"{k} {v:.2f}" for k, v in phases.items()))
     print(f"  {label:<22} {row['seconds_per_frame']:7.2f} s/frame ({row['cpu_seconds_per_frame']:.2f} s CPU)  "
           f"error {row['error']:.4f}  "
           f"flicker {row['flicker']:.4f} (boundaries {row['flicker_boundary']}, inside {row['flicker_inside']})  "
           f"{row['rays_per_frame'] / 1e6:.1f} M rays/frame  clusterings {row['clusterings']}  "
-          f"time splits {row['time_splits']}",
+          f"light splits {row['light_splits']}  time splits {row['time_splits']}  load {row['load']}\n"
+          f"      wall s/frame per phase: {row['phases']}",
           flush=True)
     return row
+
+
+def time_frames(scenes, settings, label) -> None:
+    """Render ``scenes`` (the first frames of the animation) over the whole image with ``settings`` and
+    print wall and CPU seconds per frame, the load, rays and wall seconds per phase."""
+    load0 = os.getloadavg()[0]
+    t, c = time.perf_counter(), time.process_time()
+    outs = tensor.render_animation(scenes, settings)
+    wall, cpu = (time.perf_counter() - t) / len(scenes), (time.process_time() - c) / len(scenes)
+    phases: dict = {}
+    for o in outs:
+        for k, v in o.stats.phase_seconds.items():
+            phases[k] = phases.get(k, 0.0) + v / len(scenes)
+    rays = sum(o.stats.rays_cast + o.stats.estimate_rays for o in outs) / len(scenes)
+    print(f"  {label} whole image, {len(scenes)} frames: {wall:.2f} s/frame wall, {cpu:.2f} s CPU/frame, "
+          f"{rays / 1e6:.1f} M rays/frame, load {load0:.1f}–{os.getloadavg()[0]:.1f}\n      wall s/frame per phase: "
+          + "; ".join(f"{k} {v:.2f}" for k, v in phases.items()), flush=True)
+
+
+def plot(path: str, rows: list, brute_cpu: float | None, title: str) -> None:
+    """Error and flicker against CPU seconds per frame, Tensor and Per Frame (one curve per rows
+    setting), log–log, brute force's CPU time per frame (and its 1/20) as vertical lines."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.4), dpi=110)
+    curves: dict = {}
+    for r in rows:
+        if r["config"] == "brute force":
+            continue
+        curves.setdefault((r["temporal"], r["rows"]), []).append(r)
+    for ax, metric, name in ((axes[0], "error", "error (relative L2, mean over frames)"),
+                             (axes[1], "flicker", "flicker (temporal error, mean over frame pairs)")):
+        for (temporal, nrows), pts in sorted(curves.items()):
+            pts = sorted(pts, key=lambda r: r["cpu_seconds_per_frame"])
+            style = "o-" if temporal == "TENSOR" else "s--"
+            ax.plot([p["cpu_seconds_per_frame"] for p in pts], [p[metric] for p in pts], style,
+                    label=f"{'Tensor' if temporal == 'TENSOR' else 'Per Frame'}, {nrows} rows"
+                          + (f" ({pts[0]['seeds']} seeds)" if pts[0]["seeds"] > 1 else ""))
+        if brute_cpu:
+            ax.axvline(brute_cpu / 20, color="grey", ls=":", lw=1, label=f"brute force / 20 ({brute_cpu / 20:.1f} s)")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("CPU seconds per frame")
+        ax.set_ylabel(name)
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
 
 
 def main():
@@ -217,6 +376,21 @@ def main():
                          "flicker measured there (the same pixels in every frame): the references cost that "
                          "share of the whole image's")
     ap.add_argument("--refs-only", action="store_true", help="compute (and cache) the references, then stop")
+    ap.add_argument("--tag", default="run",
+                    help="the name under which each configuration's sequences are kept (.cache/bench/anim_runs/)")
+    ap.add_argument("--report", action="store_true",
+                    help="render nothing: tabulate and plot the configurations kept under --tag (each with every "
+                         "seed of --seeds), e.g. from several processes")
+    ap.add_argument("--measured-only", action="store_true",
+                    help="with --reference-share: shade the columns at the measured pixels only (their values are "
+                         "a whole image's), and extrapolate the whole image's CPU time from the columns' share")
+    ap.add_argument("--time-frames", type=int, default=0,
+                    help="instead: render the first N frames of each configuration over the whole image and print "
+                         "CPU seconds per frame (no error), to check --measured-only's extrapolation")
+    ap.add_argument("--render-only", action="store_true",
+                    help="render and keep the configurations' sequences without the references (another process "
+                         "may be computing them), for a later --report")
+    ap.add_argument("--plot", default="", help="also plot error and flicker against CPU time into this PNG")
     a = ap.parse_args()
     scenes = frames(a.lights, a.width, a.height, a.frames)
     print(f"hall, {a.lights} lights, {a.width}×{a.height}, {a.frames} frames, chunks of {a.chunk}, seeds {a.seeds}",
@@ -224,7 +398,7 @@ def main():
     base = RenderSettings(solver="MRCS", rows=a.rows, threads=a.threads, frame_chunk=a.chunk)
     refs, ref_seconds, ref_cpu = [], [], []
     mask = None if a.reference_share >= 1 else pixel_subset(a.width, a.height, a.reference_share)
-    for t, s in enumerate(scenes):
+    for t, s in enumerate([] if a.render_only or a.time_frames else scenes):
         key = f"anim_hall_{a.lights}_{a.width}x{a.height}"
         if mask is None:
             # the light set's settings (the defaults): the reference does not depend on rows, chunks or temporal
@@ -234,7 +408,7 @@ def main():
             # the whole image's brute force, extrapolated from the share's
             img, sec = img[mask], sec * len(mask) / mask.sum()
             ref_cpu.append(cpu * len(mask) / mask.sum())
-        refs.append(img)
+        refs.append(img.reshape(-1, 4))
         ref_seconds.append(sec)
         print(f"  reference frame {t + 1}/{len(scenes)}: {sec:.1f} s", flush=True)
     if a.refs_only:
@@ -254,16 +428,44 @@ def main():
                  seconds_per_frame=round(float(np.mean(ref_seconds)), 3),
                  cpu_seconds_per_frame=None if brute_cpu is None else round(brute_cpu, 3),
                  error=0.0, error_max=0.0, flicker=0.0, flicker_boundary=0.0, flicker_inside=0.0, rays_per_frame=0,
-                 clusterings=0, time_splits=0)]
+                 clusterings=0, light_splits=0, time_splits=0, load="", phases="", cpu_spread=0.0, error_spread=0.0)]
     if a.configs:
         configs = [(c.split(":")[0], int(c.split(":")[1]), int(c.split(":")[2])) for c in a.configs.split(",")]
     else:
         configs = [(t, a.rows, int(c)) for t in ("PER_FRAME", "TENSOR") for c in a.columns.split(",")]
+    measured = a.width * a.height if mask is None else int(mask.sum())
+    key = f"hall_{a.lights}_{a.width}x{a.height}_{a.frames}f_share{measured}"
+    if a.measured_only and mask is None:
+        ap.error("--measured-only needs --reference-share < 1")
+    tag = a.tag + ("_measured" if a.measured_only else "")
+    if a.report:  # every kept configuration of the tag
+        folder = os.path.join(CACHE, "anim_runs", key, tag)
+        found = set()
+        for name in sorted(os.listdir(folder)) if os.path.isdir(folder) else []:
+            m = re.match(r"(per_frame|tensor)_(\d+)x(\d+)_c(\d+)_s\d+\.npz$", name)
+            if m and int(m.group(4)) == a.chunk:
+                found.add((m.group(1).upper(), int(m.group(2)), int(m.group(3))))
+        configs = sorted(found, key=lambda x: (x[0], x[1], x[2]))
     for temporal, r, c in configs:
         s = dataclasses.replace(base, rows=r, columns=c, temporal=temporal)
         print(f"  (load {os.getloadavg()[0]:.1f})", end="")
-        rows.append(run(scenes, s, refs, f"{temporal.lower()} {r}×{c}", seeds, mask))
+        label = f"{temporal.lower()} {r}×{c} c{a.chunk}"
+        if a.time_frames:
+            time_frames(scenes[:a.time_frames], s, label)
+            continue
+        row = run(scenes, s, None if a.render_only else refs, label, seeds, mask, key, tag,
+                  render_missing=not a.report,
+                  measured_only=a.measured_only)
+        if row is None and not a.render_only:
+            print(f"  {temporal.lower()} {r}×{c}: not every seed kept, left out")
+        else:
+            rows.append(row)
+    if a.time_frames or a.render_only:
+        return
     write_csv(os.path.join(OUT, "animation.csv"), rows)
+    if a.plot:
+        plot(a.plot, rows, brute_cpu, f"hall with a moving wall, {a.lights} lights, {a.width}×{a.height}, "
+                                      f"{a.frames} frames, Tensor chunks of {a.chunk}")
     print("\n| configuration | s/frame | CPU s/frame | M rays/frame | error | flicker | at boundaries | inside |")
     print("| --- | --- | --- | --- | --- | --- | --- | --- |")
     for r in rows:

@@ -259,7 +259,10 @@ def test_a_static_chunk_is_clustered_once():
     outs = tensor.render_animation(frames, tensor_settings())
     assert [o.stats.clusterings for o in outs] == [1, 0, 0, 0]
     assert outs[0].stats.temporal.endswith("clustered") and outs[1].stats.temporal.endswith("shared")
-    assert "0 time splits" in outs[0].stats.temporal
+    # the frames sample different tiles, so the clusters span the chunk: the line says so, and
+    # counts the light splits, instead of "0 time splits"
+    assert "0 time splits" not in outs[0].stats.temporal and "no time splits" in outs[0].stats.temporal
+    assert int(outs[0].stats.temporal.split(", ")[1].split()[0]) > 0  # "N light splits"
     assert all(np.array_equal(o.combined, outs[0].combined) for o in outs)  # the same representatives
     per_frame = tensor.render_animation(frames, RenderSettings(solver="MRCS", rows=24, columns=30))
     assert [o.stats.clusterings for o in per_frame] == [1, 1, 1, 1]
@@ -269,6 +272,19 @@ def test_a_static_chunk_is_clustered_once():
     # the planning's rays are reported by the frame that clustered
     assert outs[0].stats.rays_cast > outs[1].stats.rays_cast
     assert "tensor rows" in outs[0].stats.phase_seconds and "tensor rows" not in outs[1].stats.phase_seconds
+
+
+def test_the_stats_line_counts_the_splits_the_clustering_could_make(animation, monkeypatch):
+    settings = tensor_settings()
+    plan = tensor.plan_chunk(animation, settings)
+    light = sum(p.light_splits for p in plan.passes)
+    assert light > 0 and plan.describe().startswith(f"tensor chunk 0–3, {light} light split")
+    assert "no time splits" in plan.describe()  # the frames sample different tiles (INTERLEAVE)
+    monkeypatch.setattr(tensor, "INTERLEAVE", False)  # the same tiles in every frame: time splits allowed
+    plan = tensor.plan_chunk(animation, settings)
+    made = sum(p.time_splits for p in plan.passes)
+    assert all(p.split_in_time for p in plan.passes)
+    assert f", {made} time split" in plan.describe() and "no time splits" not in plan.describe()
 
 
 def test_any_split_into_whole_chunks_renders_the_same_frames(animation):

@@ -73,12 +73,15 @@ def pairwise_cost(rho: np.ndarray) -> float:
     return float(np.sum(w[:, None] * w[None, :] * np.sum(diff * diff, -1)))
 
 
-def sampling_phase(rho: np.ndarray, norms: np.ndarray, n_draws: int, rng: np.random.Generator) -> np.ndarray:
+def sampling_phase(rho: np.ndarray, norms: np.ndarray, n_draws: int, rng: np.random.Generator,
+                   draw=None) -> np.ndarray:
     """Labels (n,) int64 from the sampling phase.
 
     α_i = ‖ρ_i‖ Σ_j‖ρ_j‖ − ρ_i · Σ_j ρ_j; n_draws centres are drawn ∝ α with replacement, each
     distinct centre k weighted w_k = Σ over its draws of 1/p_k, and every column i joins
-    argmin_k w_k (‖ρ_k‖‖ρ_i‖ − ρ_k·ρ_i) (ties → the lowest centre index)."""
+    argmin_k w_k (‖ρ_k‖‖ρ_i‖ − ρ_k·ρ_i) (ties → the lowest centre index). draw(p (n,), n_draws) →
+    (centres (k,) sorted distinct int64, their draw counts (k,)) replaces the draws from ``rng``
+    (``core.tensor_clustering``'s per-light draws, the same for a light in every chunk)."""
     n = len(rho)
     total = np.zeros(rho.shape[1])
     for a in range(0, n, CHUNK):
@@ -91,8 +94,13 @@ def sampling_phase(rho: np.ndarray, norms: np.ndarray, n_draws: int, rng: np.ran
     if not alpha.sum() > 0 or n_draws < 1:
         return np.zeros(n, np.int64)
     p = alpha / alpha.sum()
-    draws = rng.choice(n, size=n_draws, replace=True, p=p)
-    centres, counts = np.unique(draws, return_counts=True)
+    if draw is None:
+        draws = rng.choice(n, size=n_draws, replace=True, p=p)
+        centres, counts = np.unique(draws, return_counts=True)
+    else:
+        centres, counts = draw(p, n_draws)
+        if not len(centres):
+            return np.zeros(n, np.int64)
     weight = counts / (p[centres] * n_draws)
     # Coincident duplicate lights have identical columns. Drawn as several centres they held a
     # cluster each (the last line below) and spent the budget on one light; they are one centre,
@@ -114,7 +122,8 @@ def sampling_phase(rho: np.ndarray, norms: np.ndarray, n_draws: int, rng: np.ran
     return labels
 
 
-def best_split(rho: np.ndarray, norms: np.ndarray, rng: np.random.Generator, members: np.ndarray | None = None):
+def best_split(rho: np.ndarray, norms: np.ndarray, rng: np.random.Generator, members: np.ndarray | None = None,
+               ends=None):
     """Split one cluster in two: the columns rho[members] (all of rho when members is None),
     n ≥ 2 of them, with norms (len(rho),) ‖ρ‖ of every column of rho.
 
@@ -122,6 +131,8 @@ def best_split(rho: np.ndarray, norms: np.ndarray, rng: np.random.Generator, mem
     direction if those coincide), sorts, and picks the split point minimising cost(left) +
     cost(right) from prefix sums of W and Σρ. Falls back to a median split when all projections
     are equal. Works CHUNK columns at a time (memory O(CHUNK·D + n), no copy of the cluster).
+    ends(member norms (n,), members or None) → (a, b), positions among the members, replaces the
+    norm-sampled columns' draw from ``rng`` (``core.tensor_clustering``'s per-light race).
     Returns (left mask (n,) bool over the members, cost_left, cost_right)."""
     nrm = norms if members is None else norms[members]
     n = len(nrm)
@@ -136,7 +147,10 @@ def best_split(rho: np.ndarray, norms: np.ndarray, rng: np.random.Generator, mem
     proj = None
     for attempt in range(4):
         if attempt == 0:  # the line through two columns drawn ∝ norm
-            a, b = np.minimum(np.searchsorted(cdf, rng.random(2) * cdf[-1], side="right"), n - 1)
+            if ends is None:
+                a, b = np.minimum(np.searchsorted(cdf, rng.random(2) * cdf[-1], side="right"), n - 1)
+            else:
+                a, b = ends(nrm, members)
             ends = _rows64(rho, members, a, a + 1)[0] * inv[a], _rows64(rho, members, b, b + 1)[0] * inv[b]
             line = ends[0] - ends[1]
         else:

@@ -93,11 +93,14 @@ from .render import RenderOutput, render
 from .settings import RenderSettings
 from .stats import phase, sub_progress
 from .streams import PHASE_KEYS, Streams
-from .tensor_clustering import frame_norms2, slot_uniforms, tensor_clustering, tensor_representatives
+from .tensor_clustering import SlotDraws, frame_norms2, slot_uniforms, tensor_clustering, tensor_representatives
 
 PER_FRAME, TENSOR = "PER_FRAME", "TENSOR"
 TENSOR_SOLVER = "MRCS"  # the solver tensor clustering extends; other solvers render each frame on its own
 INTERLEAVE = True  # the frames of a chunk sample different tiles (``tile_groups``), no time splits
+# the clustering's centres and split lines drawn by the slots' own numbers (tensor_clustering.SlotDraws),
+# the same in every chunk, instead of in sequence from the clustering stream
+SLOT_DRAWS = True
 AUTO = "AUTO"  # chooses once per chunk, on its first frame: MRCS's rows and columns, or frames on their own
 
 
@@ -197,11 +200,13 @@ def tile_rows(gp, window, n_rows: int, key: np.ndarray, groups: np.ndarray | Non
     return np.sort(order[first])
 
 
-def representative_salt(seed: int, pass_index: int) -> int:
+def representative_salt(seed: int, pass_index: int, phase: str = "representatives") -> int:
     """The 64-bit word of pass ``pass_index``'s representative draws (``tensor_clustering
     .slot_uniforms``), from the representatives stream's child ``SeedSequence(seed, spawn_key=
-    (representatives key, k))``: the same for every chunk, so a slot's draw carries over chunks."""
-    ss = np.random.SeedSequence(int(seed), spawn_key=(PHASE_KEYS["representatives"], int(pass_index)))
+    (representatives key, k))``: the same for every chunk, so a slot's draw carries over chunks.
+    phase "clustering": the clustering stream's child, for the clustering's per-slot draws
+    (``tensor_clustering.SlotDraws``)."""
+    ss = np.random.SeedSequence(int(seed), spawn_key=(PHASE_KEYS[phase], int(pass_index)))
     return int(ss.generate_state(1, np.uint64)[0])
 
 
@@ -450,8 +455,9 @@ def _plan_chunk(scenes: Sequence, settings: RenderSettings, frames: Sequence | N
             if cancelled is not None and cancelled():
                 raise RenderCancelled()
         in_time = not INTERLEAVE
+        draws = SlotDraws.of(representative_salt(settings.seed, k, "clustering"), ids) if SLOT_DRAWS else None
         tc = tensor_clustering(R, offsets, Q, settings.columns, brightness, streams.clustering, check, in_place=True,
-                               split_in_time=in_time)
+                               split_in_time=in_time, draws=draws)
         del R
         slot, weight = tensor_representatives(tc, Q, slot_uniforms(representative_salt(settings.seed, k), ids))
         plan.passes.append(PassPlan(slot, weight, tc.first, tc.last, np.array(rows), np.array(lights), ids,

@@ -105,9 +105,52 @@ def time_split_costs(R, offsets, Q, members, a: int, u: int, b: int) -> tuple[fl
     return max(0.0, 2.0 * (Wl * Wl - float(s2[:k].sum()))), max(0.0, 2.0 * (Wr * Wr - float(s2[k:].sum())))
 
 
+@dataclass
+class SlotDraws:
+    """The clustering's random numbers tied to the slots' light identities instead of drawn in
+    sequence from a generator: ``centre`` and ``ends`` (n,) float64 in (0, 1), one of each per slot
+    (``slot_uniforms`` with two salts). A generator's draws are taken by position (an inverse CDF
+    over the slots' order), so when a chunk's norms differ a little from the last chunk's, every
+    centre and split line after the first change moves to other lights; a light's own number
+    decides whether it is a centre (:func:`rounded_counts`) or a split line's end
+    (:func:`race_ends`) in every chunk, so the next chunk's clusters, and their representatives
+    (``tensor_representatives``), stay where the data stay."""
+    centre: np.ndarray
+    ends: np.ndarray
+
+    @classmethod
+    def of(cls, salt: int, identities: np.ndarray) -> "SlotDraws":
+        """The draws of the slots ``identities`` (n,) int64 from a 64-bit ``salt``."""
+        return cls(slot_uniforms(salt, identities), slot_uniforms(int(salt) ^ 0x5DEECE66D, identities))
+
+
+def rounded_counts(p: np.ndarray, n_draws: int, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Sampling-phase centres (k,) int64 and their draw counts (k,): slot i is drawn ⌊λ_i⌋ times,
+    and once more when u_i < λ_i − ⌊λ_i⌋ (λ_i = n_draws · p_i, so E[count_i] = λ_i as with n_draws
+    draws with replacement, and Σ counts ≈ n_draws). p: (n,) the draw probabilities; u: (n,) the
+    slots' own uniforms (``SlotDraws.centre``), so a slot's count only changes when its own λ does."""
+    lam = float(n_draws) * p
+    base = np.floor(lam)
+    counts = (base + (u < lam - base)).astype(np.int64)
+    centres = np.flatnonzero(counts > 0)
+    return centres, counts[centres]
+
+
+def race_ends(norms: np.ndarray, u: np.ndarray) -> tuple[int, int]:
+    """The two ends of a split line among a cluster's n ≥ 2 members: the two smallest scores
+    −log u_i / ‖ρ_i‖ (an exponential race, drawing ∝ norm without replacement; norms (n,) and
+    their slots' uniforms u (n,), ``SlotDraws.ends``), in score order."""
+    with np.errstate(divide="ignore"):
+        score = np.where(norms > 0, -np.log(u) / np.where(norms > 0, norms, 1.0), np.inf)
+    two = np.argpartition(score, 1)[:2]
+    two = two[np.lexsort((two, score[two]))]
+    return int(two[0]), int(two[1])
+
+
 def tensor_clustering(R: np.ndarray, offsets: np.ndarray, Q: np.ndarray, n_columns: int,
                       brightness: np.ndarray, rng: np.random.Generator, check=None,
-                      in_place: bool = False, split_in_time: bool = True) -> TensorClusters:
+                      in_place: bool = False, split_in_time: bool = True,
+                      draws: SlotDraws | None = None) -> TensorClusters:
     """Cluster the slots × frames of the reduced tensor R (n, D) float32 (frame t in the columns
     offsets[t]:offsets[t + 1], Q = ``frame_norms2``) into rectangles, at most ``n_columns`` of them
     holding any one frame (module docstring, step 3). brightness: (n,) float64, the order in which
@@ -115,7 +158,9 @@ def tensor_clustering(R: np.ndarray, offsets: np.ndarray, Q: np.ndarray, n_colum
     called every 64 splits (cancellation). split_in_time: False keeps every cluster over all the
     frames (light splits only: for frames whose rows lie at different pixels, where a change of
     the norms over the frames is no change in time). in_place: the seen rows may be moved to the front of R
-    (``clustering.compact``) instead of copied out; R is garbage afterwards."""
+    (``clustering.compact``) instead of copied out; R is garbage afterwards. draws: the slots' own
+    numbers for the sampling phase's centres and the split lines' ends (:class:`SlotDraws`;
+    None: drawn from ``rng``, which also draws the split directions of lines whose ends coincide)."""
     n, T = Q.shape
     norms = np.sqrt(Q.sum(1))
     seen = np.flatnonzero(norms > 0)
@@ -130,7 +175,12 @@ def tensor_clustering(R: np.ndarray, offsets: np.ndarray, Q: np.ndarray, n_colum
     rho = (clustering.compact(R, seen) if in_place else R[seen]) if len(seen) < n else R
     q = Q[seen]
     nrm = norms[seen]
-    labels = clustering.sampling_phase(rho, nrm, (2 * n_columns) // 3, rng)
+    centre_draw = split_ends = None
+    if draws is not None:
+        uc, ue = draws.centre[seen], draws.ends[seen]
+        centre_draw = lambda p, k: rounded_counts(p, k, uc)  # noqa: E731
+        split_ends = lambda norms_m, m: race_ends(norms_m, ue if m is None else ue[m])  # noqa: E731
+    labels = clustering.sampling_phase(rho, nrm, (2 * n_columns) // 3, rng, draw=centre_draw)
     k0 = int(labels.max()) + 1
     groups = np.split(np.argsort(labels, kind="stable"), np.cumsum(np.bincount(labels, minlength=k0))[:-1])
     groups = [g for g in groups if len(g)]
@@ -171,7 +221,7 @@ def tensor_clustering(R: np.ndarray, offsets: np.ndarray, Q: np.ndarray, n_colum
         if can_light:
             cols = slice(int(offsets[a]), int(offsets[b + 1]))
             scratch[m] = np.sqrt(q[m, a:b + 1].sum(1))
-            left, cl, cr = clustering.best_split(rho[:, cols], scratch, rng, m)
+            left, cl, cr = clustering.best_split(rho[:, cols], scratch, rng, m, ends=split_ends)
             if split_t is None or cost - (cl + cr) > split_t[1]:  # a tie goes to time: no extra column
                 clusters[i][0], clusters[i][3] = m[left], cl
                 heapq.heappush(heap, (-cl, i))

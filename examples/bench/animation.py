@@ -390,6 +390,9 @@ def main():
     ap.add_argument("--render-only", action="store_true",
                     help="render and keep the configurations' sequences without the references (another process "
                          "may be computing them), for a later --report")
+    ap.add_argument("--sequence-draws", action="store_true",
+                    help="Tensor's clustering draws in sequence from the clustering stream, not the slots' own "
+                         "numbers (core.tensor.SLOT_DRAWS = False; kept under the tag <tag>_seqdraws)")
     ap.add_argument("--plot", default="", help="also plot error and flicker against CPU time into this PNG")
     a = ap.parse_args()
     scenes = frames(a.lights, a.width, a.height, a.frames)
@@ -425,7 +428,7 @@ def main():
         print(f"  brute force afresh on frame 1: {time.perf_counter() - t:.1f} s wall, {brute_cpu:.1f} s CPU "
               f"(load {os.getloadavg()[0]:.1f})", flush=True)
     rows = [dict(config="brute force", temporal="PER_FRAME", rows=0, columns=0, seeds=1,
-                 seconds_per_frame=round(float(np.mean(ref_seconds)), 3),
+                 seconds_per_frame=round(float(np.mean(ref_seconds)), 3) if ref_seconds else 0.0,
                  cpu_seconds_per_frame=None if brute_cpu is None else round(brute_cpu, 3),
                  error=0.0, error_max=0.0, flicker=0.0, flicker_boundary=0.0, flicker_inside=0.0, rays_per_frame=0,
                  clusterings=0, light_splits=0, time_splits=0, load="", phases="", cpu_spread=0.0, error_spread=0.0)]
@@ -437,7 +440,8 @@ def main():
     key = f"hall_{a.lights}_{a.width}x{a.height}_{a.frames}f_share{measured}"
     if a.measured_only and mask is None:
         ap.error("--measured-only needs --reference-share < 1")
-    tag = a.tag + ("_measured" if a.measured_only else "")
+    tag = a.tag + ("_measured" if a.measured_only else "") + ("_seqdraws" if a.sequence_draws else "")
+    tensor.SLOT_DRAWS = not a.sequence_draws
     if a.report:  # every kept configuration of the tag
         folder = os.path.join(CACHE, "anim_runs", key, tag)
         found = set()

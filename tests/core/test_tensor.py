@@ -203,6 +203,49 @@ def test_a_light_that_wins_a_cluster_wins_every_cluster_of_it_it_falls_in():
 
 # -- renders -------------------------------------------------------------------------------------
 
+def test_the_slots_own_draws_keep_centres_and_split_ends_unbiased():
+    rng = np.random.default_rng(5)
+    p = rng.random(50) ** 4
+    p /= p.sum()
+    trials = 4000
+    counts = np.zeros(50)
+    for _ in range(trials):  # E[count_i] = n_draws · p_i, as n_draws draws with replacement
+        centres, c = tensor_clustering.rounded_counts(p, 30, rng.random(50))
+        assert np.all(c > 0) and np.all(np.diff(centres) > 0)
+        counts[centres] += c
+    lam = 30 * p
+    assert np.all(np.abs(counts / trials - lam) < 5 * np.sqrt(lam * (1 - lam % 1 + 1e-9) / trials) + 1e-3)
+    norms = np.array([1.0, 2.0, 3.0, 4.0])
+    first = np.bincount([tensor_clustering.race_ends(norms, rng.random(4))[0] for _ in range(trials)], minlength=4)
+    assert np.all(np.abs(first / trials - norms / norms.sum()) < 0.025)  # the first end is drawn ∝ norm
+
+
+def test_the_slots_own_draws_keep_the_representatives_where_the_data_stay():
+    # the next chunk's reduced tensor: the same but for 10 % of its slots, 0.8–1.25 × as bright.
+    # Draws in sequence from a generator move most centres and split lines (they are taken by
+    # position over the slots); the slots' own numbers keep them, and so the representatives
+    rng = np.random.default_rng(1)
+    kept = {False: [], True: []}
+    for _ in range(10):
+        n = 400
+        R = (rng.random((n, 24)) * rng.random((n, 1)) ** 3).astype(np.float32)
+        offsets = np.array([0, 12, 24])
+        R2 = R.copy()
+        changed = rng.choice(n, 40, replace=False)
+        R2[changed] *= rng.uniform(0.8, 1.25, (40, 1)).astype(np.float32)
+        u = tensor_clustering.slot_uniforms(7, np.arange(n))
+        for own in (False, True):
+            draws = tensor_clustering.SlotDraws.of(99, np.arange(n)) if own else None
+            reps = []
+            for X in (R, R2):
+                Q = tensor_clustering.frame_norms2(X, offsets)
+                tc = tensor_clustering.tensor_clustering(X.copy(), offsets, Q, 40, np.zeros(n),
+                                                         np.random.default_rng(2), split_in_time=False, draws=draws)
+                reps.append(set(tensor_clustering.tensor_representatives(tc, Q, u)[0].tolist()))
+            kept[own].append(len(reps[0] & reps[1]) / len(reps[0] | reps[1]))
+    assert np.mean(kept[True]) > 0.8 and np.mean(kept[True]) > np.mean(kept[False]) + 0.25, kept
+
+
 def test_a_one_frame_chunk_is_per_frame_mrcs(animation):
     per_frame = images(tensor.render_animation(animation[:3], RenderSettings(solver="MRCS", rows=24, columns=30)))
     one = images(tensor.render_animation(animation[:3], tensor_settings(frame_chunk=1)))

@@ -67,8 +67,11 @@ whole chunk and the spare columns go to the brightest unseen slots, so c ≥ lig
 Random numbers (``core.streams``): the row keys of pass k come from the ``rows`` stream's child
 ``SeedSequence(seed, spawn_key=(rows key, k))`` (the same for every frame of the chunk), the
 representatives' per-slot numbers from a salt of ``SeedSequence(seed, spawn_key=(representatives
-key, k))`` (:func:`representative_salt`, the same for every chunk), the clustering's draws from
-the render seed's ``clustering`` stream, each chunk's afresh and its passes in order. A frame's image therefore
+key, k))`` (:func:`representative_salt`, the same for every chunk), the clustering's centres and
+split-line ends from per-slot numbers salted by ``SeedSequence(seed, spawn_key=(clustering key, k))``
+(``tensor_clustering.SlotDraws``, ``SLOT_DRAWS``; the same for every chunk, so the clusters stay
+where the data stay over a chunk boundary), its other draws from the render seed's ``clustering``
+stream, each chunk's afresh and its passes in order. A frame's image therefore
 depends on the seed, the frames of its chunk and its own scene, never on which frame was rendered
 first or on what other chunks hold: any split of an animation into whole chunks renders the same.
 

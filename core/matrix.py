@@ -53,6 +53,7 @@ if TYPE_CHECKING:
     from .solve_context import SolveContext
 
 BLOCK_ELEMENTS = 1 << 19  # matrix elements per block: bounds every (gather points × lights) temporary
+PASS_ELEMENTS = 1 << 15  # elements per numpy pass of geometry_term and shadow_rays: a pass's operands stay in L2
 LIGHT_CHUNK = None  # lights per task of ``reduced_matrix`` (None: as many as fill one block with all rows)
 FAR = np.float32(1e30)
 PREVIEW_SECONDS = 1.0  # at most one intermediate image per second
@@ -82,54 +83,84 @@ def geometry_term(position, normal, lights: LightSet, exact: bool = True, spot: 
     all of an emitter's samples (``glossy_factor``) are then taken in the same pass as D_e, from
     the same G, and kept for ``lobes``.
     Returns (G (b, l) float32 ≥ 0, Segments to build the shadow rays of selected elements; with
-    ``exact``, its ``exact`` holds what ``lobes`` needs to give the glossy lobes their own ratio)."""
+    ``exact``, its ``exact`` holds what ``lobes`` needs to give the glossy lobes their own ratio).
+
+    Evaluated PASS_ELEMENTS elements (whole receivers) at a time, each step one numpy operation
+    into this thread's scratch buffers (``_buffer``), so a chunk's temporaries stay in cache; every
+    element gets the same float32 operations in the same order as one pass over the block would
+    give it, so G and the vectors do not depend on the chunk size."""
+    position = np.asarray(position, np.float32)
+    normal = np.asarray(normal, np.float32)
+    b, n_lights = len(position), len(lights)
     is_dir = lights.kind == DIRECTIONAL
-    lp = lights.position
-    # toward-light vectors, one (b, l) array per axis: light − receiver (directional: the direction)
-    if np.any(is_dir):
-        positional = (~is_dir).astype(np.float32)[None]
-        wx, wy, wz = (lp[None, :, a] - position[:, a:a + 1] * positional for a in range(3))
-    else:
-        wx, wy, wz = (lp[None, :, a] - position[:, a:a + 1] for a in range(3))
-    d2 = wx * wx
-    d2 += wy * wy
-    d2 += wz * wz
-    inv_d = np.maximum(d2, np.float32(1e-30))
-    np.sqrt(inv_d, out=inv_d)
-    np.divide(np.float32(1), inv_d, out=inv_d)
-    g = wx * normal[:, 0:1]
-    g += wy * normal[:, 1:2]
-    g += wz * normal[:, 2:3]
-    np.maximum(g, 0, out=g)
-    g *= inv_d
+    positional = (~is_dir).astype(np.float32)[None] if np.any(is_dir) else None
+    lp = [np.ascontiguousarray(lights.position[:, a])[None] for a in range(3)]
     oriented = lights.kind == ORIENTED
-    if np.any(oriented):
+    any_oriented = bool(np.any(oriented))
+    if any_oriented:
         m = lights.normal * oriented[:, None]
-        cos_l = wx * -m[None, :, 0]
-        cos_l -= wy * m[None, :, 1]
-        cos_l -= wz * m[None, :, 2]
-        cos_l *= inv_d
-        if np.any(lights.two_sided):
-            cos_l[:, lights.two_sided] = np.abs(cos_l[:, lights.two_sided])
-        cos_l += (~oriented).astype(np.float32)[None]
-        np.maximum(cos_l, 0, out=cos_l)
-        g *= cos_l
+        minus_m = [np.ascontiguousarray(-m[:, 0])[None], np.ascontiguousarray(m[:, 1])[None],
+                   np.ascontiguousarray(m[:, 2])[None]]
+        two_sided = np.flatnonzero(lights.two_sided)
+        not_oriented = (~oriented).astype(np.float32)[None]
     spot = np.flatnonzero(lights.spot_cos > NO_SPOT) if spot else ()
     if len(spot):
         ax = lights.spot_axis[spot]
-        c = -(wx[:, spot] * ax[None, :, 0] + wy[:, spot] * ax[None, :, 1] + wz[:, spot] * ax[None, :, 2])
-        c *= inv_d[:, spot]
         sc, sm = lights.spot_cos[spot], lights.spot_smooth[spot]
-        t = np.clip((c - sc) / np.where(sm > 0, sm, np.float32(1)), 0.0, 1.0)
-        att = np.where(sm > 0, t * t * (3 - 2 * t), (c > sc).astype(np.float32))
+        sm_div = np.where(sm > 0, sm, np.float32(1))
+        att = np.empty((b, len(spot)), np.float32)
     soft = np.flatnonzero(lights.soft_r2 > 0)
-    if len(soft):
-        c = lights.centre[soft][None, :, :] - position[:, None, :]
-        dc2 = np.einsum("bli,bli->bl", c, c)
-        g[:, soft] *= dc2 / (dc2 + lights.soft_r2[soft][None, :])
-    # inverse-square falloff, clamped for split emitters; a directional light's vector is unit (d² = 1)
-    g /= np.maximum(d2, np.maximum(lights.d2_min, np.float32(1e-30))[None, :])
-    g[~np.isfinite(g)] = 0.0
+    d2_floor = np.maximum(lights.d2_min, np.float32(1e-30))[None, :]
+    plain_floor = bool(np.all(d2_floor == np.float32(1e-30)))  # max(d², d2_min, 1e-30) = max(d², 1e-30)
+    # toward-light vectors, one (b, l) array per axis: light − receiver (directional: the direction)
+    # one allocation for the five (b, l) outputs: large enough for numpy to ask for huge pages
+    wx, wy, wz, d2, g = np.empty((5, b, n_lights), np.float32)
+    step = max(1, PASS_ELEMENTS // max(n_lights, 1))
+    for r0 in range(0, b, step):
+        r1 = min(r0 + step, b)
+        rows = r1 - r0
+        w = (wx[r0:r1], wy[r0:r1], wz[r0:r1])
+        d2_c, g_c = d2[r0:r1], g[r0:r1]
+        floor, inv_d, tmp = (_buffer(name, (rows, n_lights)) for name in ("gt_floor", "gt_inv_d", "gt_tmp"))
+        for a in range(3):
+            p = position[r0:r1, a:a + 1]
+            if positional is not None:
+                p = np.multiply(p, positional, out=tmp)
+            np.subtract(lp[a], p, out=w[a])
+        np.multiply(w[0], w[0], out=d2_c)
+        for a in (1, 2):
+            d2_c += np.multiply(w[a], w[a], out=tmp)
+        np.maximum(d2_c, np.float32(1e-30), out=floor)
+        np.sqrt(floor, out=inv_d)
+        np.divide(np.float32(1), inv_d, out=inv_d)
+        np.multiply(w[0], normal[r0:r1, 0:1], out=g_c)
+        for a in (1, 2):
+            g_c += np.multiply(w[a], normal[r0:r1, a:a + 1], out=tmp)
+        np.maximum(g_c, 0, out=g_c)
+        g_c *= inv_d
+        if any_oriented:
+            cos_l = np.multiply(w[0], minus_m[0], out=_buffer("gt_cos", (rows, n_lights)))
+            for a in (1, 2):
+                cos_l -= np.multiply(w[a], minus_m[a], out=tmp)
+            cos_l *= inv_d
+            if len(two_sided):
+                cos_l[:, two_sided] = np.abs(cos_l[:, two_sided])
+            cos_l += not_oriented
+            np.maximum(cos_l, 0, out=cos_l)
+            g_c *= cos_l
+        if len(spot):
+            c = -(w[0][:, spot] * ax[None, :, 0] + w[1][:, spot] * ax[None, :, 1] + w[2][:, spot] * ax[None, :, 2])
+            c *= inv_d[:, spot]
+            t = np.clip((c - sc) / sm_div, 0.0, 1.0)
+            att[r0:r1] = np.where(sm > 0, t * t * (3 - 2 * t), (c > sc).astype(np.float32))
+        if len(soft):
+            c = lights.centre[soft][None, :, :] - position[r0:r1, None, :]
+            dc2 = np.einsum("bli,bli->bl", c, c)
+            g_c[:, soft] *= dc2 / (dc2 + lights.soft_r2[soft][None, :])
+        # inverse-square falloff, clamped for split emitters; a directional light's vector is unit (d² = 1)
+        g_c /= floor if plain_floor else np.maximum(d2_c, d2_floor, out=floor)
+        if g_c.size and not g_c.max() < np.inf:  # G ≥ 0 or NaN here: max() finds any NaN or ∞
+            g_c[~np.isfinite(g_c)] = 0.0
     seg = Segments(wx, wy, wz, d2, is_dir)
     if exact and lights.emitters is not None:
         seg.exact = _scale_exact(position, normal, lights, g, seg, glossy)
@@ -396,49 +427,61 @@ def shadow_rays(position, offset_normal, seg: Segments, idx, delta: float):
     every element), as ``Segments.rays`` builds them from origins offset by δ along
     offset_normal (b, 3) float32 and shortened by 2δ [m], bit for bit the same values.
 
-    Built axis by axis in this thread's scratch buffers, per-receiver values broadcast (every
-    element) or repeated (idx ascending, so each receiver's elements are one run): (origins (k, 3),
-    directions (k, 3), tfar (k,)) float32, the (k, 3) arrays strided views of (3, k) rows (Embree
-    reads any strides), valid until this thread builds its next rays."""
+    Built in this thread's scratch buffers, whole receivers of about PASS_ELEMENTS elements at a
+    time (idx ascending, so each receiver's elements are one run): each chunk's direction is w − δn
+    over its (receivers × lights) rectangle, in cache, then gathered at idx; the per-receiver
+    origins are gathered by receiver. Returns (origins (k, 3), directions (k, 3), tfar (k,))
+    float32, the (k, 3) arrays strided views of (3, k) rows (Embree reads any strides), valid
+    until this thread builds its next rays."""
     b, n_lights = seg.d2.shape
     dense = idx is None or len(idx) == b * n_lights
     k = b * n_lights if dense else len(idx)
     offs = offset_normal * np.float32(delta)
     start = position + offs
-    positional = None
-    if np.any(seg.is_dir):
-        positional = (~seg.is_dir).astype(np.float32)
-        positional = np.tile(positional, b) if dense else positional[idx % n_lights]
-    if not dense:
-        per_receiver = np.diff(np.searchsorted(idx, np.arange(b + 1) * n_lights))
+    start_t, offs_t = np.ascontiguousarray(start.T), np.ascontiguousarray(offs.T)
+    positional = (~seg.is_dir).astype(np.float32)[None] if np.any(seg.is_dir) else None
+    ends = np.arange(b + 1) * n_lights if dense else np.searchsorted(idx, np.arange(b + 1) * n_lights)
     origin, direction = _buffer("origin", (3, k)), _buffer("direction", (3, k))
-    tmp, d = _buffer("tmp", (k,)), _buffer("length", (k,))
-    for a in range(3):
-        o_a, d_a = origin[a], direction[a]
-        if dense:  # (b, l) views: per-receiver columns broadcast along the lights
-            np.copyto(o_a.reshape(b, n_lights), start[:, a:a + 1])
-            np.copyto(d_a.reshape(b, n_lights), offs[:, a:a + 1])
-            w = seg.w[a].reshape(-1)
-        else:
-            o_a[:] = np.repeat(start[:, a], per_receiver)
-            d_a[:] = np.repeat(offs[:, a], per_receiver)
-            w = np.take(seg.w[a].reshape(-1), idx, out=tmp, mode="clip")
+    d, tmp = _buffer("length", (k,)), _buffer("tmp", (k,))
+    step = max(1, PASS_ELEMENTS // max(n_lights, 1))
+    for r0 in range(0, b, step):
+        r1 = min(r0 + step, b)
+        e0, e1 = int(ends[r0]), int(ends[r1])
+        if e0 == e1:
+            continue
+        rows = r1 - r0
+        if not dense:
+            local = np.subtract(idx[e0:e1], r0 * n_lights, out=_buffer("sr_local", (e1 - e0,), np.int64))
+            per_receiver = np.diff(ends[r0:r1 + 1])
+        rect = _buffer("sr_rect", (rows, n_lights))
+        for a in range(3):
+            o_a, d_a = origin[a, e0:e1], direction[a, e0:e1]
+            shift = offs_t[a, r0:r1, None]
+            if positional is not None:
+                shift = np.multiply(shift, positional, out=_buffer("sr_shift", (rows, n_lights)))
+            if dense:
+                np.copyto(o_a.reshape(rows, n_lights), start_t[a, r0:r1, None])
+                np.subtract(seg.w[a][r0:r1], shift, out=d_a.reshape(rows, n_lights))
+            else:
+                o_a[...] = np.repeat(start_t[a, r0:r1], per_receiver)
+                np.subtract(seg.w[a][r0:r1], shift, out=rect)
+                np.take(rect.reshape(-1), local, out=d_a, mode="clip")
         if positional is not None:
-            d_a *= positional
-        np.subtract(w, d_a, out=d_a)
-    np.multiply(direction[0], direction[0], out=d)
-    np.multiply(direction[1], direction[1], out=tmp)
-    d += tmp
-    np.multiply(direction[2], direction[2], out=tmp)
-    d += tmp
-    np.sqrt(d, out=d)
-    np.maximum(d, np.float32(1e-30), out=tmp)
-    for a in range(3):
-        direction[a] /= tmp
-    if positional is not None:
-        d[positional == 0] = FAR
-    np.subtract(d, np.float32(2 * delta), out=d)
-    np.maximum(d, np.float32(0), out=d)
+            far = seg.is_dir[None].repeat(rows, 0).reshape(-1)
+            far = far if dense else far[local]
+        dx, dy, dz = direction[0, e0:e1], direction[1, e0:e1], direction[2, e0:e1]
+        d_c, t_c = d[e0:e1], tmp[e0:e1]
+        np.multiply(dx, dx, out=d_c)
+        d_c += np.multiply(dy, dy, out=t_c)
+        d_c += np.multiply(dz, dz, out=t_c)
+        np.sqrt(d_c, out=d_c)
+        np.maximum(d_c, np.float32(1e-30), out=t_c)
+        for x in (dx, dy, dz):
+            x /= t_c
+        if positional is not None:
+            d_c[far] = FAR
+        np.subtract(d_c, np.float32(2 * delta), out=d_c)
+        np.maximum(d_c, np.float32(0), out=d_c)
     return origin.T, direction.T, d
 
 

@@ -453,7 +453,7 @@ def shadow_rays(position, offset_normal, seg: Segments, idx, delta: float):
         if not dense:
             local = np.subtract(idx[e0:e1], r0 * n_lights, out=_buffer("sr_local", (e1 - e0,), np.int64))
             per_receiver = np.diff(ends[r0:r1 + 1])
-        rect = _buffer("sr_rect", (rows, n_lights))
+        rect = _buffer("sr_rect", (rows, n_lights)) if positional is not None else None
         for a in range(3):
             o_a, d_a = origin[a, e0:e1], direction[a, e0:e1]
             shift = offs_t[a, r0:r1, None]
@@ -462,7 +462,11 @@ def shadow_rays(position, offset_normal, seg: Segments, idx, delta: float):
             if dense:
                 np.copyto(o_a.reshape(rows, n_lights), start_t[a, r0:r1, None])
                 np.subtract(seg.w[a][r0:r1], shift, out=d_a.reshape(rows, n_lights))
-            else:
+            elif positional is None:  # w at idx − the receiver's δn, repeated over its run of elements
+                o_a[...] = np.repeat(start_t[a, r0:r1], per_receiver)
+                np.take(seg.w[a][r0:r1].reshape(-1), local, out=d_a, mode="clip")
+                d_a -= np.repeat(offs_t[a, r0:r1], per_receiver)
+            else:  # w − δn·positional over the chunk's rectangle, then taken at idx
                 o_a[...] = np.repeat(start_t[a, r0:r1], per_receiver)
                 np.subtract(seg.w[a][r0:r1], shift, out=rect)
                 np.take(rect.reshape(-1), local, out=d_a, mode="clip")

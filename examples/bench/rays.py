@@ -2,7 +2,7 @@
 embreex called directly, on the same shadow rays of the same scene.
 
     .venv/bin/python examples/bench/rays.py [--rays 4000000] [--threads 1,2] [--repeats 3]
-        [--scenes trees,hall] [--width 160 --height 120] [--quick]
+        [--scenes trees,hall] [--width 160 --height 120] [--quick] [--stages]
 
 For each scene (the trees: ~300 k triangles of incoherent foliage, sun + sky; the hall: a few
 hundred triangles, 20 000 point lights) the camera rays of a width × height frame give the
@@ -20,7 +20,10 @@ count T, the same rays go through
   the whole solver path: G, ray set-up in numpy, the queries (its rays are the same set), each
   block one unit of ``RayTracer.map_ordered`` on the T ray threads and the calling thread.
 
-Both probes share one Embree scene (the same BVH). ``ratio`` is the probe's rays/s over
+--stages: before that, each stage of evaluate's blocks (G, the exact factor and the G of the
+samples its D_e sums over, the skip mask, the ray set-up, Embree, the zeroing of occluded
+elements) timed in one thread, in thread CPU time, the fastest of --repeats passes: where the
+time around Embree goes. Both probes share one Embree scene (the same BVH). ``ratio`` is the probe's rays/s over
 embreex's at the same T (1 = no overhead); ``cpu ratio`` the same in process CPU time, which
 other load on a shared machine disturbs less than wall time. Each figure is the fastest of
 --repeats runs. Prints a table and writes out/bench/rays.csv. --quick: 1 M rays, one repeat (< 30 s).
@@ -130,6 +133,70 @@ def run_evaluate(gp, tasks, tracer, delta):
     return count[0]
 
 
+def stage_profile(gp, tasks, tracer, delta, repeats):
+    """Thread CPU seconds of each stage of ``matrix.evaluate``'s block, run serially in this thread
+    on the probe's blocks, the fastest of ``repeats`` passes per stage: G (``geometry_term``
+    without its exact factor), the exact factor (``_scale_exact``: c_e = U_e/D_e, of which the G of
+    every sample its D_e sums over), the skip mask (G > 0), the ray set-up (``shadow_rays``), Embree
+    (``occluded_here``) and the zeroing of occluded elements. Returns {stage: seconds}."""
+    clock = time.thread_time
+    inner = dict(exact=0.0, sample_g=0.0)
+    depth = [0]
+    geometry_term, scale_exact = matrix.geometry_term, matrix._scale_exact
+
+    def timed_g(*args, **kw):
+        depth[0] += 1
+        t0 = clock()
+        try:
+            return geometry_term(*args, **kw)
+        finally:
+            depth[0] -= 1
+            if depth[0]:
+                inner["sample_g"] += clock() - t0
+
+    def timed_exact(*args, **kw):
+        t0 = clock()
+        try:
+            return scale_exact(*args, **kw)
+        finally:
+            inner["exact"] += clock() - t0
+
+    best = {}
+    matrix.geometry_term, matrix._scale_exact = timed_g, timed_exact
+    try:
+        for _ in range(repeats):
+            spent = dict.fromkeys(("G", "exact factor", "of which sample G", "skip mask", "ray set-up", "Embree",
+                                   "zeroing"), 0.0)
+            inner.update(exact=0.0, sample_g=0.0)
+            for gi, ls in tasks:
+                pos, off = gp.position[gi], gp.offset_normal[gi]
+                t0 = clock()
+                g, seg = matrix.geometry_term(pos, gp.normal[gi], ls)
+                t1 = clock()
+                positive = g.reshape(-1) > 0
+                idx = np.flatnonzero(positive) if np.count_nonzero(positive) < g.size else None
+                t2 = clock()
+                o, d, t = matrix.shadow_rays(pos, off, seg, idx, delta)
+                t3 = clock()
+                blocked = tracer.occluded_here(o, d, t)
+                t4 = clock()
+                if idx is None:
+                    np.multiply(g, ~blocked.reshape(g.shape), out=g)
+                else:
+                    g.reshape(-1)[idx[blocked]] = 0.0
+                t5 = clock()
+                for k, v in zip(("G", "skip mask", "ray set-up", "Embree", "zeroing"),
+                                (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4)):
+                    spent[k] += v
+            spent["G"] -= inner["exact"]
+            spent["exact factor"], spent["of which sample G"] = inner["exact"], inner["sample_g"]
+            for k, v in spent.items():
+                best[k] = min(best.get(k, np.inf), v)
+    finally:
+        matrix.geometry_term, matrix._scale_exact = geometry_term, scale_exact
+    return best
+
+
 def best_of(repeats, fn):
     """(wall seconds, process CPU seconds, result) of the fastest of ``repeats`` calls."""
     best = (np.inf, np.inf, None)
@@ -142,7 +209,7 @@ def best_of(repeats, fn):
     return best
 
 
-def probe(name, width, height, n_rays, thread_counts, repeats):
+def probe(name, width, height, n_rays, thread_counts, repeats, stages=False, stage_rows=None):
     scene, lights = scene_and_lights(name, width, height)
     t0 = time.perf_counter()
     gp, tasks, o, d, t, sizes, delta = shadow_rays(scene, lights, n_rays)
@@ -152,6 +219,24 @@ def probe(name, width, height, n_rays, thread_counts, repeats):
     print(f"{name}: {len(shadow_tris)} triangles, {len(lights)} lights, {len(gp)} gather points, "
           f"{n / 1e6:.2f} M shadow rays in {len(sizes)} blocks (built in {time.perf_counter() - t0:.1f} s)")
     rows = []
+    if stages:
+        tracer = RayTracer(scene.vertices, shadow_tris, threads=1)
+        try:
+            run_embreex(tracer.scene, o[:1024], d[:1024], t[:1024])
+            best = stage_profile(gp, tasks, tracer, delta, repeats)
+        finally:
+            tracer.close()
+        elements = sum(len(gi) * len(ls) for gi, ls in tasks)
+        numpy_s = sum(v for k, v in best.items() if k not in ("Embree", "of which sample G"))
+        print(f"{name}: stages of evaluate's blocks in one thread (thread CPU, fastest of {repeats}), "
+              f"{elements / 1e6:.2f} M elements, {n / 1e6:.2f} M rays:")
+        for k, v in best.items():
+            per = "" if k == "of which sample G" else f"{v / elements * 1e9:.1f} ns/element" \
+                if k in ("G", "exact factor", "skip mask") else f"{v / n * 1e9:.1f} ns/ray"
+            print(f"  {k:<18}{v:8.3f} s  {per}")
+        print(f"  Embree / (Embree + numpy) = {best['Embree'] / (best['Embree'] + numpy_s):.3f}")
+        stage_rows.append(dict(scene=name, elements=elements, rays=n,
+                               **{k.replace(" ", "_"): round(v, 4) for k, v in best.items()}))
     for threads in thread_counts:
         tracer = RayTracer(scene.vertices, shadow_tris, threads=threads)
         pool = ThreadPoolExecutor(threads) if threads > 1 else None
@@ -184,16 +269,20 @@ def main(argv=None):
     ap.add_argument("--width", type=int, default=160)
     ap.add_argument("--height", type=int, default=120)
     ap.add_argument("--quick", action="store_true", help="1 M rays, one repeat")
+    ap.add_argument("--stages", action="store_true",
+                    help="also time each stage of the blocks in one thread (out/bench/rays_stages.csv)")
     a = ap.parse_args(argv)
     if a.quick:
         a.rays, a.repeats = 1_000_000, 1
     thread_counts = [int(x) for x in a.threads.split(",")]
     print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
-    rows = []
+    rows, stage_rows = [], []
     for name in a.scenes.split(","):
-        rows += probe(name, a.width, a.height, a.rays, thread_counts, a.repeats)
+        rows += probe(name, a.width, a.height, a.rays, thread_counts, a.repeats, a.stages, stage_rows)
     path = os.path.join(OUT, "rays.csv")
     write_csv(path, rows)
+    if stage_rows:
+        write_csv(os.path.join(OUT, "rays_stages.csv"), stage_rows)
     print(f"\n{'scene':<7}{'triangles':>10}{'M rays':>8}{'threads':>8}  {'method':<10}{'time s':>8}"
           f"{'M rays/s':>10}{'ratio':>7}{'cpu s':>8}{'M rays/cpu s':>14}{'cpu ratio':>10}")
     for r in rows:

@@ -25,7 +25,7 @@ samples its D_e sums over, the skip mask, the ray set-up, Embree, the zeroing of
 elements) timed in one thread, in thread CPU time, the fastest of --repeats passes: where the
 time around Embree goes. Both probes share one Embree scene (the same BVH). ``ratio`` is the probe's rays/s over
 embreex's at the same T (1 = no overhead); ``cpu ratio`` the same in process CPU time, which
-other load on a shared machine disturbs less than wall time. Each figure is the fastest of
+other load on a shared machine disturbs less than wall time. Each figure (wall and CPU apart) is the least of
 --repeats runs. Prints a table and writes out/bench/rays.csv. --quick: 1 M rays, one repeat (< 30 s).
 """
 from __future__ import annotations
@@ -198,15 +198,15 @@ def stage_profile(gp, tasks, tracer, delta, repeats):
 
 
 def best_of(repeats, fn):
-    """(wall seconds, process CPU seconds, result) of the fastest of ``repeats`` calls."""
-    best = (np.inf, np.inf, None)
+    """(wall seconds, process CPU seconds, result) of ``repeats`` calls: the least wall time and,
+    apart from it, the least CPU time (on a loaded machine the two minima fall on different calls)."""
+    wall_best, cpu_best, res = np.inf, np.inf, None
     for _ in range(repeats):
         t0, c0 = time.perf_counter(), time.process_time()
         res = fn()
-        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
-        if wall < best[0]:
-            best = (wall, cpu, res)
-    return best
+        wall_best = min(wall_best, time.perf_counter() - t0)
+        cpu_best = min(cpu_best, time.process_time() - c0)
+    return wall_best, cpu_best, res
 
 
 def probe(name, width, height, n_rays, thread_counts, repeats, stages=False, stage_rows=None):

@@ -214,7 +214,7 @@ def time_to(points, target):
 
 
 # -- one scene --------------------------------------------------------------------------------------
-def run_scene(name, spec, quick, threads, log, budgets=(), pixel_samples=1):
+def run_scene(name, spec, quick, threads, log, budgets=(), pixel_samples=1, ps_sweep=(), ps_auto=None, ps_split=None):
     log(f"\n== {name}: {spec.title}")
     path = blend_file(name, quick)
     scene = open_scene(path)
@@ -323,6 +323,16 @@ def run_scene(name, spec, quick, threads, log, budgets=(), pixel_samples=1):
             f"(mean ratio {refn['image'].mean() / cyc.mean():.4f})")
         write_png(prefix + f"_brute_n{pixel_samples}.png", refn["image"])
 
+    # 3d. equal pixel samples (issue 11): brute force and AUTO (the default solver) at each pixel-sample
+    #     count N of ``ps_sweep``, through the same 0.01 px filter whose footprint converged Cycles
+    #     integrates (anti-aliasing both renderers must pay). Each pass draws its own light set and,
+    #     with indirect light, its own vpl_count light paths; there brute force is also rendered with
+    #     vpl_count/N paths per pass (the same paths in all, spread over the passes) to decide which
+    #     of the two the passes should draw, by error against CPU time.
+    ps_rows = ps_sweep_rows(name, spec, scene, tag, setting_key, threads, ref, ref_img, cyc, sigma, prefix, log,
+                            ps_sweep, ps_auto, ps_split)
+    rows += ps_rows
+
     # 4. Cycles sweep: the listed sample counts, then doubling until Cycles has taken longer than
     #    the slowest RowCol point (so every RowCol time has a Cycles error to compare with; brute
     #    force at other settings is a reference, not a point to compare)
@@ -344,6 +354,8 @@ def run_scene(name, spec, quick, threads, log, budgets=(), pixel_samples=1):
             break
     write_png(prefix + f"_cycles_{spp}spp.png", img)
 
+    if ps_rows:
+        equal_cpu(name, spec, rows, sigma, bf_vs_cyc, prefix, log)
     summary = summarise(name, rows, ref_sec, sigma, bf_vs_cyc, log)
     write_csv(prefix + ".csv", rows)
     curves = {}
@@ -353,6 +365,112 @@ def run_scene(name, spec, quick, threads, log, budgets=(), pixel_samples=1):
     plot_error_vs_time(prefix + ".png", spec.title, curves, ref_sec,
                        ylabel="relative L2 error", floor=sigma)
     return rows, summary
+
+
+PS_METHODS = ("brute force", "AUTO")  # the equal-pixel-sample sweep's renderers (and "… V/N" below)
+
+
+def ps_sweep_rows(name, spec, scene, tag, setting_key, threads, ref, ref_img, cyc, sigma, prefix, log, ps_sweep,
+                  ps_auto=None, ps_split=None):
+    """The rows of the equal-pixel-sample sweep (3d): for each N in ps_sweep, brute force (cached in
+    .cache/bench/, as the one-sample reference is; N = 1 is that reference), AUTO where N is in
+    ps_auto (None: every N), and on scenes with light paths brute force with vpl_count/N paths per
+    pass where N > 1 is in ps_split (None: every N). Method "<renderer> N=<N>"."""
+    from core import png as core_png
+    rows = []
+    paths = int(spec.rowcol.get("vpl_count", 10000)) if spec.rowcol.get("indirect_bounces", 0) else 0
+    # brute force at N > 1 with light paths changed when the passes got their own (2026-12-15)
+    per_pass = "_vp1" if paths else ""
+    for n in ps_sweep:
+        renders = [("brute force", "BRUTE_FORCE", {})]
+        if ps_auto is None or n in ps_auto:
+            renders.append(("AUTO", "AUTO", {}))
+        if paths and n > 1 and (ps_split is None or n in ps_split):
+            renders.append(("brute force V/N", "BRUTE_FORCE", {"vpl_count": max(1, paths // n)}))
+        for method, solver, extra in renders:
+            settings = {**spec.rowcol, **extra, "pixel_samples": n}
+            if method == "brute force" and n == 1:
+                img, sec, stats, cpu, load = (ref_img, float(ref["seconds"]), str(ref["stats"]),
+                                              float(ref.get("cpu", np.nan)), float(ref["load"]))
+            elif method.startswith("brute force"):
+                def make(settings=settings, method=method):
+                    log(f"  {method}, {n} pixel samples (cached afterwards) ...")
+                    img, sec, stats = render_rowcol(scene, "BRUTE_FORCE", settings, threads)
+                    return dict(image=img, seconds=sec, stats=np.array(stats), load=_loadavg(), cpu=CPU["last"])
+                key = f"n{n}" + (f"_p{settings['vpl_count']}" if extra else "") + per_pass
+                c = cached(os.path.join(CACHE, f"evt_{tag}_bf_{setting_key}_{key}_t{threads}_v{REFERENCE_VERSION}.npz"),
+                           make)
+                img, sec, stats, cpu, load = (c["image"], float(c["seconds"]), str(c["stats"]), float(c["cpu"]),
+                                              float(c["load"]))
+            else:
+                img, sec, stats = render_rowcol(scene, solver, settings, threads)
+                cpu, load = CPU["last"], _loadavg()
+            e_bf, e_cy = rel_l2(img, ref_img), rel_l2(img, cyc)
+            rows.append(dict(scene=name, method=f"{method} N={n}", setting=f"{method}, {n} pixel samples"
+                             + (f", {settings['vpl_count']} paths per pass" if paths else ""),
+                             seconds=round(sec, 2), rel_l2_vs_brute=round(e_bf, 5), rel_l2_vs_cycles=round(e_cy, 5),
+                             cycles_sigma=round(sigma, 5), stats=stats, cpu_seconds=round(cpu, 2), load=round(load, 1)))
+            log(f"  {method + f' N={n}':<28} {sec:7.1f} s ({cpu:.1f} s CPU, load {load:.1f})  vs brute force "
+                f"{e_bf:.4f}  vs Cycles {e_cy:.4f}  [{stats}]")
+            core_png.write_png(prefix + f"_ps{n}_{method.split()[0].lower()}{'_vn' if extra else ''}.png", img)
+    return rows
+
+
+def equal_cpu(name, spec, rows, sigma, bf_vs_cyc, prefix, log):
+    """The equal-pixel-sample sweep against Cycles at equal CPU time: each point's error against
+    converged Cycles beside Cycles' own there (log–log between its sample counts; CPU time, all
+    threads, since wall time moves with the machine's load). Writes <prefix>_ps.md (a table) and
+    <prefix>_ps.png (error against CPU time, one curve per renderer over N)."""
+    cycles = sorted((float(r["cpu_seconds"]), float(r["rel_l2_vs_cycles"])) for r in rows
+                    if r["method"] == "Cycles" and r["cpu_seconds"] != "")
+    lines = [f"{spec.title}: converged Cycles σ = {sigma:.4f}; brute force (1 sample) vs it {bf_vs_cyc:.4f}", "",
+             "| render | wall / CPU [s] | load | vs converged Cycles | vs brute force (1 sample) "
+             "| Cycles at equal CPU | ratio (Cycles / RowCol) |", "| --- | --- | --- | --- | --- | --- | --- |"]
+    curves = {}
+    for r in rows:
+        m = r["method"]
+        if not (m.split(" N=")[0] in PS_METHODS or m.startswith("brute force V/N")) or " N=" not in m:
+            continue
+        cpu = float(r["cpu_seconds"])
+        c = error_at_time(cycles, cpu) if cycles and np.isfinite(cpu) else None
+        early = bool(cycles) and cpu < cycles[0][0]
+        if c is None and early:
+            c = cycles[0][1]  # Cycles' first point is already slower: compare with it (≥)
+        ratio = "–" if c is None else f"{'≥ ' if early else ''}{c / max(float(r['rel_l2_vs_cycles']), 1e-9):.2f}×"
+        r["cycles_at_equal_cpu"] = "" if c is None else round(c, 5)
+        lines.append(f"| {r['setting']} | {float(r['seconds']):.1f} / {cpu:.1f} | {r['load']} | "
+                     f"{float(r['rel_l2_vs_cycles']):.4f} | {float(r['rel_l2_vs_brute']):.4f} | "
+                     f"{'–' if c is None else f'{c:.4f}'} | {ratio} |")
+        curves.setdefault(m.split(" N=")[0], []).append((cpu, float(r["rel_l2_vs_cycles"]), m.split(" N=")[1]))
+    for r in rows:
+        if r["method"] == "Cycles":
+            lines.append(f"| Cycles {r['setting']} | {float(r['seconds']):.1f} / {float(r['cpu_seconds']):.1f} | "
+                         f"{r['load']} | {float(r['rel_l2_vs_cycles']):.4f} | {float(r['rel_l2_vs_brute']):.4f} | | |")
+    curves["Cycles"] = [(t, e, "") for t, e in cycles]
+    with open(prefix + "_ps.md", "w") as f:
+        f.write("\n".join(lines) + "\n")
+    log("\n".join("  " + x for x in lines))
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(6.4, 4.4), dpi=110)
+    for label, pts in curves.items():
+        ax.plot([p[0] for p in pts], [max(p[1], 1e-5) for p in pts], "o-", label=label + " vs converged Cycles")
+        for t, e, n in pts:
+            if n:
+                ax.annotate(f"N={n}", (t, e), textcoords="offset points", xytext=(4, 4), fontsize=7)
+    if sigma:
+        ax.axhline(sigma, color="k", ls=":", lw=1, label=f"converged Cycles noise σ ({sigma:.3f})")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("CPU time [s] (all threads)")
+    ax.set_ylabel("relative L2 error vs converged Cycles")
+    ax.set_title(spec.title + ": N pixel samples")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(prefix + "_ps.png")
+    plt.close(fig)
 
 
 def summarise(name, rows, ref_sec, sigma, bf_vs_cyc, log) -> dict:
@@ -455,6 +573,14 @@ def main(argv=None):
     ap.add_argument("--pixel-samples", type=int, default=1,
                     help="also render brute force with this many gather points per pixel (the 0.01 px filter's "
                          "footprint, which converged Cycles integrates), against converged Cycles")
+    ap.add_argument("--ps-sweep", type=lambda v: [int(x) for x in v.split(",") if x.strip()], default=[],
+                    help="equal pixel samples (issue 11): brute force and AUTO at each of these pixel-sample "
+                         "counts (e.g. 1,4,16), against converged Cycles and against Cycles at equal CPU time "
+                         "(out/bench/evt_<scene>_ps.md and .png); the solver sweep is then only --sweep's")
+    ap.add_argument("--ps-auto", type=lambda v: [int(x) for x in v.split(",") if x.strip()], default=None,
+                    help="AUTO only at these of --ps-sweep's counts (default: all)")
+    ap.add_argument("--ps-split", type=lambda v: [int(x) for x in v.split(",") if x.strip()], default=None,
+                    help="brute force with vpl_count/N paths per pass only at these counts N (default: all > 1)")
     ap.add_argument("--converged-spp", type=int, default=0,
                     help="samples per seed of the converged Cycles references (default: the scene's)")
     ap.add_argument("--sweep", default="",
@@ -483,13 +609,15 @@ def main(argv=None):
         spec = specs[n]
         if a.converged_spp:
             spec = dataclasses.replace(spec, converged_spp=a.converged_spp)
+        if a.ps_sweep and not a.sweep:
+            spec = dataclasses.replace(spec, sweep=[])
         if a.sweep:
             want = [w.strip() for w in a.sweep.split(",") if w.strip()]
             sweep = [p for p in spec.sweep if p[0] in want]
             if "AUTO" in want:
                 sweep.append(("AUTO", "AUTO", {}))  # the default solver at its default target
             spec = dataclasses.replace(spec, sweep=sweep)
-        run_scene(n, spec, a.quick, a.threads, log, a.budgets, a.pixel_samples)
+        run_scene(n, spec, a.quick, a.threads, log, a.budgets, a.pixel_samples, a.ps_sweep, a.ps_auto, a.ps_split)
     # the summary and the combined CSV hold every scene's last run (this one's and earlier ones')
     summaries, all_rows = [], []
     for n in specs:

@@ -416,37 +416,74 @@ def ps_sweep_rows(name, spec, scene, tag, setting_key, threads, ref, ref_img, cy
     return rows
 
 
+def without_sigma(e, sigma):
+    """An error against converged Cycles with the reference's own noise σ taken out in quadrature,
+    √(e² − σ²) (0 where e ≤ σ)."""
+    return float(np.sqrt(max(e * e - sigma * sigma, 0.0)))
+
+
+def cycles_at_cpu(points, cpu, sigma):
+    """(error against converged Cycles, the same with σ taken out, extrapolated?) of Cycles at CPU
+    time ``cpu`` [s], from its sweep ``points`` [(spp, CPU s, error)]: log–log between its points;
+    beyond its last one (converged_spp caps the sweep: a render as converged as the reference
+    cannot be measured against it) extrapolated from the last point, Cycles' own error falling as
+    1/√spp with spp = (cpu − a)/b, the CPU time a + b·spp fitted over the points of ≥ 32 spp.
+    None before its first point."""
+    pts = sorted(points, key=lambda p: p[1])
+    if not pts or cpu < pts[0][1]:
+        return None
+    if cpu <= pts[-1][1]:
+        e = error_at_time([(t, e) for _, t, e in pts], cpu)
+        return e, without_sigma(e, sigma), False
+    fit = [p for p in pts if p[0] >= 32] or pts
+    spp, t = np.array([p[0] for p in fit], np.float64), np.array([p[1] for p in fit], np.float64)
+    b, a = np.polyfit(spp, t, 1) if len(fit) > 1 else (t[0] / spp[0], 0.0)
+    s_last, _, e_last = pts[-1]
+    s_at = max((cpu - a) / max(b, 1e-12), s_last)
+    own = without_sigma(e_last, sigma) * np.sqrt(s_last / s_at)
+    return float(np.hypot(own, sigma)), float(own), True
+
+
 def equal_cpu(name, spec, rows, sigma, bf_vs_cyc, prefix, log):
     """The equal-pixel-sample sweep against Cycles at equal CPU time: each point's error against
-    converged Cycles beside Cycles' own there (log–log between its sample counts; CPU time, all
-    threads, since wall time moves with the machine's load). Writes <prefix>_ps.md (a table) and
-    <prefix>_ps.png (error against CPU time, one curve per renderer over N)."""
-    cycles = sorted((float(r["cpu_seconds"]), float(r["rel_l2_vs_cycles"])) for r in rows
-                    if r["method"] == "Cycles" and r["cpu_seconds"] != "")
+    converged Cycles beside Cycles' own at the same CPU time (``cycles_at_cpu``; CPU time, all
+    threads, since wall time moves with the machine's load), both also with the reference's σ
+    taken out. Writes <prefix>_ps.md (a table) and <prefix>_ps.png (error against CPU time, one
+    curve per renderer over N)."""
+    cycles = [(int(r["setting"].split()[0]), float(r["cpu_seconds"]), float(r["rel_l2_vs_cycles"])) for r in rows
+              if r["method"] == "Cycles" and r["cpu_seconds"] != ""]
     lines = [f"{spec.title}: converged Cycles σ = {sigma:.4f}; brute force (1 sample) vs it {bf_vs_cyc:.4f}", "",
-             "| render | wall / CPU [s] | load | vs converged Cycles | vs brute force (1 sample) "
-             "| Cycles at equal CPU | ratio (Cycles / RowCol) |", "| --- | --- | --- | --- | --- | --- | --- |"]
+             "| render | wall / CPU [s] | load | vs converged Cycles (σ out) | vs brute force (1 sample) "
+             "| Cycles at equal CPU (σ out) | ratio Cycles / RowCol, σ out |",
+             "| --- | --- | --- | --- | --- | --- | --- |"]
     curves = {}
     for r in rows:
+        r.setdefault("cycles_at_equal_cpu", "")
         m = r["method"]
-        if not (m.split(" N=")[0] in PS_METHODS or m.startswith("brute force V/N")) or " N=" not in m:
+        if " N=" not in m or not (m.split(" N=")[0] in PS_METHODS or m.startswith("brute force V/N")):
             continue
-        cpu = float(r["cpu_seconds"])
-        c = error_at_time(cycles, cpu) if cycles and np.isfinite(cpu) else None
-        early = bool(cycles) and cpu < cycles[0][0]
-        if c is None and early:
-            c = cycles[0][1]  # Cycles' first point is already slower: compare with it (≥)
-        ratio = "–" if c is None else f"{'≥ ' if early else ''}{c / max(float(r['rel_l2_vs_cycles']), 1e-9):.2f}×"
-        r["cycles_at_equal_cpu"] = "" if c is None else round(c, 5)
+        cpu, e = float(r["cpu_seconds"]), float(r["rel_l2_vs_cycles"])
+        c = cycles_at_cpu(cycles, cpu, sigma) if np.isfinite(cpu) else None
+        if c is None and cycles:
+            c = (cycles[0][2], without_sigma(cycles[0][2], sigma), False)  # Cycles' first point is slower (≥)
+            early = True
+        else:
+            early = False
+        mark = "≥ " if early else ""
+        cell = "–" if c is None else f"{mark}{c[0]:.4f} ({c[1]:.4f}{', extrapolated' if c[2] else ''})"
+        ratio = "–" if c is None else f"{mark}{c[1] / max(without_sigma(e, sigma), 1e-9):.2f}×"
+        r["cycles_at_equal_cpu"] = "" if c is None else round(c[0], 5)
         lines.append(f"| {r['setting']} | {float(r['seconds']):.1f} / {cpu:.1f} | {r['load']} | "
-                     f"{float(r['rel_l2_vs_cycles']):.4f} | {float(r['rel_l2_vs_brute']):.4f} | "
-                     f"{'–' if c is None else f'{c:.4f}'} | {ratio} |")
-        curves.setdefault(m.split(" N=")[0], []).append((cpu, float(r["rel_l2_vs_cycles"]), m.split(" N=")[1]))
+                     f"{e:.4f} ({without_sigma(e, sigma):.4f}) | {float(r['rel_l2_vs_brute']):.4f} | {cell} "
+                     f"| {ratio} |")
+        curves.setdefault(m.split(" N=")[0], []).append((cpu, e, m.split(" N=")[1]))
     for r in rows:
         if r["method"] == "Cycles":
+            e = float(r["rel_l2_vs_cycles"])
             lines.append(f"| Cycles {r['setting']} | {float(r['seconds']):.1f} / {float(r['cpu_seconds']):.1f} | "
-                         f"{r['load']} | {float(r['rel_l2_vs_cycles']):.4f} | {float(r['rel_l2_vs_brute']):.4f} | | |")
-    curves["Cycles"] = [(t, e, "") for t, e in cycles]
+                         f"{r['load']} | {e:.4f} ({without_sigma(e, sigma):.4f}) | {float(r['rel_l2_vs_brute']):.4f} "
+                         "| | |")
+    curves["Cycles"] = [(t, e, "") for _, t, e in sorted(cycles)]
     with open(prefix + "_ps.md", "w") as f:
         f.write("\n".join(lines) + "\n")
     log("\n".join("  " + x for x in lines))
@@ -459,10 +496,17 @@ def equal_cpu(name, spec, rows, sigma, bf_vs_cyc, prefix, log):
         for t, e, n in pts:
             if n:
                 ax.annotate(f"N={n}", (t, e), textcoords="offset points", xytext=(4, 4), fontsize=7)
+    far = max((p[0] for k, pts in curves.items() if k != "Cycles" for p in pts), default=0.0)
+    if cycles and far > max(t for _, t, _ in cycles):
+        ts = np.geomspace(max(t for _, t, _ in cycles), far, 16)
+        ax.plot(ts, [cycles_at_cpu(cycles, t, sigma)[0] for t in ts], "--", color="grey",
+                label="Cycles, extrapolated (1/√spp)")
     if sigma:
         ax.axhline(sigma, color="k", ls=":", lw=1, label=f"converged Cycles noise σ ({sigma:.3f})")
     ax.set_xscale("log")
     ax.set_yscale("log")
+    from matplotlib.ticker import NullFormatter
+    ax.xaxis.set_minor_formatter(NullFormatter())
     ax.set_xlabel("CPU time [s] (all threads)")
     ax.set_ylabel("relative L2 error vs converged Cycles")
     ax.set_title(spec.title + ": N pixel samples")

@@ -116,6 +116,13 @@ def geometry_term(position, normal, lights: LightSet, exact: bool = True, spot: 
     # one allocation for the five (b, l) outputs: large enough for numpy to ask for huge pages
     wx, wy, wz, d2, g = np.empty((5, b, n_lights), np.float32)
     step = max(1, PASS_ELEMENTS // max(n_lights, 1))
+    if positional is not None and not np.any(positional) and not len(spot) and not len(soft) \
+            and not np.any(np.signbit(lights.position) & (lights.position == 0)) and np.all(np.isfinite(position)):
+        # directional lights only: lp − p·0 = lp (p finite, no −0 in lp), so the vectors, d² and 1/d are
+        # the lights' own, computed once per light and copied into every receiver's row
+        _directional_term(lp, normal, d2_floor, wx, wy, wz, d2, g, step)
+        return _finish_geometry_term(position, normal, lights, g, Segments(wx, wy, wz, d2, is_dir), exact, glossy,
+                                     spot, None)
     for r0 in range(0, b, step):
         r1 = min(r0 + step, b)
         rows = r1 - r0
@@ -161,10 +168,42 @@ def geometry_term(position, normal, lights: LightSet, exact: bool = True, spot: 
         g_c /= floor if plain_floor else np.maximum(d2_c, d2_floor, out=floor)
         if g_c.size and not g_c.max() < np.inf:  # G ≥ 0 or NaN here: max() finds any NaN or ∞
             g_c[~np.isfinite(g_c)] = 0.0
-    seg = Segments(wx, wy, wz, d2, is_dir)
+    return _finish_geometry_term(position, normal, lights, g, Segments(wx, wy, wz, d2, is_dir), exact, glossy, spot,
+                                 att if len(spot) else None)
+
+
+def _directional_term(lp, normal, d2_floor, wx, wy, wz, d2, g, step):
+    """``geometry_term``'s G (b, l) and vectors for directional lights only, written into wx, wy,
+    wz, d2, g (b, l) float32: lp the lights' unit vectors (three (1, l)), d2_floor (1, l) the d²
+    clamp; the same operations on the same values as the general path, the per-light ones once."""
+    d2_row = lp[0] * lp[0]
+    d2_row += lp[1] * lp[1]
+    d2_row += lp[2] * lp[2]
+    floor_row = np.maximum(d2_row, np.float32(1e-30))
+    inv_row = np.divide(np.float32(1), np.sqrt(floor_row))
+    np.maximum(d2_row, d2_floor, out=floor_row)
+    for out, row in zip((wx, wy, wz, d2), (*lp, d2_row)):
+        np.copyto(out, row)
+    b = len(g)
+    for r0 in range(0, b, step):
+        r1 = min(r0 + step, b)
+        g_c, tmp = g[r0:r1], _buffer("gt_tmp", (r1 - r0, g.shape[1]))
+        np.multiply(lp[0], normal[r0:r1, 0:1], out=g_c)
+        for a in (1, 2):
+            g_c += np.multiply(lp[a], normal[r0:r1, a:a + 1], out=tmp)
+        np.maximum(g_c, 0, out=g_c)
+        g_c *= inv_row
+        g_c /= floor_row
+        if g_c.size and not g_c.max() < np.inf:
+            g_c[~np.isfinite(g_c)] = 0.0
+
+
+def _finish_geometry_term(position, normal, lights, g, seg, exact, glossy, spot, att):
+    """``geometry_term``'s last steps: the exact factor, then the spot cones' attenuation att
+    (b, len(spot)) (None: no cones). Returns (g, seg)."""
     if exact and lights.emitters is not None:
         seg.exact = _scale_exact(position, normal, lights, g, seg, glossy)
-    if len(spot):  # after the exact factor, whose D_e leaves the cone out
+    if att is not None:  # after the exact factor, whose D_e leaves the cone out
         g[:, spot] *= att
     return g, seg
 
@@ -440,6 +479,9 @@ def shadow_rays(position, offset_normal, seg: Segments, idx, delta: float):
     start = position + offs
     start_t, offs_t = np.ascontiguousarray(start.T), np.ascontiguousarray(offs.T)
     positional = (~seg.is_dir).astype(np.float32)[None] if np.any(seg.is_dir) else None
+    all_far = positional is not None and not np.any(positional)
+    if all_far:  # directional lights only: δn · 0 per receiver, the same ±0 as per element
+        offs_t, positional = offs_t * np.float32(0), None
     ends = np.arange(b + 1) * n_lights if dense else np.searchsorted(idx, np.arange(b + 1) * n_lights)
     origin, direction = _buffer("origin", (3, k)), _buffer("direction", (3, k))
     d, tmp = _buffer("length", (k,)), _buffer("tmp", (k,))
@@ -482,7 +524,9 @@ def shadow_rays(position, offset_normal, seg: Segments, idx, delta: float):
         np.maximum(d_c, np.float32(1e-30), out=t_c)
         for x in (dx, dy, dz):
             x /= t_c
-        if positional is not None:
+        if all_far:
+            d_c[...] = FAR
+        elif positional is not None:
             d_c[far] = FAR
         np.subtract(d_c, np.float32(2 * delta), out=d_c)
         np.maximum(d_c, np.float32(0), out=d_c)

@@ -142,12 +142,15 @@ def test_geometry_term_single_kinds_and_overflow(kinds):
     assert np.all(g[5, positional] == 0)
 
 
+@pytest.mark.parametrize("kinds", ["mixed", "omni", "directional"])
 @pytest.mark.parametrize("dense", [False, True])
 @pytest.mark.parametrize("pass_elements", [1, 777, 1 << 15])
-def test_shadow_rays_are_the_plain_formula_bit_for_bit(monkeypatch, dense, pass_elements):
+def test_shadow_rays_are_the_plain_formula_bit_for_bit(monkeypatch, kinds, dense, pass_elements):
     rng = np.random.default_rng(3 + dense)
     position, normal = receivers(rng, 90)
     lights = mixed_lights(rng, 1500)
+    if kinds != "mixed":
+        lights = lights.subset(np.flatnonzero(lights.kind == (OMNI if kinds == "omni" else DIRECTIONAL)))
     monkeypatch.setattr(matrix, "PASS_ELEMENTS", pass_elements)
     g, seg = matrix.geometry_term(position, normal, lights, exact=False)
     idx = np.arange(g.size) if dense else np.flatnonzero(g.reshape(-1) > 0)
@@ -159,3 +162,26 @@ def test_shadow_rays_are_the_plain_formula_bit_for_bit(monkeypatch, dense, pass_
         np.testing.assert_array_equal(got, want)
     assert np.all(np.isfinite(direction)) and np.all(tfar >= 0)
     assert np.allclose(np.linalg.norm(direction[tfar > 0], axis=1), 1, atol=1e-5)
+
+
+@pytest.mark.parametrize("case", ["plain", "negative zero", "clamp"])
+def test_directional_lights_alone_bit_for_bit(monkeypatch, case):
+    """Directional lights only (the sky and the sun's samples) take the per-light path unless a
+    light's vector has a −0 component, where lp − p·0 is +0 for receivers with p < 0; both give
+    the plain formula's bits, with a d² clamp too."""
+    rng = np.random.default_rng(11)
+    position, normal = receivers(rng, 77)
+    n = 3000
+    direction = rng.normal(size=(n, 3))
+    direction /= np.linalg.norm(direction, axis=1, keepdims=True)
+    direction = direction.astype(np.float32)
+    if case == "negative zero":
+        direction[::7, 0] = -0.0
+    lights = LightSet.make(DIRECTIONAL, direction, np.ones((n, 3)),
+                           d2_min=rng.uniform(0, 2, n) if case == "clamp" else None)
+    monkeypatch.setattr(matrix, "PASS_ELEMENTS", 5000)
+    g, seg = matrix.geometry_term(position, normal, lights, exact=False)
+    g_ref, ref = plain_geometry_term(position, normal, lights)
+    assert np.count_nonzero(g) > 0
+    for got, want in zip((g, *seg.w, seg.d2), (g_ref, *ref)):
+        np.testing.assert_array_equal(got.view(np.int32), want.view(np.int32))

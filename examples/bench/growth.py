@@ -12,7 +12,8 @@ from a small part of the image), every solver at its default settings (RenderSet
 - **pixels**: 160×120 up to 1920×1080 at ``--pixel-lights`` (10k) lights.
 
 Each render's wall time, CPU time (``time.process_time``: every thread of the process, so less
-moved by other processes' load than wall time), rays, the load average and the relative L2 error
+moved by other processes' load than wall time), rays, the load average, the process's peak RSS so far
+(``ru_maxrss``: with the scene and any reference) and the relative L2 error
 are written to out/bench/growth.csv (one row as each render ends, so a cut-short run keeps what it
 measured). The error is against a brute-force reference only where brute force fits
 (pixels × lights ≤ ``--reference-rays``, cached in .cache/bench); everywhere, the render's own
@@ -32,6 +33,7 @@ import argparse
 import csv
 import math
 import os
+import resource
 import time
 
 import numpy as np
@@ -46,6 +48,8 @@ import hall  # noqa: E402  (examples/scenes, put on sys.path by common)
 
 CSV = os.path.join(OUT, "growth.csv")
 DOCS = os.path.join(ROOT, "docs", "bench")
+FIELDS = ["sweep", "solver", "lights", "width", "height", "pixels", "status", "wall_s", "cpu_s", "load",
+          "rays", "ray_s", "error", "est_error", "solver_ran", "phases", "peak_rss_gb", "note"]
 SOLVERS = ("MRCS", "VISIBILITY_CLUSTERING", "LIGHTSLICE", "LIGHTCUTS")
 SHORT = {"MRCS": "MRCS", "VISIBILITY_CLUSTERING": "VC", "LIGHTSLICE": "LightSlice", "LIGHTCUTS": "Lightcuts",
          "BRUTE_FORCE": "brute force"}
@@ -87,7 +91,8 @@ def run_one(scene, solver: str, threads: int) -> dict:
     return dict(wall_s=round(wall, 3), cpu_s=round(cpu, 3), load=round((load + os.getloadavg()[0]) / 2, 2),
                 rays=st.rays_cast, ray_s=round(st.ray_seconds, 3), solver_ran=st.solver,
                 est_error=None if st.error_estimate is None else round(float(st.error_estimate), 5),
-                phases=" ".join(f"{k}={v:.2f}" for k, v in st.phase_seconds.items()), image=out.combined)
+                phases=" ".join(f"{k}={v:.2f}" for k, v in st.phase_seconds.items()), image=out.combined,
+                peak_rss_gb=round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20, 2))
 
 
 def sweep(name, points, solvers, threads, max_seconds, reference_rays, deadline, rows, write, done):
@@ -148,7 +153,7 @@ def read_rows(path=CSV) -> list[dict]:
     for r in rows:
         for k in ("lights", "width", "height", "pixels", "rays"):
             r[k] = int(r[k]) if r.get(k) not in (None, "") else None
-        for k in ("wall_s", "cpu_s", "load", "error", "est_error"):
+        for k in ("wall_s", "cpu_s", "load", "error", "est_error", "peak_rss_gb"):
             r[k] = float(r[k]) if r.get(k) not in (None, "") else None
     return rows
 
@@ -265,23 +270,34 @@ def main(argv=None) -> int:
     ap.add_argument("--reference-rays", type=float, default=2e8, help="brute force where pixels × lights ≤ this")
     ap.add_argument("--minutes", type=float, default=0.0, help="stop starting renders after this long (0: never)")
     ap.add_argument("--plot-only", action="store_true", help="redraw the plots and the table from the CSV")
+    ap.add_argument("--csv", default=CSV, help="the CSV to read (--append, --plot-only) and write; "
+                    "a separate one lets two runs go at once (merge them with --merge)")
+    ap.add_argument("--merge", nargs="+", default=[], metavar="CSV",
+                    help="with --plot-only: add these CSVs' rows to --csv's first (a later row replaces an "
+                         "earlier one of the same sweep, solver, lights and size) and write --csv back")
     ap.add_argument("--append", action="store_true",
                     help="keep the CSV's measured rows and render only what it does not have (a longer "
                          "--max-seconds for the points a first run skipped)")
     a = ap.parse_args(argv)
     if a.plot_only:
-        draw(read_rows(), a.threads)
+        rows = read_rows(a.csv)
+        if a.merge:
+            key = ("sweep", "solver", "lights", "width", "height")
+            merged = {tuple(r[k] for k in key): r for r in rows}
+            for path in a.merge:
+                merged.update({tuple(r[k] for k in key): r for r in read_rows(path)})
+            rows = list(merged.values())
+            write_csv(a.csv, [{k: r.get(k) for k in FIELDS} for r in rows])
+        draw(rows, a.threads)
         return 0
     sizes = [parse_size(s) for s in a.sizes]
     deadline = time.time() + a.minutes * 60 if a.minutes > 0 else math.inf
     rows: list[dict] = []
-    if a.append and os.path.exists(CSV):
-        rows = [r for r in read_rows() if r["status"] in ("ok", "reference")]
-    fields = ["sweep", "solver", "lights", "width", "height", "pixels", "status", "wall_s", "cpu_s", "load",
-              "rays", "ray_s", "error", "est_error", "solver_ran", "phases", "note"]
+    if a.append and os.path.exists(a.csv):
+        rows = [r for r in read_rows(a.csv) if r["status"] in ("ok", "reference")]
 
     def write():
-        write_csv(CSV, [{k: r.get(k) for k in fields} for r in rows])
+        write_csv(a.csv, [{k: r.get(k) for k in FIELDS} for r in rows])
 
     w0, h0 = sizes[0]
     plan = {"lights": [(n, n, w0, h0) for n in sorted(a.lights)],
@@ -293,8 +309,8 @@ def main(argv=None) -> int:
         for name, points in plan.items():
             sweep(name, points[stage], a.solvers, a.threads, a.max_seconds, a.reference_rays, deadline, rows,
                   write, done[name])
-    print(f"wrote {CSV}")
-    draw(read_rows(), a.threads)
+    print(f"wrote {a.csv}")
+    draw(read_rows(a.csv), a.threads)
     return 0
 
 

@@ -119,17 +119,18 @@ SPLIT_DRAWS = 64  # lights drawn per starting cluster (on average, ∝ local nor
 PROJECT_CHUNK = 1 << 16  # lights per block when the splits are applied to every light
 
 
-def _sample_costs(x: np.ndarray, dl: np.ndarray, k: int, w: float):
-    """Per cluster 0..k−1 of the draws: (count (k,), Σx (k, D), cost (k,) = 2 w² (count² − ‖Σx‖²) ≥ 0),
-    the cost of the cluster's draws x (S, D) unit vectors, each of norm mass w; dl (S,) their clusters."""
+def _sample_costs(xw: np.ndarray, wt: np.ndarray, dl: np.ndarray, k: int):
+    """Per cluster 0..k−1 of the sample: (draws (k,), W (k,) = Σw, Σwx (k, D), cost (k,) =
+    2 (W² − ‖Σwx‖²) ≥ 0) — the clustering cost of the draws as columns w·x; xw (S, D) = w·x
+    (x unit vectors), wt (S,) the draws' norm masses w, dl (S,) their clusters."""
     cnt = np.bincount(dl, minlength=k)
-    sx = np.zeros((k, x.shape[1]))
+    W = np.bincount(dl, weights=wt, minlength=k)
+    sx = np.zeros((k, xw.shape[1]))
     by = np.argsort(dl, kind="stable")
     filled = cnt > 0
     if np.any(filled):
-        sx[filled] = np.add.reduceat(x[by], np.r_[0, np.cumsum(cnt)[:-1]][filled], axis=0)
-    cost = np.maximum(0.0, 2.0 * w * w * (cnt.astype(np.float64) ** 2 - np.einsum("kd,kd->k", sx, sx)))
-    return cnt, sx, cost
+        sx[filled] = np.add.reduceat(xw[by], np.r_[0, np.cumsum(cnt)[:-1]][filled], axis=0)
+    return cnt, W, sx, np.maximum(0.0, 2.0 * (W * W - np.einsum("kd,kd->k", sx, sx)))
 
 
 def refine(rho_local: np.ndarray, global_labels: np.ndarray, n_clusters: int, rng,
@@ -140,23 +141,23 @@ def refine(rho_local: np.ndarray, global_labels: np.ndarray, n_clusters: int, rn
     rho_local: (n, D) float32, the lights' contributions to the slice's rows (its own and its
     neighbours', RGB stacked); global_labels: (n,) int64 (−1 = dropped globally). Returns
     (labels (n,) int64, −1 where the slice's rows see nothing; local norms ‖ρ_j‖ (n,) float64;
-    cost before; cost after — both the cost of the sample below, an estimate of the slice's local
-    cost, which the refinement never raises).
+    cost before; cost after — both the cost of the sample below: the slice's local cost when the
+    sample is all its lights, an estimate of it otherwise; the refinement never raises it).
 
     A cluster's cost is a sum over its pairs of lights of non-negative terms (``clustering``), so
     any split of a cluster lowers it or keeps it: the splits need not be the exact best ones to
-    help, and they are searched on S = draws_per_cluster × (starting clusters) lights drawn ∝ ‖ρ_j‖
-    (systematic sampling over the seen lights: one uniform offset; each draw stands for a norm
-    mass w = Σ‖ρ‖ / S and its unit vector ρ_j/‖ρ_j‖). In rounds, as ``clustering.split_in_rounds``:
-    per cluster, the line through two of its draws (a random direction if they coincide), the
-    draws sorted along it, the cut minimising the two halves' sample cost (prefix sums) at the
-    midpoint between two distinct projections; the cuts with the largest cost reductions are
-    applied, at most as many as the budget n_clusters has left, to every light of the cluster
-    (ρ_j · line / ‖ρ_j‖ against the cut, PROJECT_CHUNK lights at a time). Per round the
-    work on all lights is one projection of the split clusters' members; the sorts are over the
-    S draws. Memory: O(n) labels and norms, O(S·D) for the draws and O(PROJECT_CHUNK·D) per block,
-    never a copy of rho_local. With n_clusters ≥ the seen lights each is its own cluster (the
-    slice's exact sum)."""
+    help. They are searched on a sample of the seen lights: all of them, each with its norm
+    mass w = ‖ρ_j‖, where there are at most S = draws_per_cluster × (starting clusters); else S
+    draws ∝ ‖ρ_j‖ (systematic sampling: one uniform offset), each of norm mass w = Σ‖ρ‖ / S; a
+    draw is the column w·ρ_j/‖ρ_j‖. In rounds, as ``clustering.split_in_rounds``: per cluster, the
+    line through two of its draws drawn ∝ w (a random direction if they coincide), the draws
+    sorted along it, the cut minimising the two halves' sample cost (prefix sums) at the midpoint
+    between two distinct projections; the cuts with the largest cost reductions are applied, at
+    most as many as the budget n_clusters has left, to every light of the cluster (ρ_j · line /
+    ‖ρ_j‖ against the cut, PROJECT_CHUNK lights at a time). Per round the work on all lights is
+    one projection of the split clusters' members; the sorts are over the ≤ S draws. Memory: O(n)
+    labels and norms, O(S·D) for the draws and O(PROJECT_CHUNK·D) per block, never a copy of
+    rho_local. With n_clusters ≥ the seen lights each is its own cluster (the slice's exact sum)."""
     n = len(rho_local)
     norms = clustering.column_norms(rho_local)
     labels = np.full(n, -1, np.int64)
@@ -168,12 +169,20 @@ def refine(rho_local: np.ndarray, global_labels: np.ndarray, n_clusters: int, rn
     lab = (np.cumsum(present) - 1)[g]  # the seen global clusters renumbered 0..k−1 in their order
     k = int(present.sum())
     ell = norms[seen]
-    cdf = np.cumsum(ell)
     n_draws = max(2, draws_per_cluster * k)
-    w = float(cdf[-1]) / n_draws
-    d = np.minimum(np.searchsorted(cdf, (rng.random() + np.arange(n_draws)) * w, side="right"), len(seen) - 1)
+    if len(seen) <= n_draws:  # every seen light, with its own norm: the exact split search
+        d = np.arange(len(seen))
+        wt = ell
+    else:
+        cdf = np.cumsum(ell)
+        step = float(cdf[-1]) / n_draws
+        d = np.minimum(np.searchsorted(cdf, (rng.random() + np.arange(n_draws)) * step, side="right"),
+                       len(seen) - 1)
+        wt = np.full(n_draws, step)
+    n_draws = len(d)
     x = np.take(rho_local, seen[d], axis=0).astype(np.float64) / ell[d, None]  # (S, D) unit vectors
-    before = float(_sample_costs(x, lab[d], k, w)[2].sum())
+    xw = x * wt[:, None]
+    before = float(_sample_costs(xw, wt, lab[d], k)[3].sum())
     if n_clusters >= len(seen):  # a cluster per seen light: the slice's exact sum, cost 0
         labels[seen] = np.arange(len(seen))
         return labels, norms, before, 0.0
@@ -183,11 +192,15 @@ def refine(rho_local: np.ndarray, global_labels: np.ndarray, n_clusters: int, rn
         if k >= n_clusters:
             break
         dl = lab[d]
-        cnt, sx, parent = _sample_costs(x, dl, k, w)
+        cnt, W, sx, parent = _sample_costs(xw, wt, dl, k)
         first = np.r_[0, np.cumsum(cnt)[:-1]]
         by = np.argsort(dl, kind="stable")
-        # the line through two of each cluster's draws (uniform over its draws: ∝ norm)
-        ends = [by[np.minimum(first + (rng.random(k) * cnt).astype(np.int64), n_draws - 1)] for _ in (0, 1)]
+        # the line through two of each cluster's draws, drawn ∝ w (∝ norm)
+        cw = np.cumsum(wt[by])
+        base = np.r_[0.0, cw][first]
+        last = np.maximum(first + cnt - 1, 0)
+        ends = [by[np.clip(np.searchsorted(cw, base + rng.random(k) * W, side="right"), first, last)]
+                for _ in (0, 1)]
         line = x[ends[0]] - x[ends[1]]
         flat = np.einsum("kd,kd->k", line, line) <= 1e-24
         if np.any(flat):
@@ -195,17 +208,19 @@ def refine(rho_local: np.ndarray, global_labels: np.ndarray, n_clusters: int, rn
         proj = np.einsum("sd,sd->s", x, line[dl])
         o = np.lexsort((proj, dl))
         sl, ps = dl[o], proj[o]
-        left = np.cumsum(x[o], 0)
+        left = np.cumsum(xw[o], 0)
+        wl = np.cumsum(wt[o])
         seg = first[sl]
         inner = seg > 0
-        left[inner] -= left[seg[inner] - 1]  # Σx of each segment's first draws
-        cnt_l = (pos - seg + 1).astype(np.float64)
+        left[inner] -= left[seg[inner] - 1]  # Σwx and Σw of each segment's first draws
+        wl[inner] -= wl[seg[inner] - 1]
         right = sx[sl] - left
-        cnt_r = cnt[sl] - cnt_l
-        cost = (np.maximum(0.0, cnt_l ** 2 - np.einsum("sd,sd->s", left, left))
-                + np.maximum(0.0, cnt_r ** 2 - np.einsum("sd,sd->s", right, right))) * (2.0 * w * w)
+        wr = W[sl] - wl
+        cost = 2.0 * (np.maximum(0.0, wl * wl - np.einsum("sd,sd->s", left, left))
+                      + np.maximum(0.0, wr * wr - np.einsum("sd,sd->s", right, right)))
         nxt = np.minimum(pos + 1, n_draws - 1)
-        cost[(cnt_r <= 0) | ~(ps[nxt] > ps)] = np.inf  # a cut between two distinct projections of one cluster
+        # a cut between two distinct projections of one cluster (draws after it in the segment)
+        cost[(pos - seg + 1 >= cnt[sl]) | ~(ps[nxt] > ps)] = np.inf
         best = np.lexsort((cost, sl))
         head = np.r_[True, sl[best][1:] != sl[best][:-1]]
         pick = np.full(k, -1, np.int64)
@@ -231,7 +246,7 @@ def refine(rho_local: np.ndarray, global_labels: np.ndarray, n_clusters: int, rn
             lab[mem[move]] = new_id[ml[move]]
         k += len(take)
     labels[seen] = lab
-    return labels, norms, before, float(_sample_costs(x, lab[d], k, w)[2].sum())
+    return labels, norms, before, float(_sample_costs(xw, wt, lab[d], k)[3].sum())
 
 
 GLOBAL_MIX = 0.1  # share of the global norms in a slice's representative probabilities

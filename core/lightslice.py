@@ -289,6 +289,153 @@ def keep_unseen(labels, local_norms, global_labels, global_norms, beta: float = 
     return labels, np.where(valid, p, 0.0)
 
 
+class GlobalClusters:
+    """The global clusters' members and global norms in one order, built once per solve, for
+    ``slice_representatives``: order (n_g,) the clustered lights sorted by (global label, index);
+    start (K + 1,) each cluster's first position in order; cdf (n_g,) float64 the running sum of
+    g_j / G_c along order, plus c (so cluster c's values lie in (c, c + 1]; a cluster's sum never
+    cancels against the clusters before it); G (K,) Σ g per cluster; position (n,) each light's
+    position in order (−1 = not clustered); size (K,). A cluster of zero global norm (a spare
+    column given to a light no row sees) weighs its members alike."""
+
+    def __init__(self, global_labels: np.ndarray, global_norms: np.ndarray):
+        n = len(global_labels)
+        clustered = np.flatnonzero(global_labels >= 0)
+        K = int(global_labels.max()) + 1 if len(clustered) else 0
+        lab = global_labels[clustered]
+        self.order = clustered[np.argsort(lab, kind="stable")]
+        self.size = np.bincount(lab, minlength=K)
+        self.start = np.r_[0, np.cumsum(self.size)]
+        self.G = np.bincount(lab, weights=global_norms[clustered], minlength=K)
+        c = global_labels[self.order]
+        g = global_norms[self.order]
+        share = np.where(self.G[c] > 0, g / np.where(self.G[c] > 0, self.G[c], 1.0), 1.0 / self.size[c])
+        self.cdf = np.cumsum(share)
+        # a prefix sum restarted per cluster (by subtracting the sum before it) plus c
+        before = np.r_[0.0, self.cdf][self.start[:-1]]
+        self.cdf += (np.arange(K) - before)[c]
+        self.share = share
+        self.position = np.full(n, -1, np.int64)
+        self.position[self.order] = np.arange(len(self.order))
+        self.K = K
+
+
+def slice_representatives(mine: np.ndarray, sub: np.ndarray, local_norms: np.ndarray, global_labels: np.ndarray,
+                          global_norms: np.ndarray, gc: GlobalClusters, rng, beta: float = GLOBAL_MIX):
+    """One slice's representatives with the probabilities of ``keep_unseen`` — without a pass over
+    all n lights: O(len(mine) + clusters) work plus a few binary searches.
+
+    mine (m,) ascending: the lights the slice's rows see; sub (m,) their refined clusters 0..k−1
+    (−1 = none: they count as unseen), each inside one global cluster; local_norms (m,) their ℓ;
+    global_labels, global_norms (n,); gc: ``GlobalClusters`` of them. The clusters are
+    keep_unseen's: the refined ones, the lights of global cluster c the rows do not see joining c's
+    lowest refined cluster, and every global cluster none of whose lights the rows see as one more
+    cluster (k, k + 1, … in global label order). Cluster k's representative is drawn with
+    p_j = (1 − β) ℓ_j / L_k + β g_j / G_k (L, G: Σℓ and Σg over its members; p = g / G for the
+    unseen clusters) as a mixture — with probability 1 − β ∝ ℓ over its seen lights, else ∝ g
+    over all its members, the unseen ones found by binary search in gc's order skipping the seen
+    ones — and weighs 1/p_j. Returns (chosen (k + orphans,) int64, weight (k + orphans,) float64,
+    cluster_of (k + orphans,) its global cluster)."""
+    ok = sub >= 0
+    mine, sub, ell = mine[ok], sub[ok], local_norms[ok]
+    K = gc.K
+    k = int(sub.max()) + 1 if len(sub) else 0
+    g_seen = global_norms[mine]
+    c_seen = global_labels[mine]
+    c_of = np.zeros(k, np.int64)
+    c_of[sub] = c_seen
+    seen_count = np.bincount(c_seen, minlength=K)
+    orphans = np.flatnonzero((seen_count == 0) & (gc.size > 0))
+    first = np.full(K, k, np.int64)
+    np.minimum.at(first, c_of, np.arange(k))
+    is_first = first[c_of] == np.arange(k)
+    unseen_G = np.where(seen_count < gc.size, np.maximum(gc.G - np.bincount(c_seen, g_seen, K), 0.0), 0.0)
+    L = np.bincount(sub, ell, k)
+    Gs = np.bincount(sub, g_seen, k)
+    Gk = Gs + np.where(is_first, unseen_G[c_of], 0.0)
+    # the seen lights by cluster, with their ℓ and g cdfs normalised per cluster (+ k)
+    by = np.argsort(sub, kind="stable")
+    sb = sub[by]
+    cnt = np.bincount(sb, minlength=k)
+    start = np.r_[0, np.cumsum(cnt)]
+
+    def cdf_of(w, tot):
+        x = np.cumsum(np.divide(w, tot[sb], out=np.zeros(len(w)), where=tot[sb] > 0))
+        return x + (np.arange(k) - np.r_[0.0, x][start[:-1]])[sb]
+    cdf_l = cdf_of(ell[by], L)
+    cdf_g = cdf_of(g_seen[by], Gs)
+    u = rng.random(k + len(orphans))
+    uk = u[:k]
+    local = uk < 1 - beta
+    v = np.where(local, uk / (1 - beta), (uk - (1 - beta)) / beta)  # uniform in [0, 1) again
+    pick = np.empty(k, np.int64)
+    lo, hi = start[:-1], np.maximum(start[1:] - 1, start[:-1])
+    a = np.flatnonzero(local)
+    pick[a] = by[np.clip(np.searchsorted(cdf_l, a + v[a], side="right"), lo[a], hi[a])]
+    chosen = np.empty(k + len(orphans), np.int64)
+    chosen[a] = mine[pick[a]]
+    glob = np.flatnonzero(~local)
+    t = v[glob] * Gk[glob]
+    in_seen = t < Gs[glob]
+    b = glob[in_seen]
+    frac = np.divide(t[in_seen], Gs[b], out=np.zeros(len(b)), where=Gs[b] > 0)
+    pick[b] = by[np.clip(np.searchsorted(cdf_g, b + frac, side="right"), lo[b], hi[b])]
+    chosen[b] = mine[pick[b]]
+    # the unseen lights of global cluster c, in gc's order: the first position i of c with
+    # (cdf[i] − c) − (seen share up to i) > τ, by fixed-point iteration over the seen lights' shares
+    e = glob[~in_seen]
+    ce = c_of[e]
+    tau = np.divide(t[~in_seen] - Gs[e], gc.G[ce], out=np.zeros(len(e)), where=gc.G[ce] > 0)
+    pos = np.sort(gc.position[mine])  # the seen lights' positions (by cluster, then index)
+    shares = np.cumsum(gc.share[pos])
+    seg_lo, seg_hi = gc.start[ce], gc.start[ce + 1] - 1
+    before = np.searchsorted(pos, seg_lo, side="left")
+    base = np.r_[0.0, shares][before]
+    seen_share = np.zeros(len(e))
+    active = np.arange(len(e))
+    at = np.empty(len(e), np.int64)
+    while len(active):
+        i = np.clip(np.searchsorted(gc.cdf, ce[active] + tau[active] + seen_share[active], side="right"),
+                    seg_lo[active], seg_hi[active])
+        new = np.r_[0.0, shares][np.searchsorted(pos, i, side="right")] - base[active]
+        at[active] = i
+        moved = new > seen_share[active]
+        seen_share[active] = new
+        active = active[moved & (i < seg_hi[active])]
+    chosen[e] = gc.order[at]
+    # the global clusters none of whose lights the rows see: ∝ g over all their lights
+    uo = u[k:]
+    chosen[k:] = gc.order[np.clip(np.searchsorted(gc.cdf, orphans + uo, side="right"), gc.start[orphans],
+                                  gc.start[orphans + 1] - 1)]
+    # p of each chosen light in its cluster (it may be seen although drawn among the unseen ones
+    # only by rounding at a cluster's end: its p is the seen one's, as in keep_unseen)
+    weight = np.empty(k + len(orphans))
+    j = chosen[:k]
+    where = np.searchsorted(mine, j)
+    where = np.minimum(where, max(len(mine) - 1, 0))
+    is_seen = (len(mine) > 0) & (mine[where] == j) if len(mine) else np.zeros(k, bool)
+    ell_j = np.where(is_seen, ell[where] if len(mine) else 0.0, 0.0)
+    gk = np.where(Gk > 0, Gk, 1.0)
+    p = (1 - beta) * ell_j / np.where(L > 0, L, 1.0) + beta * global_norms[j] / gk
+    weight[:k] = 1.0 / p
+    go = gc.G[orphans]
+    po = np.where(go > 0, global_norms[chosen[k:]] / np.where(go > 0, go, 1.0), 1.0 / gc.size[orphans])
+    weight[k:] = 1.0 / po
+    return chosen, weight, np.r_[c_of, orphans]
+
+
+def slice_labels(mine: np.ndarray, sub: np.ndarray, global_labels: np.ndarray, cluster_of: np.ndarray) -> np.ndarray:
+    """(n,) int64 keep_unseen's labels of the clusters ``slice_representatives`` drew from (for
+    ``mrcs.column_lights``' ratio, which needs every light's cluster): the seen lights' refined
+    ones, the others their global cluster's lowest refined one or its own (k + rank)."""
+    to = np.full(int(global_labels.max()) + 1 if len(global_labels) else 0, -1, np.int64)
+    to[cluster_of[::-1]] = np.arange(len(cluster_of))[::-1]  # the lowest cluster of each global one
+    labels = np.where(global_labels >= 0, to[np.maximum(global_labels, 0)], -1)
+    ok = sub >= 0
+    labels[mine[ok]] = sub[ok]
+    return labels
+
+
 @dataclass
 class LightSliceResult:
     """radiance (m, 3) float64; slices (m,) slice of each gather point; rows (s,) gather point per
@@ -344,6 +491,7 @@ def solve(ctx: SolveContext) -> LightSliceResult:
         members = np.split(np.argsort(labels, kind="stable"),
                            np.cumsum(np.bincount(labels, minlength=len(rows)))[:-1])
         bits = rows_seen(rho, len(rows)) if slice_columns > n_columns and len(rows) > 1 else None
+        spread = GlobalClusters(glabels, norms) if bits is not None else None
         for s in range(len(rows)):
             if s % 16 == 0:
                 tracer.check_cancel()
@@ -353,11 +501,16 @@ def solve(ctx: SolveContext) -> LightSliceResult:
                 mine = seen_by(bits, near[s], len(candidates))
                 local = local_columns(rho, mine, near[s])
                 sub, lnorm_sub, b, a = refine(local, glabels[mine], slice_columns, streams.clustering)
-                lab = np.full(len(candidates), -1, np.int64)
-                lab[mine] = sub
-                lnorm = np.zeros(len(candidates))
-                lnorm[mine] = lnorm_sub
-            elif slice_columns > n_columns:  # one slice: its rows are all rows
+                chosen, weight, cluster_of = slice_representatives(mine, sub, lnorm_sub, glabels, norms, spread,
+                                                                   streams.representatives)
+                lab = None if light_sums is None else slice_labels(mine, sub, glabels, cluster_of)
+                before += b
+                after += a
+                tasks.append((members[s], mrcs.column_lights(candidates, lab, chosen, weight, light_sums)))
+                if progress is not None and s % 32 == 0:
+                    progress(0.15 + 0.1 * s / len(rows), "Refining slices")
+                continue
+            if slice_columns > n_columns:  # one slice: its rows are all rows
                 lab, lnorm, b, a = refine(rho, glabels, slice_columns, streams.clustering)
             else:
                 local = np.take(by_row, near[s], axis=1).reshape(len(candidates), -1)  # = reduced_columns of those rows
@@ -372,7 +525,7 @@ def solve(ctx: SolveContext) -> LightSliceResult:
             tasks.append((members[s], mrcs.column_lights(candidates, lab, chosen, weight, light_sums)))
             if progress is not None and s % 32 == 0:
                 progress(0.15 + 0.1 * s / len(rows), "Refining slices")
-        del rho, by_row, bits
+        del rho, by_row, bits, spread
         if seen is not None:  # every light's global label (−1 for those no row sees)
             full = np.full(len(lights), -1, np.int64)
             full[seen] = glabels

@@ -102,3 +102,47 @@ def test_refine_memory_is_bounded_by_its_chunks_not_a_copy_of_the_columns(monkey
         tracemalloc.stop()
     assert lab.max() + 1 > 20 and norms.shape == lab.shape
     assert peak < 0.5 * rho.nbytes, (peak, rho.nbytes)
+
+
+def _slice_case(seed=0, n=400, K=12):
+    """Global clusters of n lights (some dropped, one of zero norm), a slice that sees some of
+    them, refined clusters inside the global ones."""
+    rng = np.random.default_rng(seed)
+    glabels = rng.integers(0, K - 1, n)
+    glabels[rng.random(n) < 0.05] = -1
+    glabels[7] = K - 1  # a spare column: a light no row sees, a cluster of its own
+    gnorms = np.where(glabels >= 0, rng.lognormal(0, 1, n), 0.0)
+    gnorms[7] = 0.0
+    mine = np.flatnonzero((glabels >= 0) & (glabels < K - 4) & (rng.random(n) < 0.5))
+    sub = np.unique(glabels[mine] * 3 + rng.integers(0, 3, len(mine)), return_inverse=True)[1].ravel()
+    ell = rng.lognormal(0, 1, len(mine))
+    return glabels, gnorms, mine, sub, ell
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_slice_representatives_draw_with_keep_unseens_probabilities(seed):
+    glabels, gnorms, mine, sub, ell = _slice_case(seed)
+    n = len(glabels)
+    full = np.full(n, -1, np.int64)
+    full[mine] = sub
+    lnorm = np.zeros(n)
+    lnorm[mine] = ell
+    lab, p = lightslice.keep_unseen(full, lnorm, glabels, gnorms)
+    gc = lightslice.GlobalClusters(glabels, gnorms)
+    rng = np.random.default_rng(3)
+    counts = np.zeros(n)
+    draws = 2500
+    for _ in range(draws):
+        chosen, weight, cluster_of = lightslice.slice_representatives(mine, sub, ell, glabels, gnorms, gc, rng)
+        assert len(chosen) == lab.max() + 1
+        np.testing.assert_array_equal(lab[chosen], np.arange(len(chosen)))  # one per cluster, in label order
+        expect = np.where(p[chosen] > 0, 1.0 / np.where(p[chosen] > 0, p[chosen], 1.0), 1.0)
+        np.testing.assert_allclose(weight, expect, rtol=1e-9)
+        counts[chosen] += 1
+    np.testing.assert_array_equal(lightslice.slice_labels(mine, sub, glabels, cluster_of), lab)
+    # every light with p > 0 is drawn about draws · p times (its cluster has one draw per call)
+    q = np.where(p > 0, p, np.where(lab >= 0, 1.0, 0.0))
+    lit = q > 0
+    z = (counts[lit] - draws * q[lit]) / np.sqrt(draws * q[lit] * (1 - q[lit]) + 1e-12)
+    assert np.all(np.abs(z) < 5), np.abs(z).max()
+    assert np.all(counts[~lit] == 0)

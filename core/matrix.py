@@ -378,6 +378,26 @@ def _exact_c(position, normal, lights: LightSet, g, seg, glossy, em, analytic, p
     return c, ({lobe.key: (tuple(lobe.out), lobe.fit) for lobe in lobes_} if lobes_ else None)
 
 
+def sample_groups(position, normal, emitters, index, todo):
+    """The one walk over analytic emitters' samples that ``exact_factor`` (D_e) and the glossy sums
+    (``glossy_factor``) share: the samples of emitters ``index`` (k,) where ``todo`` (k,) bool, in
+    groups of about one block (BLOCK_ELEMENTS over the b receivers) of samples, each emitter whole
+    and its samples in their order, the groups in the order of index.
+
+    Yields (cols (g,) int64 the group's emitters as indices into index, first (g,) int64 the offset
+    of each one's run of columns, rows (s,) int64 their samples in ``emitters.samples``, G (b, s)
+    float32 of receivers position, normal (b, 3) float32 without spot cones nor the exact factor,
+    its Segments). A sum per run (``reduceat`` over first) is the same whatever else the group holds."""
+    start, size = emitters.start[index], emitters.start[index + 1] - emitters.start[index]
+    group = (np.cumsum(size) - size) // max(1, BLOCK_ELEMENTS // max(len(position), 1))
+    for g0 in np.unique(group[todo]):
+        cols = np.flatnonzero((group == g0) & todo)
+        first = np.cumsum(size[cols]) - size[cols]
+        rows = _ranges(start[cols], size[cols])
+        g, seg = geometry_term(position, normal, emitters.samples.subset(rows), exact=False, spot=False)
+        yield cols, first, rows, g, seg
+
+
 def exact_factor(position, normal, emitters, index, D=None) -> np.ndarray:
     """c_e = U_e / D_e (b, k) float64 for analytic emitters ``index`` (k,) at b receivers
     (position, normal (b, 3) float32): U_e = ``emitters.irradiance`` (exact, unshadowed) and
@@ -396,17 +416,11 @@ def _exact_sums(position, normal, emitters, index, D=None, lobes_=()) -> np.ndar
     index = np.asarray(index, np.int64)
     U = emitters.irradiance(index, position, normal)
     D = np.full(U.shape, np.nan) if D is None else D
-    start, size = emitters.start[index], emitters.start[index + 1] - emitters.start[index]
+    size = emitters.start[index + 1] - emitters.start[index]
     todo = np.isnan(D[0]) if len(D) else np.zeros(len(index), bool)
     D[:, todo & (size == 0)] = 0.0
     todo &= size > 0
-    # emitters in groups of about one block of samples (each emitter whole, in the given order)
-    group = (np.cumsum(size) - size) // max(1, BLOCK_ELEMENTS // max(len(position), 1))
-    for g0 in np.unique(group[todo]):
-        cols = np.flatnonzero((group == g0) & todo)
-        first = np.cumsum(size[cols]) - size[cols]
-        rows = _ranges(start[cols], size[cols])
-        g, seg = geometry_term(position, normal, emitters.samples.subset(rows), exact=False, spot=False)
+    for cols, first, rows, g, seg in sample_groups(position, normal, emitters, index, todo):
         D[:, cols] = np.add.reduceat(g.astype(np.float64) * emitters.weight[rows][None, :], first, axis=1)
         if len(lobes_) and np.any(emitters.kind[index[cols]] != ltc.ENVIRONMENT):
             for lobe in lobes_:
@@ -743,13 +757,7 @@ def _sample_glossy_sums(position, normal, view, alpha, emitters, index, fit, tod
     D, S = np.zeros(shape), np.zeros(shape)
     M5 = np.zeros(shape) if schlick else None
     Ms = np.zeros(shape) if eta is not None else None
-    start, size = emitters.start[index], emitters.start[index + 1] - emitters.start[index]
-    group = (np.cumsum(size) - size) // max(1, BLOCK_ELEMENTS // max(len(position), 1))
-    for g0 in np.unique(group[todo]):
-        cols = np.flatnonzero((group == g0) & todo)
-        first = np.cumsum(size[cols]) - size[cols]
-        rows = _ranges(start[cols], size[cols])
-        g, seg = geometry_term(position, normal, emitters.samples.subset(rows), exact=False, spot=False)
+    for cols, first, rows, g, seg in sample_groups(position, normal, emitters, index, todo):
         g *= emitters.weight[rows].astype(np.float32)[None, :]  # float32 products, float64 sums
         for out, part in zip((D, S, M5, Ms), _glossy_sums(g, seg.w, seg.d2, normal, view, alpha, fit, first,
                                                           schlick, eta)):

@@ -205,6 +205,24 @@ def build(lights: LightSet, check=None) -> LightTree:
                      radius2)
 
 
+def node_emitters(tree: LightTree, emitter) -> tuple[np.ndarray, np.ndarray]:
+    """(lo, hi) (N,) int64: the smallest and largest analytic emitter of each node's lights, for
+    emitter (n,) int64 of every light (``LightSet.emitter``, −1 for lights of none). lo = hi: the
+    node is pure, all of its lights samples of one emitter (or of none, −1); else it mixes
+    emitters lo..hi (or some of them with other lights, lo = −1)."""
+    e = np.asarray(emitter, np.int64)[tree.order]
+    N = len(tree)
+    lo, hi = np.empty(N, np.int64), np.empty(N, np.int64)
+    leaf = tree.leaf
+    lo[leaf] = hi[leaf] = e[tree.start[leaf]]
+    for d in range(int(tree.depth.max()) if N else -1, -1, -1):  # children are one level deeper
+        nodes = np.flatnonzero((tree.depth == d) & ~leaf)
+        a, b = tree.left[nodes], tree.right[nodes]
+        lo[nodes] = np.minimum(lo[a], lo[b])
+        hi[nodes] = np.maximum(hi[a], hi[b])
+    return lo, hi
+
+
 def _segment_sort(key, seg, first) -> np.ndarray:
     """The stable permutation sorting key (k,) float64 within each segment: seg (k,) int64 the
     segments in ascending order, first (S,) their offsets. One argsort of seg + the key scaled to

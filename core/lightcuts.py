@@ -34,6 +34,7 @@ draws: the tree and the slices are deterministic).
 """
 from __future__ import annotations
 
+import dataclasses
 import weakref
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
@@ -55,6 +56,7 @@ IMPORTANCE = True  # representatives drawn ∝ light_tree.node_importance (False
 CHUNK_ENTRIES = 1 << 19  # (slice, node) entries of the cuts handled at once (memory bound)
 CUT_CHUNKS = 8  # at least this many chunks of slices (of CUT_CHUNK_SLICES or more): the next one's cut
 CUT_CHUNK_SLICES = 64  # and draws overlap this one's shading
+RATIO_FROM_REPRESENTATIVES = True  # analytic emitters' D_e from the cut's representatives (False: all samples)
 BATCH_ELEMENTS = 1 << 17  # (gather point, representative) elements per Embree call: ≥ 2¹⁶ rays mostly
 
 
@@ -76,12 +78,14 @@ class LightcutsResult:
 def _plan_batches(tasks) -> list:
     """The tasks' (gather (b,), LightSet) parts grouped into batches of at least BATCH_ELEMENTS
     elements (the last may be smaller), in task order; a task of more than matrix.BLOCK_ELEMENTS
-    elements is split by lights. Returns [(task index of the batch's last part, [(gi, lights)])]."""
+    elements is split by lights, unless it holds representatives (``LightSet.ratio``).
+    Returns [(task index of the batch's last part, [(gi, lights)])]."""
     batches, parts, size = [], [], 0
     for k, (gi, lights) in enumerate(tasks):
         if not len(gi) or not len(lights):
             continue
-        step = max(1, matrix.BLOCK_ELEMENTS // len(gi))
+        # a task of representatives (LightSet.ratio) estimates each emitter's D_e from all of them
+        step = max(1, matrix.BLOCK_ELEMENTS // len(gi)) if lights.ratio is None else len(lights)
         for a in range(0, len(lights), step):
             parts.append((gi, lights if step >= len(lights) else lights.subset(slice(a, a + step))))
             size += len(gi) * min(step, len(lights) - a)
@@ -101,7 +105,8 @@ def _shade_batch(gp, tracer, delta: float, parts):
     [(gi, [(b, 3) float64 per lobe])])."""
     blocks = []
     for gi, lights in parts:
-        g, seg = matrix.geometry_term(gp.position[gi], gp.normal[gi], lights)
+        g, seg = matrix.geometry_term(gp.position[gi], gp.normal[gi], lights,
+                                      glossy=matrix.block_glossy(gp, gi, lights))
         blocks.append((gi, lights, g, seg, np.flatnonzero(g.reshape(-1) > 0)))
     k = sum(len(idx) for *_, idx in blocks)
     origin, direction, tfar = np.empty((k, 3), np.float32), np.empty((k, 3), np.float32), np.empty(k, np.float32)
@@ -235,10 +240,55 @@ def _members(labels: np.ndarray, S: int):
     return order, np.r_[0, np.cumsum(np.bincount(labels, minlength=S))]
 
 
+def slice_tasks(lights, cut, light, weight, points, pure=None) -> list:
+    """The shading tasks of a chunk's cuts: [(gather points (b,) int64, LightSet)], for the cut of
+    S slices (``light_tree.Cut``, entries sorted by slice), the representatives light (k,) int64
+    of its entries with weights (k,) float64 (``light_tree.draw_representatives``) and points, the
+    S slices' gather points.
+
+    pure: None, or ``light_tree.node_emitters`` of the tree: then (with ``RATIO_FROM_REPRESENTATIVES``)
+    the ratio over the representatives. An analytic emitter e all of whose samples lie in pure
+    nodes of a slice's cut (none in a node that mixes e with other lights) is represented by
+    exactly those nodes' representatives, each weighted 1/p for its node, so N̂_e = Σ_r w_r G V ℓ_r
+    and D̂_e = Σ_r w_r G ℓ_r over them estimate e's shadowed and unshadowed sums at the slice and
+    the slice's points get U_e N̂_e/D̂_e (``LightSet.ratio`` = 1, ``matrix._scale_exact``): exact
+    where a point sees all or none of them (a leaf is exact), no other sample of e shaded.
+    Those representatives (and the lights of no emitter) are one task per slice; the others (of
+    the emitters that a node of the cut mixes) another, whose D_e sums all of e's samples
+    (``matrix.exact_factor``). Without pure, one task per slice with every representative."""
+    bounds = np.r_[0, np.cumsum(cut.size)]
+    S = len(points)
+    em = lights.emitter[light] if lights.emitters is not None else None
+    if pure is None or not RATIO_FROM_REPRESENTATIVES or em is None or not np.any(em >= 0):
+        reps = lights.scaled(light, weight)
+        return [(points[k], reps.subset(slice(bounds[k], bounds[k + 1]))) for k in range(S)]
+    n_e = len(lights.emitters)
+    lo, hi = pure[0][cut.node], pure[1][cut.node]
+    mixed = (lo != hi) & (hi >= 0)
+    # per slice, the emitters a mixed node of its cut may hold (lo..hi): a difference array over them
+    span = np.zeros((S, n_e + 1), np.int32)
+    np.add.at(span, (cut.slice_[mixed], np.maximum(lo[mixed], 0)), 1)
+    np.add.at(span, (cut.slice_[mixed], hi[mixed] + 1), -1)
+    shared = np.cumsum(span, axis=1)[:, :n_e] > 0
+    exact = (em >= 0) & shared[cut.slice_, np.maximum(em, 0)]
+    pick = np.lexsort((exact, cut.slice_))  # by slice, the ratio's representatives first (stable)
+    reps = lights.scaled(light[pick], weight[pick])
+    ratio = dataclasses.replace(reps, ratio=np.ones(n_e))
+    split = bounds[:-1] + np.bincount(cut.slice_[~exact], minlength=S)
+    tasks = []
+    for k in range(S):
+        if split[k] > bounds[k]:
+            tasks.append((points[k], ratio.subset(slice(bounds[k], split[k]))))
+        if bounds[k + 1] > split[k]:
+            tasks.append((points[k], reps.subset(slice(split[k], bounds[k + 1]))))
+    return tasks
+
+
 def _cut_pass(ctx: SolveContext, tree, sb, order, first, threshold, max_size: int, rng, progress, start, end,
-              message: str, preview=None):
+              message: str, preview=None, pure=None):
     """Cut every slice at ``threshold`` (S,) with at most max_size nodes, draw one representative
-    per node from ``rng`` and shade each slice's gather points with its representatives.
+    per node from ``rng`` and shade each slice's gather points with its representatives
+    (``slice_tasks``; pure: the tree's ``light_tree.node_emitters``, for the ratio over them).
     Returns (radiance (m, 3) float64, cut sizes (S,), bound evaluations).
 
     The slices go in chunks (at most CHUNK_ENTRIES entries, and CUT_CHUNKS chunks where there are
@@ -268,10 +318,8 @@ def _cut_pass(ctx: SolveContext, tree, sb, order, first, threshold, max_size: in
         pending = ctx.tracer.pool.submit(cut_and_draw, starts[i + 1]) if i + 1 < len(starts) else None
         evaluations += cut.evaluations
         sizes[a:b] = cut.size
-        bounds = np.r_[0, np.cumsum(cut.size)]
-        reps = ctx.lights.scaled(light, weight)
-        tasks = [(order[first[a + k]:first[a + k + 1]], reps.subset(slice(bounds[k], bounds[k + 1])))
-                 for k in range(b - a)]
+        tasks = slice_tasks(ctx.lights, cut, light, weight,
+                            [order[first[a + k]:first[a + k + 1]] for k in range(b - a)], pure)
         sub = None
         if progress is not None:
             lo, hi = start + (end - start) * a / S, start + (end - start) * b / S
@@ -309,18 +357,21 @@ def solve(ctx: SolveContext) -> LightcutsResult:
         S = int(labels.max()) + 1
         sb = light_tree.slice_bounds(gp, labels)
         order, first = _members(labels, S)
+        pure = light_tree.node_emitters(tree, lights.emitter) if lights.emitters is not None else None
     if stats is not None:
         stats.rows = S
     pilot_size = min(PILOT_SIZE, max_size)
     with phase(stats, "pilot"):
         pilot, _, e_pilot = _cut_pass(ctx, tree, sb, order, first, np.zeros(S), pilot_size, ctx.streams.rows,
-                                      progress, 0.02, 0.15, "Pilot")
+                                      progress, 0.02, 0.15, "Pilot",
+                                      pure=pure)
     lum = np.maximum(pilot @ LUMINANCE, 0.0)
     threshold = float(cfg.cut_error) * np.add.reduceat(lum[order], first[:-1]) / np.maximum(np.diff(first), 1)
     show = matrix.Throttle(ctx.preview)
     with phase(stats, "columns"):
         radiance, sizes, e_cut = _cut_pass(ctx, tree, sb, order, first, threshold, max_size,
-                                           ctx.streams.representatives, progress, 0.15, 1.0, "Lightcuts", show)
+                                           ctx.streams.representatives, progress, 0.15, 1.0, "Lightcuts", show,
+                                           pure)
     if stats is not None:
         stats.clusters = int(round(float(np.mean(sizes))))
         stats.bound_evaluations += e_pilot + e_cut

@@ -606,11 +606,7 @@ def evaluate(gp: GatherPoints, tasks, tracer, delta: float, consume, stats=None,
         t, gi, ls = item
         pos, off = gp.position[gi], gp.offset_normal[gi]
         lights = tasks[t][1].subset(ls)
-        glossy = None
-        if lights.emitters is not None and lights.ratio is None and ltc.ENABLED:
-            lobes_ = glossy_lobes(gp.f0[gi], gp.alpha[gi])
-            glossy = (gp.view[gi], lobes_) if lobes_ else None
-        g, seg = geometry_term(pos, gp.normal[gi], lights, glossy=glossy)
+        g, seg = geometry_term(pos, gp.normal[gi], lights, glossy=block_glossy(gp, gi, lights))
         idx = None  # None: every element has its ray
         if not raw:
             positive = g.reshape(-1) > 0
@@ -639,6 +635,17 @@ def evaluate(gp: GatherPoints, tasks, tracer, delta: float, consume, stats=None,
             progress((k + 1) / len(plan))
     if progress is not None:
         progress(1.0)
+
+
+def block_glossy(gp: GatherPoints, gi, lights: LightSet):
+    """``geometry_term``'s glossy argument for gather points gi against ``lights``: (view (b, 3),
+    [GlossyLobe]) where the block will take D_e over all of an emitter's samples (analytic
+    emitters, no ``LightSet.ratio``) and its receivers have GGX lobes, so that the lobes' sums
+    come from the same G as D_e (one walk, ``sample_groups``); else None."""
+    if lights.emitters is None or lights.ratio is not None or not ltc.ENABLED or not np.any(lights.emitter >= 0):
+        return None
+    lobes_ = glossy_lobes(gp.f0[gi], gp.alpha[gi])
+    return (gp.view[gi], lobes_) if lobes_ else None
 
 
 def lobes(gp: GatherPoints, gi, gv, seg: Segments):

@@ -26,6 +26,7 @@ every light.
 """
 from __future__ import annotations
 
+import dataclasses
 import threading
 import time
 from dataclasses import dataclass, field
@@ -459,6 +460,24 @@ class Segments:
         w /= np.maximum(d, np.float32(1e-30))[:, None]
         d[positional == 0] = FAR
         return w, d
+
+
+def select_columns(g, seg: Segments, keep):
+    """A block's G (b, l) and Segments restricted to its columns keep (l',) int64 (any order, no
+    repeats): (G[:, keep], their Segments), the ``ExactColumns`` (the factors already applied to G,
+    the glossy sums per emitter) following them, so ``lobes`` gives those columns what it would
+    have given them in the whole block."""
+    out = Segments(*(w[:, keep] for w in seg.w), seg.d2[:, keep], seg.is_dir[keep])
+    exact = seg.exact
+    if exact is not None:
+        at = np.full(g.shape[1], -1, np.int64)
+        at[keep] = np.arange(len(keep))
+        new = at[exact.analytic]
+        kept = new >= 0
+        order = np.argsort(new[kept], kind="stable")  # ExactColumns.analytic ascending
+        sub = dataclasses.replace(exact, analytic=new[kept][order], column=exact.column[kept][order])
+        out.exact = None if not len(sub.analytic) else sub
+    return g[:, keep], out
 
 
 _scratch = threading.local()

@@ -295,6 +295,53 @@ def _cluster_members(start, size, clusters) -> np.ndarray:
     return np.repeat(start[clusters] - first, s) + np.arange(int(s.sum()))
 
 
+def _add_cluster_sums(gp: GatherPoints, gi, g, seg, light, first, clusters, cs):
+    """Add Σ_{j∈C} S_ij of a block (g (b, l) unoccluded G of the clusters' members, in runs per
+    cluster starting at first, seg its Segments, light (l, 3) their intensities) into cs[:, clusters]."""
+    term = np.empty(g.shape)
+    for weight, colour in matrix.lobes(gp, gi, g, seg):
+        for c in range(3):
+            np.multiply(weight, light[None, :, c], out=term)  # float64 products, summed per cluster
+            cs[:, clusters, c] += colour[:, None, c] * np.add.reduceat(term, first, axis=1)
+
+
+class _EmitterSamples:
+    """Where a tile's clusters hold samples of analytic emitters, one block of every sample of those
+    emitters (each whole, in the light set's order) and the clusters' other members: then
+    ``geometry_term`` takes D_e (and the glossy sums) from that block's own G (``matrix._scale_exact``)
+    instead of a second pass over all of e's samples, and the clusters' members are its columns
+    ``keep``; the same values, so the same image."""
+
+    SPARE = 4  # such a block may hold up to this many times block_elements (b × lights)
+
+    def __init__(self, lights: LightSet):
+        self.emitter = lights.emitter
+        by = np.argsort(lights.emitter, kind="stable")  # each emitter's samples in the set's order
+        n_e = len(lights.emitters)
+        self.count = np.bincount(lights.emitter[lights.emitter >= 0], minlength=n_e)
+        self.first = np.searchsorted(lights.emitter[by], np.arange(n_e))
+        self.by = by
+
+    def block(self, members, b: int, block_elements: int):
+        """(block lights (l,) int64, keep (len(members),) int64 the members' columns in it) for the
+        clusters' members (light indices, in cluster order) at b receivers, or None (no analytic
+        member, or a block beyond SPARE × block_elements)."""
+        e = self.emitter[members]
+        analytic = e >= 0
+        if not np.any(analytic):
+            return None
+        present = np.unique(e[analytic])
+        plain = members[~analytic]
+        count = self.count[present]
+        if b * (int(count.sum()) + len(plain)) > self.SPARE * block_elements:
+            return None
+        first = np.cumsum(count) - count
+        own = self.by[np.repeat(self.first[present] - first, count) + np.arange(int(count.sum()))]
+        block_lights = np.r_[own, plain]
+        sort = np.argsort(block_lights)
+        return block_lights, sort[np.searchsorted(block_lights, members, sorter=sort)]
+
+
 def shade_with_clustered_visibility(gp: GatherPoints, lights: LightSet, labels, reps, tracer, delta,
                                     stats=None, progress=None, block_elements=matrix.BLOCK_ELEMENTS,
                                     preview=None):
@@ -328,22 +375,30 @@ def shade_with_clustered_visibility(gp: GatherPoints, lights: LightSet, labels, 
     points = morton_order(gp.position)
     units = [points[a:a + ub] for a in range(0, m, ub)] if k else []
 
+    samples = _EmitterSamples(lights) if lights.emitters is not None and np.any(lights.emitter >= 0) else None
+
     def tile_sums(gi, clusters, cs):
         """Add the unoccluded shading of ``clusters`` at gather points gi into cs (len(gi), k, 3)."""
         pos, nrm = gp.position[gi], gp.normal[gi]
         s = size[clusters]
+        whole = None if samples is None else samples.block(order[_cluster_members(start, size, clusters)],
+                                                           len(gi), block_elements)
+        if whole is not None:  # one block holding the clusters' emitters whole: D_e from its own G
+            block_lights, keep = whole
+            part = lights.subset(block_lights)
+            g, seg = matrix.geometry_term(pos, nrm, part, glossy=matrix.block_glossy(gp, gi, part))
+            g, seg = matrix.select_columns(g, seg, keep)
+            _add_cluster_sums(gp, gi, g, seg, np.take(intensity, _cluster_members(start, size, clusters), axis=0),
+                              np.cumsum(s) - s, clusters, cs)
+            return len(gi) * int(s.sum())
         piece = (np.cumsum(s) - s) // max(1, block_elements // len(gi))  # whole clusters per piece
         for p in np.unique(piece):
             cl = clusters[piece == p]
             members = _cluster_members(start, size, cl)
             first = np.cumsum(size[cl]) - size[cl]
-            g, seg = matrix.geometry_term(pos, nrm, sorted_lights.subset(members))
-            term = np.empty(g.shape)
-            light = np.take(intensity, members, axis=0)
-            for weight, colour in matrix.lobes(gp, gi, g, seg):
-                for c in range(3):
-                    np.multiply(weight, light[None, :, c], out=term)  # float64 products, summed per cluster
-                    cs[:, cl, c] += colour[:, None, c] * np.add.reduceat(term, first, axis=1)
+            part = sorted_lights.subset(members)
+            g, seg = matrix.geometry_term(pos, nrm, part, glossy=matrix.block_glossy(gp, gi, part))
+            _add_cluster_sums(gp, gi, g, seg, np.take(intensity, members, axis=0), first, cl, cs)
         return len(gi) * int(s.sum())
 
     def unit(gi):

@@ -108,38 +108,34 @@ def test_lightcuts_ratio_converges_to_brute_force_as_the_cut_grows(glossy_lit):
     np.testing.assert_allclose(lightcuts(s, cut_size=n), s.reference, rtol=1e-5, atol=1e-9)
 
 
-def test_lightcuts_keeps_exact_d_for_emitters_a_node_mixes():
-    """``lightcuts.slice_tasks``: per slice, the representatives of emitters whose samples lie only in
-    pure nodes of the cut (and of no emitter) form the ratio's task; an emitter that a node mixes
-    with another keeps the exact D_e, in a second task; without analytic emitters one task."""
+def test_lightcuts_ratio_moves_mixed_nodes_light_to_their_representatives_emitter():
+    """``lightcuts.slice_tasks``: one task per slice whose β_e is the summed P of the slice's nodes
+    represented by samples of e over e's own P; 1 where e's samples lie in pure nodes."""
     from types import SimpleNamespace
 
     from core import lightcuts as lc
     from core.analytic import POLYGON, Emitters
     from core.lights import ORIENTED, LightSet
-    samples = LightSet.make(ORIENTED, np.zeros((6, 3)), np.ones((6, 3)))
+    samples = LightSet.make(ORIENTED, np.zeros((6, 3)), np.ones((6, 3)) * [[1], [2], [3], [4], [5], [6]])
     table = Emitters.make(POLYGON, [1.0, 1.0, 1.0], samples, [0, 2, 4, 6])
-    lights = LightSet.concatenate([samples, LightSet.make(ORIENTED, np.zeros((1, 3)), np.ones((1, 3)))])
+    lights = LightSet.concatenate([samples, LightSet.make(ORIENTED, np.zeros((1, 3)), np.full((1, 3), 7.0))])
     lights.emitter[:6] = [0, 0, 1, 1, 2, 2]
     lights.emitters = table
-    # nodes: 0 pure e0, 1 pure e1, 2 mixes e1 and e2, 3 pure e2, 4 the plain light
-    pure = (np.array([0, 1, 1, 2, -1]), np.array([0, 1, 2, 2, -1]))
+    own = lc.emitter_power(lights)
+    np.testing.assert_allclose(own, [3, 7, 11])  # grey intensities: luminance = the value
+    # nodes: 0 = e0's samples, 1 = e1's, 2 = e1's second sample with e2's, 3 = e2's, 4 = the plain light
+    tree = SimpleNamespace(power=np.array([3.0, 7.0, 4 + 11.0, 11.0, 7.0]))
     cut = SimpleNamespace(slice_=np.array([0, 0, 0, 1, 1, 1]), node=np.array([0, 2, 4, 0, 1, 3]),
                           size=np.array([3, 3]))
-    light = np.array([1, 4, 6, 0, 2, 5])
+    light = np.array([1, 4, 6, 0, 2, 5])  # node 2 drawn e2's sample
     weight = np.array([2.0, 3.0, 1.0, 2.0, 2.0, 2.0])
     points = [np.array([0, 1]), np.array([2])]
-    tasks = lc.slice_tasks(lights, cut, light, weight, points, pure)
-    # slice 0: e0's and the plain light's representatives by the ratio, e2's (node 2 mixes it) exact
-    assert [len(t[1]) for t in tasks] == [2, 1, 3]
-    assert [t[1].ratio is not None for t in tasks] == [True, False, True]
-    np.testing.assert_array_equal(tasks[0][1].emitter, [0, -1])
-    np.testing.assert_array_equal(tasks[1][1].emitter, [2])
-    np.testing.assert_array_equal(tasks[1][1].intensity, [[3.0] * 3])
-    np.testing.assert_array_equal(tasks[2][1].emitter, [0, 1, 2])
-    assert all(t[0] is p for t, p in zip(tasks, [points[0], points[0], points[1]]))
-    plain = lights.plain()
-    assert [len(t[1]) for t in lc.slice_tasks(plain, cut, light, weight, points, pure)] == [3, 3]
+    tasks = lc.slice_tasks(lights, cut, light, weight, points, tree, own)
+    assert [len(t[1]) for t in tasks] == [3, 3] and all(t[0] is p for t, p in zip(tasks, points))
+    np.testing.assert_allclose(tasks[0][1].ratio, [1.0, 0.0, 15 / 11])  # e1 carried by e2
+    np.testing.assert_allclose(tasks[1][1].ratio, [1.0, 1.0, 1.0])
+    np.testing.assert_array_equal(tasks[0][1].intensity, lights.intensity[[1, 4, 6]] * weight[:3, None])
+    assert all(t[1].ratio is None for t in lc.slice_tasks(lights, cut, light, weight, points))
 
 
 def test_lightcuts_without_emitters_is_unchanged_by_the_ratio(monkeypatch):
@@ -151,3 +147,42 @@ def test_lightcuts_without_emitters_is_unchanged_by_the_ratio(monkeypatch):
     on = lightcuts(s, cut_size=30)
     monkeypatch.setattr(lc, "RATIO_FROM_REPRESENTATIVES", False)
     np.testing.assert_array_equal(lightcuts(s, cut_size=30), on)
+
+
+def test_pure_cut_splits_the_nodes_that_mix_emitters(glossy_lit):
+    """``light_tree.pure_cut``: every node of the cut that mixes an emitter's samples with other
+    lights is replaced by its largest pure descendants: the cut still partitions every light, and
+    each node's lights belong to one emitter (or to none)."""
+    from core import light_tree
+    s = glossy_lit
+    tree = light_tree.build(s.lights)
+    labels = light_tree.make_slices(s.gp.position, s.gp.normal, s.scale, 64)
+    sb = light_tree.slice_bounds(s.gp, labels)
+    cut = light_tree.select_cut(tree, sb, np.zeros(len(sb)), 8)
+    lo, hi = light_tree.node_emitters(tree, s.lights.emitter)
+    assert np.any(lo[cut.node] != hi[cut.node])
+    pure = light_tree.pure_cut(tree, cut, lo != hi)
+    assert np.all(lo[pure.node] == hi[pure.node]) and np.all(pure.size >= cut.size)
+    for k in range(len(pure.size)):
+        nodes = pure.node[pure.slice_ == k]
+        covered = np.concatenate([tree.order[tree.start[c]:tree.stop[c]] for c in nodes])
+        np.testing.assert_array_equal(np.sort(covered), np.arange(len(s.lights)))
+        for c in nodes:
+            assert len(np.unique(s.lights.emitter[tree.order[tree.start[c]:tree.stop[c]]])) == 1
+
+
+def test_visibility_clustering_takes_d_from_its_own_block_bit_for_bit(glossy_lit, monkeypatch):
+    """Visibility clustering's tiles shade every sample of the emitters their clusters hold in one
+    block, so D_e and the glossy sums come from that block's own G (``_EmitterSamples``): the same
+    image, bit for bit, as a second pass over all of e's samples per block; and with every light
+    its own cluster, brute force."""
+    from core import visibility_clustering as vc
+    s = glossy_lit
+    for clusters in (6, 40):
+        one_pass = s.vc(12, clusters, seed=2)
+        monkeypatch.setattr(vc._EmitterSamples, "SPARE", 0)  # no such block: D_e over all samples again
+        two_passes = s.vc(12, clusters, seed=2)
+        monkeypatch.undo()
+        np.testing.assert_array_equal(one_pass.radiance, two_passes.radiance)
+        assert one_pass.shading_evaluations == two_passes.shading_evaluations
+    np.testing.assert_allclose(s.vc(12, len(s.lights), seed=1).radiance, s.reference, rtol=1e-5, atol=1e-9)

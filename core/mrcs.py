@@ -124,14 +124,28 @@ def column_lights(lights: LightSet, labels, chosen, weight, light_sums=None) -> 
     if not RATIO_FROM_REPRESENTATIVES or light_sums is None or lights.emitters is None or \
             not np.any(reps.emitter >= 0):
         return reps
+    carrier = np.full(len(lights), -1, np.int64)
+    clustered = np.flatnonzero(labels >= 0)
+    carrier[clustered] = lights.emitter[chosen][np.searchsorted(np.unique(labels[clustered]), labels[clustered])]
+    reps.ratio = emitter_shares(lights, carrier, light_sums)
+    return reps
+
+
+def emitter_shares(lights: LightSet, carrier, light_sums) -> np.ndarray:
+    """β (E,) float64 of ``LightSet.ratio`` for representatives of clusters of ``lights`` (n lights,
+    E analytic emitters): carrier (n,) int64 the emitter of the representative of each light's
+    cluster (−1: a light of no emitter represents it, or it is in no cluster), light_sums (n,)
+    float64 each light's luminance on the sampled rows (``light_luminance``). β_e = Σ light_sums of
+    the lights carried by e / Σ light_sums of e's own samples: 1 where e's samples are clustered
+    only with each other, and where the rows saw none of them. Any solver that shades one scaled
+    representative per cluster (MRCS, LightSlice, the tensor's frames) sets it to take the ratio
+    over its representatives (``matrix._scale_exact``)."""
     n_e = len(lights.emitters)
     own = np.bincount(np.maximum(lights.emitter, 0), np.where(lights.emitter >= 0, light_sums, 0.0), n_e)
-    clustered = np.flatnonzero(labels >= 0)
-    group = lights.emitter[chosen][np.searchsorted(np.unique(labels[clustered]), labels[clustered])]
-    carried = np.bincount(np.maximum(group, 0), np.where(group >= 0, light_sums[clustered], 0.0), n_e)
+    carrier = np.asarray(carrier, np.int64)
+    carried = np.bincount(np.maximum(carrier, 0), np.where(carrier >= 0, light_sums, 0.0), n_e)
     with np.errstate(divide="ignore", invalid="ignore"):
-        reps.ratio = np.where(own > 0, carried / own, 1.0)
-    return reps
+        return np.where(own > 0, carried / own, 1.0)
 
 
 def reduced_columns(R: np.ndarray) -> np.ndarray:

@@ -569,6 +569,25 @@ def select_cut(tree: LightTree, sb: SliceBounds, threshold, max_size: int, check
     return Cut(s[o], nd[o], b[o], np.bincount(s, minlength=S).astype(np.int64), evaluations)
 
 
+def pure_cut(tree: LightTree, cut: Cut, mixed) -> Cut:
+    """The cut with every node that ``mixed`` (N,) bool marks (``node_emitters``: lo ≠ hi) replaced
+    by its largest descendants that are not: each emitter's samples then lie in nodes of their
+    own (its ratio over their representatives, ``lightcuts.slice_tasks``). Bounds are not
+    evaluated for the new entries (their bound is the parent's); leaves are never mixed."""
+    s, nd, b = cut.slice_, cut.node, cut.bound
+    done_s, done_n, done_b = [], [], []
+    while len(nd):
+        m = mixed[nd]
+        done_s.append(s[~m])
+        done_n.append(nd[~m])
+        done_b.append(b[~m])
+        s, b = np.repeat(s[m], 2), np.repeat(b[m], 2)
+        nd = np.stack([tree.left[nd[m]], tree.right[nd[m]]], 1).reshape(-1)
+    s, nd, b = np.concatenate(done_s), np.concatenate(done_n), np.concatenate(done_b)
+    o = np.lexsort((nd, s))
+    return Cut(s[o], nd[o], b[o], np.bincount(s, minlength=len(cut.size)).astype(np.int64), cut.evaluations)
+
+
 def node_importance(tree: LightTree, fn, centre, radius2) -> np.ndarray:
     """A node's expected share at a slice (k,) float64 > 0 for nodes fn (k,) and the slices' box
     centres (k, 3) float32 and quarter squared diagonals radius2 (k,): P_C / max(d_c², r_C² + r_s²,

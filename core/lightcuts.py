@@ -34,7 +34,6 @@ draws: the tree and the slices are deterministic).
 """
 from __future__ import annotations
 
-import dataclasses
 import weakref
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
@@ -57,6 +56,8 @@ CHUNK_ENTRIES = 1 << 19  # (slice, node) entries of the cuts handled at once (me
 CUT_CHUNKS = 8  # at least this many chunks of slices (of CUT_CHUNK_SLICES or more): the next one's cut
 CUT_CHUNK_SLICES = 64  # and draws overlap this one's shading
 RATIO_FROM_REPRESENTATIVES = True  # analytic emitters' D_e from the cut's representatives (False: all samples)
+PURE_GROWTH = 2.0  # where pure cuts (each emitter's samples in nodes of their own) have at most this many times
+# the nodes, a chunk of slices takes the ratio over its representatives (else exact D_e)
 BATCH_ELEMENTS = 1 << 17  # (gather point, representative) elements per Embree call: ≥ 2¹⁶ rays mostly
 
 
@@ -240,55 +241,35 @@ def _members(labels: np.ndarray, S: int):
     return order, np.r_[0, np.cumsum(np.bincount(labels, minlength=S))]
 
 
-def slice_tasks(lights, cut, light, weight, points, pure=None) -> list:
-    """The shading tasks of a chunk's cuts: [(gather points (b,) int64, LightSet)], for the cut of
-    S slices (``light_tree.Cut``, entries sorted by slice), the representatives light (k,) int64
-    of its entries with weights (k,) float64 (``light_tree.draw_representatives``) and points, the
-    S slices' gather points.
+def slice_tasks(lights, cut, light, weight, points, ratio: bool = False) -> list:
+    """The shading tasks of a chunk's cuts, one per slice: [(gather points (b,) int64, LightSet)], for
+    the cut of S slices (``light_tree.Cut``, entries sorted by slice), the representatives light
+    (k,) int64 of its entries with weights (k,) float64 (``light_tree.draw_representatives``) and
+    points, the S slices' gather points.
 
-    pure: None, or ``light_tree.node_emitters`` of the tree: then (with ``RATIO_FROM_REPRESENTATIVES``)
-    the ratio over the representatives. An analytic emitter e all of whose samples lie in pure
-    nodes of a slice's cut (none in a node that mixes e with other lights) is represented by
-    exactly those nodes' representatives, each weighted 1/p for its node, so N̂_e = Σ_r w_r G V ℓ_r
-    and D̂_e = Σ_r w_r G ℓ_r over them estimate e's shadowed and unshadowed sums at the slice and
-    the slice's points get U_e N̂_e/D̂_e (``LightSet.ratio`` = 1, ``matrix._scale_exact``): exact
-    where a point sees all or none of them (a leaf is exact), no other sample of e shaded.
-    Those representatives (and the lights of no emitter) are one task per slice; the others (of
-    the emitters that a node of the cut mixes) another, whose D_e sums all of e's samples
-    (``matrix.exact_factor``). Without pure, one task per slice with every representative."""
+    ratio: the cut is pure (``light_tree.pure_cut``: each analytic emitter's samples in nodes of
+    their own), and the tasks take the ratio over the representatives: a node's representative
+    r, weighted 1/p, estimates the node's sum, so over e's nodes N̂_e = Σ_r w_r G V ℓ_r and
+    D̂_e = Σ_r w_r G ℓ_r estimate e's shadowed and unshadowed sums at the slice, and its points
+    get U_e N̂_e/D̂_e (``LightSet.ratio`` = 1, ``matrix._scale_exact``): exact where a point sees
+    all or none of e's representatives, and no other sample of e is shaded. Else each task's
+    D_e sums all of e's samples (``matrix.exact_factor``)."""
     bounds = np.r_[0, np.cumsum(cut.size)]
-    S = len(points)
-    em = lights.emitter[light] if lights.emitters is not None else None
-    if pure is None or not RATIO_FROM_REPRESENTATIVES or em is None or not np.any(em >= 0):
-        reps = lights.scaled(light, weight)
-        return [(points[k], reps.subset(slice(bounds[k], bounds[k + 1]))) for k in range(S)]
-    n_e = len(lights.emitters)
-    lo, hi = pure[0][cut.node], pure[1][cut.node]
-    mixed = (lo != hi) & (hi >= 0)
-    # per slice, the emitters a mixed node of its cut may hold (lo..hi): a difference array over them
-    span = np.zeros((S, n_e + 1), np.int32)
-    np.add.at(span, (cut.slice_[mixed], np.maximum(lo[mixed], 0)), 1)
-    np.add.at(span, (cut.slice_[mixed], hi[mixed] + 1), -1)
-    shared = np.cumsum(span, axis=1)[:, :n_e] > 0
-    exact = (em >= 0) & shared[cut.slice_, np.maximum(em, 0)]
-    pick = np.lexsort((exact, cut.slice_))  # by slice, the ratio's representatives first (stable)
-    reps = lights.scaled(light[pick], weight[pick])
-    ratio = dataclasses.replace(reps, ratio=np.ones(n_e))
-    split = bounds[:-1] + np.bincount(cut.slice_[~exact], minlength=S)
-    tasks = []
-    for k in range(S):
-        if split[k] > bounds[k]:
-            tasks.append((points[k], ratio.subset(slice(bounds[k], split[k]))))
-        if bounds[k + 1] > split[k]:
-            tasks.append((points[k], reps.subset(slice(split[k], bounds[k + 1]))))
-    return tasks
+    reps = lights.scaled(light, weight)
+    if ratio and lights.emitters is not None and np.any(reps.emitter >= 0):
+        reps.ratio = np.ones(len(lights.emitters))
+    return [(points[k], reps.subset(slice(bounds[k], bounds[k + 1]))) for k in range(len(points))]
 
 
 def _cut_pass(ctx: SolveContext, tree, sb, order, first, threshold, max_size: int, rng, progress, start, end,
-              message: str, preview=None, pure=None):
+              message: str, preview=None, mixed=None):
     """Cut every slice at ``threshold`` (S,) with at most max_size nodes, draw one representative
     per node from ``rng`` and shade each slice's gather points with its representatives
-    (``slice_tasks``; pure: the tree's ``light_tree.node_emitters``, for the ratio over them).
+    (``slice_tasks``). mixed: None, or (N,) bool the tree's nodes that mix an analytic emitter's
+    samples with other lights: a chunk's cuts are made pure (``light_tree.pure_cut``) and its
+    slices take the ratio over their representatives, where that at most multiplies the chunk's
+    nodes by PURE_GROWTH; else its D_e are exact (emitters interleaved in the tree, as a sky's
+    parts, would make the cut nearly every light).
     Returns (radiance (m, 3) float64, cut sizes (S,), bound evaluations).
 
     The slices go in chunks (at most CHUNK_ENTRIES entries, and CUT_CHUNKS chunks where there are
@@ -307,19 +288,22 @@ def _cut_pass(ctx: SolveContext, tree, sb, order, first, threshold, max_size: in
         b = min(a + step, S)
         part = sb.subset(slice(a, b))
         cut = light_tree.select_cut(tree, part, threshold[a:b], max_size, ctx.tracer.check_cancel)
+        pure = None if mixed is None else light_tree.pure_cut(tree, cut, mixed)
+        ratio = pure is not None and pure.size.sum() <= PURE_GROWTH * cut.size.sum()
+        cut = pure if ratio else cut
         light, weight = (light_tree.draw_representatives(tree, cut.node, rng, part, cut.slice_)
                          if IMPORTANCE else light_tree.draw_representatives(tree, cut.node, rng))
-        return cut, light, weight
+        return cut, light, weight, ratio
 
     pending = ctx.tracer.pool.submit(cut_and_draw, starts[0]) if starts else None
     for i, a in enumerate(starts):
         b = min(a + step, S)
-        cut, light, weight = pending.result()
+        cut, light, weight, ratio = pending.result()
         pending = ctx.tracer.pool.submit(cut_and_draw, starts[i + 1]) if i + 1 < len(starts) else None
         evaluations += cut.evaluations
         sizes[a:b] = cut.size
         tasks = slice_tasks(ctx.lights, cut, light, weight,
-                            [order[first[a + k]:first[a + k + 1]] for k in range(b - a)], pure)
+                            [order[first[a + k]:first[a + k + 1]] for k in range(b - a)], ratio)
         sub = None
         if progress is not None:
             lo, hi = start + (end - start) * a / S, start + (end - start) * b / S
@@ -357,21 +341,24 @@ def solve(ctx: SolveContext) -> LightcutsResult:
         S = int(labels.max()) + 1
         sb = light_tree.slice_bounds(gp, labels)
         order, first = _members(labels, S)
-        pure = light_tree.node_emitters(tree, lights.emitter) if lights.emitters is not None else None
+        mixed = None
+        if RATIO_FROM_REPRESENTATIVES and lights.emitters is not None and np.any(lights.emitter >= 0):
+            lo, hi = light_tree.node_emitters(tree, lights.emitter)
+            mixed = lo != hi
     if stats is not None:
         stats.rows = S
     pilot_size = min(PILOT_SIZE, max_size)
     with phase(stats, "pilot"):
         pilot, _, e_pilot = _cut_pass(ctx, tree, sb, order, first, np.zeros(S), pilot_size, ctx.streams.rows,
                                       progress, 0.02, 0.15, "Pilot",
-                                      pure=pure)
+                                      mixed=mixed)
     lum = np.maximum(pilot @ LUMINANCE, 0.0)
     threshold = float(cfg.cut_error) * np.add.reduceat(lum[order], first[:-1]) / np.maximum(np.diff(first), 1)
     show = matrix.Throttle(ctx.preview)
     with phase(stats, "columns"):
         radiance, sizes, e_cut = _cut_pass(ctx, tree, sb, order, first, threshold, max_size,
                                            ctx.streams.representatives, progress, 0.15, 1.0, "Lightcuts", show,
-                                           pure)
+                                           mixed)
     if stats is not None:
         stats.clusters = int(round(float(np.mean(sizes))))
         stats.bound_evaluations += e_pilot + e_cut

@@ -85,6 +85,7 @@ def test_lightcuts_ratio_is_exact_for_an_unoccluded_emitter(monkeypatch):
     N̂_e = D̂_e and it gets U_e, brute force's closed form; dividing by all 64 samples' D_e instead
     keeps the representatives' noise in the unshadowed sum."""
     from core import lightcuts as lc
+    monkeypatch.setattr(lc, "RATIO_FROM_REPRESENTATIVES", True)
     s = disk_over_plane()
     assert len(s.lights) == 64
     for cut in (4, 16):
@@ -93,9 +94,11 @@ def test_lightcuts_ratio_is_exact_for_an_unoccluded_emitter(monkeypatch):
     assert rel(lightcuts(s, cut_size=4), s.reference) > 1e-2
 
 
-def test_lightcuts_ratio_converges_to_brute_force_as_the_cut_grows(glossy_lit):
+def test_lightcuts_ratio_converges_to_brute_force_as_the_cut_grows(glossy_lit, monkeypatch):
     """Shadows of a box, glossy lobes, four emitters and a plain light: the error against brute
     force falls as the cut grows, and a cut of every light is brute force."""
+    from core import lightcuts as lc
+    monkeypatch.setattr(lc, "RATIO_FROM_REPRESENTATIVES", True)
     s = glossy_lit
     n = len(s.lights)
 
@@ -108,42 +111,13 @@ def test_lightcuts_ratio_converges_to_brute_force_as_the_cut_grows(glossy_lit):
     np.testing.assert_allclose(lightcuts(s, cut_size=n), s.reference, rtol=1e-5, atol=1e-9)
 
 
-def test_lightcuts_ratio_moves_mixed_nodes_light_to_their_representatives_emitter():
-    """``lightcuts.slice_tasks``: one task per slice whose β_e is the summed P of the slice's nodes
-    represented by samples of e over e's own P; 1 where e's samples lie in pure nodes."""
-    from types import SimpleNamespace
-
-    from core import lightcuts as lc
-    from core.analytic import POLYGON, Emitters
-    from core.lights import ORIENTED, LightSet
-    samples = LightSet.make(ORIENTED, np.zeros((6, 3)), np.ones((6, 3)) * [[1], [2], [3], [4], [5], [6]])
-    table = Emitters.make(POLYGON, [1.0, 1.0, 1.0], samples, [0, 2, 4, 6])
-    lights = LightSet.concatenate([samples, LightSet.make(ORIENTED, np.zeros((1, 3)), np.full((1, 3), 7.0))])
-    lights.emitter[:6] = [0, 0, 1, 1, 2, 2]
-    lights.emitters = table
-    own = lc.emitter_power(lights)
-    np.testing.assert_allclose(own, [3, 7, 11])  # grey intensities: luminance = the value
-    # nodes: 0 = e0's samples, 1 = e1's, 2 = e1's second sample with e2's, 3 = e2's, 4 = the plain light
-    tree = SimpleNamespace(power=np.array([3.0, 7.0, 4 + 11.0, 11.0, 7.0]))
-    cut = SimpleNamespace(slice_=np.array([0, 0, 0, 1, 1, 1]), node=np.array([0, 2, 4, 0, 1, 3]),
-                          size=np.array([3, 3]))
-    light = np.array([1, 4, 6, 0, 2, 5])  # node 2 drawn e2's sample
-    weight = np.array([2.0, 3.0, 1.0, 2.0, 2.0, 2.0])
-    points = [np.array([0, 1]), np.array([2])]
-    tasks = lc.slice_tasks(lights, cut, light, weight, points, tree, own)
-    assert [len(t[1]) for t in tasks] == [3, 3] and all(t[0] is p for t, p in zip(tasks, points))
-    np.testing.assert_allclose(tasks[0][1].ratio, [1.0, 0.0, 15 / 11])  # e1 carried by e2
-    np.testing.assert_allclose(tasks[1][1].ratio, [1.0, 1.0, 1.0])
-    np.testing.assert_array_equal(tasks[0][1].intensity, lights.intensity[[1, 4, 6]] * weight[:3, None])
-    assert all(t[1].ratio is None for t in lc.slice_tasks(lights, cut, light, weight, points))
-
-
 def test_lightcuts_without_emitters_is_unchanged_by_the_ratio(monkeypatch):
     """Point lights only (the hall's case): the ratio changes nothing, bit for bit."""
     from core import lightcuts as lc
 
     from scenes import occluded_scene
     s = Prepared(occluded_scene(200, res=16))
+    monkeypatch.setattr(lc, "RATIO_FROM_REPRESENTATIVES", True)
     on = lightcuts(s, cut_size=30)
     monkeypatch.setattr(lc, "RATIO_FROM_REPRESENTATIVES", False)
     np.testing.assert_array_equal(lightcuts(s, cut_size=30), on)

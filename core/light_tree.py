@@ -54,7 +54,8 @@ bound orders the refinement but is not strict (the estimator stays unbiased eith
 per slice, every node whose bound is at least ``BAND`` × the slice's largest, until every bound is
 at or below the slice's threshold t_s or the cut has ``max_size`` nodes. Bounds only shrink down
 the tree, so a light whose bound exceeds t_s at a slice ends as a leaf of that slice's cut (within
-the budget).
+the budget). ``pure_cut`` splits the nodes of a cut that mix an analytic emitter's samples with
+other lights (``node_emitters``), for Lightcuts' ratio over the representatives.
 
 **Representatives** (``draw_representatives``): one light per cut node, drawn by descending the
 tree from the node, each step choosing a child with probability ∝ its luminance P, or ∝ its

@@ -24,6 +24,12 @@ similar gather points instead of per pixel, built on the tree of ``core.light_tr
    pilot's draws, which are independent of these: **the estimator is unbiased**. Its error is
    noise within clusters whose every light is below the slice's threshold; the lights above it
    are exact, so a light's own hot spot is never an estimate.
+5. **Analytic emitters** (``RATIO_FROM_REPRESENTATIVES``). Where the cuts made pure
+   (``light_tree.pure_cut``: no node mixes an emitter's samples with other lights) have at most
+   ``PURE_GROWTH`` times the nodes, a chunk's slices take the ratio over their representatives:
+   per point and emitter U_e N̂_e/D̂_e over e's nodes (``slice_tasks``), no other sample of e
+   shaded; elsewhere each task's D_e sums all of e's samples (``matrix.exact_factor``), its glossy
+   sums from the same walk.
 
 Cost per gather point: at most ``PILOT_SIZE`` + ``cut_size`` shadow rays (no more than n), plus
 about twice as many bound evaluations per slice (``LightcutsResult.bound_evaluations``); the tree

@@ -3,18 +3,23 @@
 One pass of AUTO is a sequence of **refinements**, each a complete, independent solve of the pass's
 gather points by a registered solver at a budget that doubles from one refinement to the next:
 
-1. **Brute force where it is cheaper.** With n lights and m gather points, when m · n shadow rays
-   are at most ``BRUTE_FORCE_SHARE`` × the first refinements' work (``predicted_work``: the CPU
-   cost model below, in brute-force rays), the pass is brute force:
-   exact, and no dearer.
+1. **Brute force where it is cheaper.** With n lights and m gather points, when brute force's
+   m · n shadow rays cost at most ``BRUTE_FORCE_SHARE`` × the least that refining costs
+   (``refining_floor``: MRCS's first refinement and the cheaper of Lightcuts' trial and MRCS's
+   second), by the CPU cost model below, the pass is brute force: exact, and no dearer.
 2. **The first refinement measures the matrix.** MRCS with ``FIRST_ROWS`` rows and
-   ``FIRST_COLUMNS`` columns, then Lightcuts with cut size ``FIRST_CUT``. After the first, the
-   held-out pixels of the error estimate are drawn from its image and their exact radiance
-   subsampled (``core.error_estimate``: the same pixels, rays and stream the render's estimate
-   uses, so the render adopts them and pays nothing more). Each refinement's own squared error e_k²
-   on them gives its efficiency 1 / (e_k² · work_k), work_k its CPU time predicted by the cost
-   model (``cost``: rays, MRCS's clustering, Lightcuts' overhead, weighted by constants a bench
-   measured, in brute-force rays; counted, so deterministic): MRCS wins where the reduced matrix is low rank (a
+   ``FIRST_COLUMNS`` columns, then Lightcuts with cut size ``FIRST_CUT`` unless MRCS is predicted
+   to reach ``TRIAL_ERROR`` for less than that trial alone costs, or MRCS's rows show lights that
+   matter widely and the trial costs more than MRCS's next refinement (``lightcuts_trial_pays``:
+   the demo's Cornell box, the temple, whose Lightcuts overhead is large). After the
+   first, the held-out pixels of the error estimate are drawn from its image and their exact
+   radiance subsampled (``core.error_estimate``: the same pixels, rays and stream the render's
+   estimate uses, so the render adopts them and pays nothing more). Each refinement's own squared
+   error e_k² on them gives its efficiency 1 / (e_k² · work_k), work_k its CPU time predicted by
+   the cost model (``cost``, in nanoseconds: rays × the scene's ray cost, which ``ray_cost``
+   predicts from its shadow casters' triangle count (``scene_features``), MRCS's clustering,
+   Lightcuts' per-point overhead; weighted by constants a bench measured; counted, so
+   deterministic): MRCS wins where the reduced matrix is low rank (a
    few clusters of lights explain every pixel: sky, sun, area lights, indirect light), Lightcuts
    where lights are local (a light matters to a few pixels only: the hall, the street). The more
    efficient solver is kept for the refinements that follow. With ``LOCALITY_RULE`` the column
@@ -36,8 +41,8 @@ gather points by a registered solver at a budget that doubles from one refinemen
    (the pass is then finished by brute force: exact); or at Esc, after at least one complete
    refinement: the result is then the last complete refinement (``AutoResult.stopped``).
 
-The refinement budgets do not depend on the target, so a tighter target runs the same refinements
-as a looser one, and more: its error is never larger (tests/core/test_auto.py). Each refinement goes
+The refinement budgets and the trial rule do not depend on the target, so a tighter target runs the
+same refinements as a looser one, and more: its error is never larger (tests/core/test_auto.py). Each refinement goes
 to ``ctx.preview`` (the Image Editor while F12 runs).
 """
 from __future__ import annotations
@@ -62,21 +67,27 @@ GROWTH = 2                             # budget factor from one refinement to th
 MAX_REFINEMENTS = 12                   # 2^11 × the first budget at most
 BRUTE_FORCE_SHARE = 2.0                # brute force when m · n ≤ this × the first refinements' work
 IMPORTANCE_ROWS = 0.5                  # share of MRCS's rows drawn where the last images disagree
-# AUTO's CPU cost model: a refinement's work in brute-force rays (one unit: the CPU time brute force
-# spends per shadow ray it casts, its shading and its skipped elements included), from counted
-# quantities only, so that the choices do not depend on the machine's load. Fitted by
-# examples/bench/auto_cost.py (least squares, non-negative, on brute force and 4 refinements of
-# each solver on the five quick bench scenes, 2026-12-15 09:46-09:59 UTC, load 23-29): MRCS in
-# each scene's own unit; Lightcuts' overhead in seconds (129 µs per gather point, 157 µs per gather
-# point and analytic emitter: its many small tasks' geometry terms and exact factors, which a
-# profile shows to be nearly all of its cost at these sizes; its rays at weight 1, left free the
-# fit gives them 0), converted at the scenes' median brute-force ray, 198 ns (137-927 ns).
-RAY_COST = {"MRCS": 1.9, "LIGHTCUTS": 1.0, "BRUTE_FORCE": 1.0}  # per shadow ray cast
-SKIP_COST = 0.0                        # per element evaluated without a ray (in brute force's unit already)
-BOUND_COST = 0.0                       # per light-tree node bound (the fit: nothing apart from the overhead)
-CLUSTER_COST = 0.0011                  # per MRCS rows × lights × clusters (its clustering)
-POINT_COST = {"LIGHTCUTS": 652.0}      # per gather point (Lightcuts: pilot, slices, cuts, small tasks)
-EMITTER_POINT_COST = {"LIGHTCUTS": 793.0}  # per gather point × analytic emitter (its exact factors per task)
+# AUTO's CPU cost model: a refinement's CPU time in nanoseconds (of the machine it was fitted on),
+# predicted from counted quantities and the scene's shadow-casting geometry only, so that the
+# choices do not depend on the machine's load or the thread count. A scene's ray cost, ``ray_ns``:
+# brute force's CPU time per shadow ray (its shading and skipped elements included), RAY_NS[0] +
+# RAY_NS[1] · √triangles (``scene_features``; measured 177-1060 ns, predicted within 0.81-1.28×).
+# Each solver's rays cost RAY_COST × that; its clustering and its per-point overheads are the same
+# in every scene. Fitted by examples/bench/auto_cost.py (relative least squares, non-negative, on
+# brute force and 4 refinements of each solver on the five quick bench scenes and the demo's
+# Cornell box, 2026-12-15 12:32-12:56 UTC, load 12-23; predictions 0.44-1.39× the measured CPU,
+# R² 0.97 of log CPU; docs/benchmarks.md).
+RAY_NS = (165.0, 1.38)                 # brute force's CPU per ray: base + per √triangle [ns]
+RAY_COST = {"MRCS": 1.34, "LIGHTCUTS": 1.0, "BRUTE_FORCE": 1.0}  # per shadow ray cast, × ray_ns
+SKIP_COST = 0.0                        # per element evaluated without a ray [ns]
+BOUND_COST = 0.0                       # per light-tree node bound [ns] (the fit: nothing apart from the overhead)
+CLUSTER_COST = 0.348                   # per MRCS rows × lights × clusters (its clustering) [ns]
+POINT_COST = {"LIGHTCUTS": 93.0e3}      # per gather point (Lightcuts: pilot, slices, cuts, small tasks) [ns]
+ANALYTIC_POINT_COST = {"LIGHTCUTS": 394e3}  # per gather point where an analytic emitter is lit (exact factors) [ns]
+EMITTER_POINT_COST = {"LIGHTCUTS": 90.5e3}  # per gather point × analytic emitter (its exact factors per task) [ns]
+TRIAL_ERROR = 0.01                     # Lightcuts' trial is skipped when MRCS reaches this error for less (below)
+PRIOR_ALPHA = 2.0                      # error² ∝ work^(−α) before two refinements measure α (MRCS's bench median)
+WIDE_ABOVE = 0.5                       # ... or its rows' column locality is at least this and the trial is dear
 ROW_BYTES = 1 << 29                    # MRCS's rows grow while the reduced matrix stays below 512 MB
 LOCALITY_RULE = False                  # choose the solver by column locality instead of a step of each
 LOCAL_BELOW, DIRECTIONAL_ABOVE = 0.25, 0.95  # the rule's thresholds (docs/benchmarks.md)
@@ -118,6 +129,35 @@ class AutoResult:
     measure: dict = field(default_factory=dict)
 
 
+FEATURE_CHUNK = 1 << 20                # triangles whose areas are summed at once (scene_features)
+
+
+def scene_features(vertices: np.ndarray, triangles: np.ndarray) -> dict:
+    """What predicts a scene's CPU time per shadow ray, from its shadow-casting geometry alone
+    (deterministic): ``triangles``, their count t, and ``depth`` = 2 A / S, A the triangles' total
+    area and S the surface area of their bounding box: by Cauchy–Crofton the mean number of
+    triangles a random line through the box crosses (1 for a closed room's walls ... tens for
+    foliage), i.e. how many surfaces Embree's traversal must test along a ray.
+
+    vertices: (v, 3) float32 [m]; triangles: (t, 3) int32 into them. Sums in float64 over chunks
+    of ``FEATURE_CHUNK`` triangles."""
+    tris = np.asarray(triangles).reshape(-1, 3)
+    if not len(tris):
+        return dict(triangles=0, depth=0.0)
+    v = np.asarray(vertices, np.float32).reshape(-1, 3)
+    used = v[np.unique(tris)]
+    lo, hi = used.min(0).astype(np.float64), used.max(0).astype(np.float64)
+    e = np.maximum(hi - lo, 1e-12 * max(float(np.max(hi - lo)), 1e-30))
+    box = 2.0 * (e[0] * e[1] + e[1] * e[2] + e[2] * e[0])
+    area = 0.0
+    for a in range(0, len(tris), FEATURE_CHUNK):
+        t = tris[a:a + FEATURE_CHUNK]
+        p0 = v[t[:, 0]].astype(np.float64)
+        cross = np.cross(v[t[:, 1]] - p0, v[t[:, 2]] - p0)
+        area += 0.5 * float(np.sum(np.sqrt(np.einsum("ij,ij->i", cross, cross))))
+    return dict(triangles=int(len(tris)), depth=float(2.0 * area / box) if box > 0 else 0.0)
+
+
 def mrcs_budget(k: int, n: int = 0) -> dict:
     """MRCS's rows and columns at refinement k of the schedule for n lights: the rows stop growing
     where the reduced matrix (12 bytes per row and light) would pass ``ROW_BYTES``."""
@@ -143,18 +183,52 @@ def predicted_rays(solver: str, budget: dict, m: int, n: int) -> int:
 
 def _model_counts(solver: str, budget: dict, m: int, n: int, emitters: int) -> dict:
     """The cost model's counts a refinement has by its budget and the pass: MRCS's clustering (rows
-    × lights × clusters), the gather points and the gather points × analytic emitters."""
-    counts = dict(points=m, emitter_points=m * emitters)
+    × lights × clusters), the gather points (all; those of a pass with analytic emitters) and the
+    gather points × analytic emitters."""
+    counts = dict(points=m, emitter_points=m * emitters, analytic_points=m if emitters else 0)
     if solver == "MRCS":
         counts["cluster"] = min(budget["rows"], m) * n * min(budget["columns"], n)
     return counts
 
 
-def predicted_work(solver: str, budget: dict, m: int, n: int, emitters: int = 0) -> float:
+def predicted_work(solver: str, budget: dict, m: int, n: int, emitters: int = 0,
+                   ray_ns: float = RAY_NS[0]) -> float:
     """``cost`` of a refinement predicted from its budget (``predicted_rays``, ``_model_counts``;
-    emitters: the analytic emitters among the lights)."""
+    emitters: the analytic emitters among the lights; ray_ns: the scene's ray cost, ``ray_cost``)."""
     counts = _model_counts(solver, budget, m, n, emitters)
-    return cost(solver, dict(rays=predicted_rays(solver, budget, m, n), **counts))
+    return cost(solver, dict(rays=predicted_rays(solver, budget, m, n), **counts), ray_ns)
+
+
+def ray_cost(features: dict) -> float:
+    """A scene's CPU time per brute-force shadow ray [ns] from ``scene_features``: RAY_NS[0] +
+    RAY_NS[1] · √triangles (Embree's traversal grows with the BVH, which leaves the caches)."""
+    return float(RAY_NS[0] + RAY_NS[1] * np.sqrt(max(features.get("triangles", 0), 0)))
+
+
+def refining_floor(m: int, n: int, emitters: int = 0, ray_ns: float = RAY_NS[0]) -> float:
+    """The least work refining can cost [ns]: MRCS's first refinement and then the cheaper of
+    Lightcuts' trial and MRCS's second refinement (AUTO runs at least two refinements before it
+    trusts its estimate)."""
+    first = predicted_work("MRCS", mrcs_budget(0, n), m, n, emitters, ray_ns)
+    return first + min(predicted_work("LIGHTCUTS", lightcuts_budget(0, n), m, n, emitters, ray_ns),
+                       predicted_work("MRCS", mrcs_budget(1, n), m, n, emitters, ray_ns))
+
+
+def lightcuts_trial_pays(mrcs_first: Refinement, trial_work: float, locality: float = 0.0) -> bool:
+    """Whether Lightcuts' first refinement (``trial_work``, predicted) is worth running after
+    MRCS's first. It is skipped (1) when MRCS is predicted to reach ``TRIAL_ERROR`` for less than
+    the trial alone would cost (then Lightcuts cannot win, however well it converged), i.e. when
+    trial_work > max(GROWTH · W, 2 W (e/TRIAL_ERROR)² − W) with W and e MRCS's work and estimated
+    relative error (error² ∝ 1/work, the doubling schedule's total); or (2) when MRCS's first rows
+    show lights that matter widely (column ``locality`` ≥ ``WIDE_ABOVE``: the low-rank matrix
+    MRCS is for) and the trial costs more than MRCS's next refinement (GROWTH · W). The rule does
+    not read the target, so a tighter target still runs the same refinements first."""
+    e, w = mrcs_first.relative, mrcs_first.work
+    if not (np.isfinite(e) and w > 0):
+        return True
+    if locality >= WIDE_ABOVE and trial_work > GROWTH * w:
+        return False
+    return trial_work <= max(GROWTH * w, 2.0 * w * (e / TRIAL_ERROR) ** 2 - w)
 
 
 def _mrcs_rows(ctx: SolveContext, n_rows: int, disagreement: np.ndarray | None):
@@ -254,7 +328,8 @@ def solve(ctx: SolveContext) -> AutoResult:
 
     first = [("MRCS", mrcs_budget(0, n)), ("LIGHTCUTS", lightcuts_budget(0, n))]
     emitters = len(np.unique(lights.emitter[lights.emitter >= 0]))
-    if m * n <= BRUTE_FORCE_SHARE * sum(predicted_work(s, b, m, n, emitters) for s, b in first):
+    ray_ns = ray_cost(scene_features(*_shadow_geometry(ctx.tracer)))
+    if cost("BRUTE_FORCE", dict(rays=m * n), ray_ns) <= BRUTE_FORCE_SHARE * refining_floor(m, n, emitters, ray_ns):
         say(0.0, "Brute force (cheaper than refining)")
         radiance = matrix.brute_force(dataclasses.replace(ctx, settings=settings)).radiance
         if stats is not None:
@@ -275,6 +350,7 @@ def solve(ctx: SolveContext) -> AutoResult:
     exact = False
     measure: dict = {}  # MRCS's first rows: column locality, directional share, the rule's choice
     rule = None         # the solver the locality rule chose (LOCALITY_RULE)
+    trial = True        # Lightcuts' first refinement runs (``lightcuts_trial_pays``)
 
     def combine():
         """Images weighted by 1/ê_k², their errors over the whole image (``image_errors``), and the
@@ -334,7 +410,7 @@ def solve(ctx: SolveContext) -> AutoResult:
                     images, exact = [matrix.shade_sum(gp, lights, ctx.tracer, ctx.delta, stats)], True
                     counts = {key: v - k0[key] for key, v in _counts(stats).items()}
                     done.append(Refinement("BRUTE_FORCE", {}, _rays(stats) - r0, time.perf_counter() - t, 0.0,
-                                           time.process_time() - c0, cost("BRUTE_FORCE", counts), 0.0, counts))
+                                           time.process_time() - c0, cost("BRUTE_FORCE", counts, ray_ns), 0.0, counts))
                     combined, estimate = images[0], 0.0
                     if ctx.preview is not None:
                         ctx.preview(combined)
@@ -357,7 +433,7 @@ def solve(ctx: SolveContext) -> AutoResult:
                                                    ctx.streams.estimate, stats,
                                                    solver_rays=sum(predicted_rays(s, b, m, n) for s, b in first))
                     lit = held.full_rays * m / max(len(held.index), 1)  # brute force's rays, predicted
-                    brute_work = cost("BRUTE_FORCE", dict(rays=lit, skipped=m * n - lit))
+                    brute_work = cost("BRUTE_FORCE", dict(rays=lit, skipped=m * n - lit), ray_ns)
             diff = held.exact - image[held.index]
             raw2 = float(np.sum(held.weight * np.sum(diff * diff, 1)))
             error2, relative = _scores(ctx, held, image)
@@ -367,7 +443,7 @@ def solve(ctx: SolveContext) -> AutoResult:
             counts = {key: v - k0[key] for key, v in _counts(stats).items()}
             counts.update(_model_counts(solver, budget, m, n, emitters))
             done.append(Refinement(solver, budget, _rays(stats) - r0, time.perf_counter() - t, error2, cpu,
-                                   cost(solver, counts), relative, counts))
+                                   cost(solver, counts, ray_ns), relative, counts))
             combined, estimate = combine()
             while error_estimate.noisy(held.exact - combined[held.index], held.weight, held.noise):
                 more = error_estimate.resample(held, gp, lights, ctx.tracer, ctx.delta, ctx.streams.estimate, stats,
@@ -378,7 +454,12 @@ def solve(ctx: SolveContext) -> AutoResult:
                 for r, im in zip(done, images):
                     r.error2, r.relative = _scores(ctx, held, im)
                 combined, estimate = combine()
-            if len(done) == len(first) and not rule:  # the first refinements measured both solvers
+            if (len(done) == 1 and plan and plan[0][0] == "LIGHTCUTS" and not rule
+                    and not lightcuts_trial_pays(done[0], predicted_work("LIGHTCUTS", plan[0][1], m, n, emitters,
+                                                                        ray_ns), measure.get("locality", 0.0))):
+                plan = []  # Lightcuts' trial is predicted not to pay: MRCS only
+                trial = False
+            if len(done) == len(first) and not rule and trial:  # the first refinements measured both solvers
                 kept = _more_efficient(done)
             if ctx.preview is not None:
                 ctx.preview(combined)
@@ -400,6 +481,15 @@ def solve(ctx: SolveContext) -> AutoResult:
     return AutoResult(combined, None if exact else held, 0.0 if exact else estimate, exact,
                       "BRUTE_FORCE" if exact and done[-1].solver == "BRUTE_FORCE" else kept, done, stopped,
                       measure=measure)
+
+
+def _shadow_geometry(tracer) -> tuple[np.ndarray, np.ndarray]:
+    """The shadow tracer's (vertices (v, 3) float32, triangles (t, 3) int32): the geometry its
+    Embree scene was built from (none without triangles)."""
+    tris = getattr(tracer, "_t", None)
+    if tris is None:
+        return np.zeros((0, 3), np.float32), np.zeros((0, 3), np.int32)
+    return tracer._v, tris
 
 
 def _scores(ctx: SolveContext, held: error_estimate.HeldOut, image: np.ndarray) -> tuple[float, float]:
@@ -428,14 +518,17 @@ def _counts(stats) -> dict:
     return dict(rays=stats.rays_cast, skipped=stats.rays_skipped, bounds=stats.bound_evaluations)
 
 
-def cost(solver: str, counts: dict) -> float:
-    """A refinement's work in brute-force rays from its counts (rays, skipped, bounds, cluster:
-    MRCS's rows × lights × clusters; points: gather points; emitter_points: gather points ×
-    analytic emitters) by the calibrated model (the constants above): CPU time predicted from what
-    was counted, not timed, so the same seed makes the same choices."""
-    return (RAY_COST.get(solver, 1.0) * counts.get("rays", 0) + SKIP_COST * counts.get("skipped", 0)
+def cost(solver: str, counts: dict, ray_ns: float = RAY_NS[0]) -> float:
+    """A refinement's work [ns] from its counts (rays, skipped, bounds, cluster: MRCS's rows ×
+    lights × clusters; points: gather points; analytic_points: the same where the lights include
+    an analytic emitter, else 0; emitter_points: gather points × analytic emitters)
+    and the scene's ray cost ``ray_ns`` (``ray_cost``) by the calibrated model (the constants
+    above): CPU time predicted from what was counted, not timed, so the same seed makes the same
+    choices."""
+    return (RAY_COST.get(solver, 1.0) * ray_ns * counts.get("rays", 0) + SKIP_COST * counts.get("skipped", 0)
             + BOUND_COST * counts.get("bounds", 0) + CLUSTER_COST * counts.get("cluster", 0)
             + POINT_COST.get(solver, 0.0) * counts.get("points", 0)
+            + ANALYTIC_POINT_COST.get(solver, 0.0) * counts.get("analytic_points", 0)
             + EMITTER_POINT_COST.get(solver, 0.0) * counts.get("emitter_points", 0))
 
 
@@ -447,22 +540,23 @@ def _more_efficient(done: list) -> str:
 
 def convergence(own: list) -> float:
     """The exponent α of the kept solver's error² ∝ work^(−α), from its last two refinements
-    (clamped to [0.5, 3]; 1, Monte Carlo's, with fewer)."""
+    (clamped to [0.5, 3]; ``PRIOR_ALPHA`` with fewer)."""
     if len(own) < 2:
-        return 1.0
+        return PRIOR_ALPHA
     a, b = own[-2], own[-1]
     if not (a.relative > 0 and b.relative > 0 and b.work > a.work > 0):
-        return 1.0
+        return PRIOR_ALPHA
     return float(np.clip(2 * np.log(a.relative / b.relative) / np.log(b.work / a.work), 0.5, 3.0))
 
 
 def _brute_force_is_cheaper(done, kept, target, brute_work) -> bool:
     """Whether brute force of the pass (``brute_work``, from the held-out pixels' exact rows) costs
     no more than the refinements the kept solver is predicted to need to reach the target, or than
-    its next refinement alone (twice its last). Prediction, once two of its refinements measured
-    its convergence: one refinement of work W reaches the target at W_t = W_last ·
-    (e_last/target)^(2/α) (``convergence``), and the doubling schedule spends about 2 W_t − W_last
-    to get there."""
+    its next refinement alone (twice its last). Prediction: one refinement of work W reaches the
+    target at W_t = W_last · (e_last/target)^(2/α) (``convergence``: measured by its last two
+    refinements, ``PRIOR_ALPHA`` after its first), and the doubling schedule spends about
+    2 W_t − W_last to get there. A tighter target may so finish by brute force sooner: exact, so
+    its error is still never larger."""
     own = [r for r in done if r.solver == kept and np.isfinite(r.relative)]
     if not own or not np.isfinite(brute_work):
         return False
@@ -471,8 +565,6 @@ def _brute_force_is_cheaper(done, kept, target, brute_work) -> bool:
         return False
     if target <= 0 or brute_work <= GROWTH * last.work:
         return True
-    if len(own) < 2:  # its convergence not measured yet: one more refinement first
-        return False
     w_t = last.work * (last.relative / target) ** (2.0 / convergence(own))
     return brute_work <= max(GROWTH * last.work, 2.0 * w_t - last.work)
 

@@ -1,20 +1,24 @@
 """AUTO and the error estimate (issue 13) on the bench scenes, core only.
 
-    .venv/bin/python examples/bench/auto.py [--scenes hall street temple trees box] [--targets 0.05 0.02 0.01]
+    .venv/bin/python examples/bench/auto.py [--scenes hall street temple trees box demo] [--targets 0.05 0.02 0.01]
                                             [--threads 2] [--seed 0]
+                                            [--model before after] [--brute-force-cpu] [--no-sweep]
 
 Scenes at the quick sizes of the other benchmarks (this machine is shared; the full sizes take
 brute force tens of minutes): the hall (5000 point lights, 80×60), the street (20,000 lights,
 96×72), the temple (sun, sky of 4000 directions, one bounce of 12,000 light paths, 80×60), the
 trees (4096 sky directions, sun samples, 80×60) and a box room with an area light and one bounce
-(``tests/core/kinds.py``'s, 64×48, 3000 light paths). The reference of each is brute force of the
+(``tests/core/kinds.py``'s, 64×48, 3000 light paths), and the demo's Cornell box (``make demo``:
+256×256, light budget 4096, exported through bpy). The reference of each is brute force of the
 same light set (cached in .cache/bench/).
 
 1. **The estimate against the truth**: every solver's sweep (MRCS 100×300, 300×900, 600×1800;
    visibility clustering 300 rows × 300 clusters; Lightcuts cut size 100, 300, 1000), the
    estimated error beside the true relative L2 error and their ratio (the aim: within 2×).
 2. **AUTO at each target**: wall time, CPU time (the process's), true error, estimated error, what
-   AUTO chose, and brute force's time beside it (its CPU time too with --brute-force-cpu).
+   AUTO chose, and brute force's time beside it (its CPU time too with --brute-force-cpu); with
+   ``--model before after`` each target with the cost model before the refit and after it, side
+   by side (``use_model``).
 
 Writes out/bench/auto_estimate.csv, auto_targets.csv and auto_estimate.png (estimate against
 truth, log–log, with the 2× band), and prints both tables with the load average.
@@ -48,17 +52,56 @@ def _box():
     return kinds.refining("area light + bounce")
 
 
+def _demo():
+    """The demo's scene (``make demo``: examples/demo.py's Cornell box, 256×256, light budget 4096,
+    its other settings the defaults) built in bpy and exported to core (``addon.export``)."""
+    import bpy
+
+    import cornell_box
+    cornell_box.register_rowcol()
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    cornell_box.register_rowcol()
+    scene = bpy.context.scene
+    cornell_box.build(scene, resolution=(256, 256))
+    from rowcol.addon import export
+    return export.export_scene(bpy.context.evaluated_depsgraph_get()).scene, dict(light_budget=4096)
+
+
 SCENES = {
     "hall": lambda: (hall.build(5000, 80, 60), {}),
     "street": lambda: (street.build(20000, 96, 72), {}),
     "temple": lambda: (temple.build(80, 60), dict(temple.SETTINGS, environment_lights=4000, vpl_count=12000)),
     "trees": lambda: (trees.build(80, 60), dict(trees.SETTINGS)),
     "box": _box,
+    "demo": _demo,
 }
 SWEEP = [("MRCS", dict(rows=100, columns=300)), ("MRCS", dict(rows=300, columns=900)),
          ("MRCS", dict(rows=600, columns=1800)), ("VISIBILITY_CLUSTERING", dict(rows=300, visibility_clusters=300)),
          ("LIGHTCUTS", dict(cut_size=100, cut_error=0.04)), ("LIGHTCUTS", dict(cut_size=300, cut_error=0.02)),
          ("LIGHTCUTS", dict(cut_size=1000, cut_error=0.01))]
+
+
+# AUTO's cost model before the refit (session 6, core/auto.py before this commit): work in each
+# scene's brute-force rays (one ray cost for every scene), brute force from the start when m · n ≤ 2 ×
+# both first refinements' work, Lightcuts' trial always run; ``--model before`` restores it.
+BEFORE = dict(RAY_NS=(1.0, 0.0), RAY_COST={"MRCS": 1.9, "LIGHTCUTS": 1.0, "BRUTE_FORCE": 1.0}, CLUSTER_COST=0.0011,
+              POINT_COST={"LIGHTCUTS": 652.0}, ANALYTIC_POINT_COST={"LIGHTCUTS": 0.0},
+              EMITTER_POINT_COST={"LIGHTCUTS": 793.0}, TRIAL_ERROR=1e-12)
+
+
+def _before_floor(m, n, emitters=0, ray_ns=1.0):
+    return sum(core_auto.predicted_work(s, b, m, n, emitters, ray_ns)
+               for s, b in [("MRCS", core_auto.mrcs_budget(0, n)), ("LIGHTCUTS", core_auto.lightcuts_budget(0, n))])
+
+
+def use_model(name: str, saved: dict) -> None:
+    """Set core.auto's cost model to ``name``: 'after' (the module's own, ``saved``) or 'before'."""
+    for k, v in saved.items():
+        setattr(core_auto, k, v)
+    if name == "before":
+        for k, v in BEFORE.items():
+            setattr(core_auto, k, v)
+        core_auto.refining_floor = _before_floor
 
 
 def _timed(scene, settings):
@@ -98,6 +141,8 @@ def main(argv=None):
     ap.add_argument("--locality-rule", choices=["off", "on", "both"], default="off",
                     help="AUTO with core.auto.LOCALITY_RULE off, on, or each in turn (side by side)")
     ap.add_argument("--brute-force-cpu", action="store_true", help="time brute force afresh (CPU) beside AUTO")
+    ap.add_argument("--model", nargs="+", choices=["before", "after"], default=["after"],
+                    help="AUTO's cost model: the refit one (after), the one before it, or both side by side")
     a = ap.parse_args(argv)
     os.makedirs(OUT, exist_ok=True)
     last = {}
@@ -108,6 +153,7 @@ def main(argv=None):
 
     SOLVERS["AUTO"] = dataclasses.replace(SOLVERS["AUTO"], solve=spy)
     rules = {"off": [False], "on": [True], "both": [False, True]}[a.locality_rule]
+    saved = {k: getattr(core_auto, k) for k in [*BEFORE, "refining_floor"]}
     est_rows, auto_rows = [], []
     for name in a.scenes:
         scene, light_set = SCENES[name]()
@@ -115,6 +161,7 @@ def main(argv=None):
         # "d32": references rendered since the ray offset became 32 float32 steps (main 5efc10e)
         ref, ref_sec, _, _ = reference(scene, f"auto_d32_{name}", a.threads, base)
         bf_cpu = float("nan")
+        from_start = {}  # (model, rule): the row of a brute force from the start (the same at every target)
         if a.brute_force_cpu:  # brute force timed afresh in this run, beside AUTO (the cache's time had another load)
             _, ref_sec, bf_cpu = _timed(scene, RenderSettings(**{**base.__dict__, "solver": "BRUTE_FORCE"}))
         print(f"\n== {name}: brute force {ref_sec:.1f} s wall, {bf_cpu:.1f} s CPU, load {os.getloadavg()[0]:.1f}",
@@ -131,19 +178,31 @@ def main(argv=None):
             print(f"  {solver:<22} {kw!s:<42} true {100 * true:6.2f} %  est {100 * est:6.2f} %  "
                   f"ratio {row['ratio']:.2f}  estimate rays {row['estimate_rays'] / max(row['solver_rays'], 1):.0%}"
                   f" of the solver's", flush=True)
-        for rule, target in [(r, t) for r in rules for t in ([] if a.no_auto else a.targets)]:
+        for model, rule, target in [(mo, r, t) for t in ([] if a.no_auto else a.targets) for mo in a.model
+                                    for r in rules]:
             core_auto.LOCALITY_RULE = rule
+            use_model(model, saved)
+            if (model, rule) in from_start:  # brute force from the start does not read the target: timed once
+                row = dict(from_start[model, rule], target=target)
+                auto_rows.append(row)
+                print(f"  AUTO {100 * target:4.1f} % {model:<6}: the same brute force from the start as above",
+                      flush=True)
+                continue
             out, sec, cpu = _timed(scene, RenderSettings(**{**base.__dict__, "solver": "AUTO", "target_error": target}))
             true = rel_l2(out.combined, ref)
             measure = getattr(last.get("result"), "measure", {}) or {}
-            row = dict(scene=name, target=target, locality_rule=rule, seconds=round(sec, 2), cpu=round(cpu, 2),
+            row = dict(scene=name, target=target, model=model, locality_rule=rule, seconds=round(sec, 2),
+                       cpu=round(cpu, 2),
                        true=true, estimate=out.stats.error_estimate, auto=out.stats.auto,
                        brute_force_seconds=round(ref_sec, 2), brute_force_cpu=round(bf_cpu, 2),
                        solver_rays=out.stats.rays_cast, estimate_rays=out.stats.estimate_rays,
                        locality=measure.get("locality", float("nan")),
                        directional=measure.get("directional", float("nan")), load=os.getloadavg()[0])
             auto_rows.append(row)
-            print(f"  AUTO {100 * target:4.1f} %{' (rule)' if rule else ''}: {sec:6.1f} s wall, {cpu:6.1f} s CPU, "
+            if "cheaper than refining" in out.stats.auto:
+                from_start[model, rule] = row
+            print(f"  AUTO {100 * target:4.1f} % {model:<6}{' (rule)' if rule else ''}: {sec:6.1f} s wall, "
+                  f"{cpu:6.1f} s CPU, "
                   f"true {100 * true:6.2f} %, est {100 * row['estimate']:6.2f} %, held-out rays "
                   f"{row['estimate_rays'] / max(row['solver_rays'], 1):.0%}, L {row['locality']:.3f}, "
                   f"d {row['directional']:.2f}  ({out.stats.auto}; load {row['load']:.1f})", flush=True)
@@ -152,6 +211,7 @@ def main(argv=None):
         plot(os.path.join(OUT, "auto_estimate.png"), est_rows)
     if auto_rows:
         write_csv(os.path.join(OUT, "auto_targets.csv"), auto_rows)
+    use_model("after", saved)
 
 
 if __name__ == "__main__":

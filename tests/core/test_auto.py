@@ -13,6 +13,7 @@ from core.solvers import DEFAULT_SOLVER, SOLVERS
 
 from scenes import occluded_scene
 
+SHARE = auto.BRUTE_FORCE_SHARE  # the module's own, before the fixture below sets it to 0
 
 @pytest.fixture(scope="module", params=list(KINDS))
 def kind(request):
@@ -69,8 +70,10 @@ def test_the_refinements_of_a_tighter_target_extend_those_of_a_looser_one(monkey
 
 
 def test_the_first_two_refinements_measure_which_solver_to_keep(monkeypatch):
-    """MRCS and Lightcuts each refine once; the one that bought more precision per work, 1/(e² ·
-    work) on the held-out pixels, is kept: Lightcuts on local lights (the hall)."""
+    """MRCS refines once, then Lightcuts once unless the trial is predicted not to pay
+    (``lightcuts_trial_pays``, by counts and MRCS's rows' column locality); with both run, the one
+    that bought more precision per work, 1/(e² · work) on the held-out pixels, is kept: Lightcuts
+    on local lights (the hall)."""
     results = []
     original = auto.solve
 
@@ -83,13 +86,42 @@ def test_the_first_two_refinements_measure_which_solver_to_keep(monkeypatch):
     for name in ("local lights", "sky"):
         scene, light_set = refining(name)
         out = _auto(scene, light_set, target_error=0.01)
-        first = results[-1].refinements[:2]
-        assert [r.solver for r in first] == ["MRCS", "LIGHTCUTS"]
-        best = max(first, key=lambda r: 1.0 / (r.error2 * r.work))
-        assert out.stats.auto.startswith(f"AUTO: {best.solver}"), (name, out.stats.auto)
-        assert all(r.solver in (best.solver, "BRUTE_FORCE") for r in results[-1].refinements[2:])
+        res = results[-1]
+        first = res.refinements[:2]
+        assert first[0].solver == "MRCS"
+        m, n = out.stats.gather_points, out.stats.lights
+        emitters = first[0].counts["emitter_points"] // first[0].counts["points"]
+        ray_ns = auto.ray_cost(auto.scene_features(scene.vertices, scene.triangles[scene.casts_shadow]))
+        trial = auto.predicted_work("LIGHTCUTS", auto.lightcuts_budget(0, n), m, n, emitters, ray_ns)
+        locality = res.measure.get("locality", 0.0)
+        if first[1].solver == "LIGHTCUTS":
+            best = max(first, key=lambda r: 1.0 / (r.error2 * r.work))
+            assert out.stats.auto.startswith(f"AUTO: {best.solver}"), (name, out.stats.auto)
+            assert all(r.solver in (best.solver, "BRUTE_FORCE") for r in res.refinements[2:])
+        else:  # the trial skipped: predicted not to pay
+            assert first[1].solver in ("MRCS", "BRUTE_FORCE"), name  # MRCS's next, or finished by brute force
+            assert not auto.lightcuts_trial_pays(first[0], trial, locality), name
+            assert out.stats.auto.startswith("AUTO: MRCS")
         if name == "local lights":
-            assert best.solver == "LIGHTCUTS"
+            assert [r.solver for r in first] == ["MRCS", "LIGHTCUTS"]
+            assert out.stats.auto.startswith("AUTO: LIGHTCUTS")
+
+
+def test_lightcuts_trial_is_skipped_only_where_it_cannot_pay():
+    """``lightcuts_trial_pays``: MRCS's first refinement of work W and estimated error e against
+    the trial's work: skipped when the trial costs more than GROWTH · W and more than the doubling
+    schedule's 2 W (e / TRIAL_ERROR)² − W, or, where MRCS's rows show wide lights (column locality
+    ≥ WIDE_ABOVE), more than GROWTH · W alone; the target plays no part."""
+    w = 1e6
+    accurate = auto.Refinement("MRCS", {}, 0, 0.0, 0.0, work=w, relative=0.5 * auto.TRIAL_ERROR)
+    assert auto.lightcuts_trial_pays(accurate, auto.GROWTH * w)
+    assert not auto.lightcuts_trial_pays(accurate, 1.01 * auto.GROWTH * w)
+    rough = auto.Refinement("MRCS", {}, 0, 0.0, 0.0, work=w, relative=10 * auto.TRIAL_ERROR)
+    assert auto.lightcuts_trial_pays(rough, 150 * w) and not auto.lightcuts_trial_pays(rough, 200 * w)
+    local, wide = 0.5 * auto.WIDE_ABOVE, auto.WIDE_ABOVE
+    assert auto.lightcuts_trial_pays(rough, 150 * w, local) and not auto.lightcuts_trial_pays(rough, 150 * w, wide)
+    assert auto.lightcuts_trial_pays(rough, auto.GROWTH * w, wide)
+    assert auto.lightcuts_trial_pays(auto.Refinement("MRCS", {}, 0, 0.0, 0.0, work=w), 1e30)  # e unknown
 
 
 def test_brute_force_where_it_is_cheaper_than_refining(monkeypatch):
@@ -163,36 +195,88 @@ def test_auto_does_not_depend_on_the_thread_count():
     assert a.stats.auto == b.stats.auto and a.stats.error_estimate == b.stats.error_estimate
 
 
-def test_brute_force_where_the_cost_model_says_the_first_refinements_cost_more(monkeypatch):
-    """The local-lights kind (1500 lights, 48×36): brute force's m · n rays cost less CPU than
-    MRCS 100 × 300 and Lightcuts 100 are predicted to (Lightcuts' overhead per gather point alone
-    is hundreds of brute-force rays), so AUTO brute-forces it from the start, where by rays alone
-    it would refine; the predictions are counts."""
-    monkeypatch.setattr(auto, "BRUTE_FORCE_SHARE", 2.0)
-    scene, light_set = refining("local lights")
-    m, n = 48 * 36, 1500
-    first = [("MRCS", auto.mrcs_budget(0, n)), ("LIGHTCUTS", auto.lightcuts_budget(0, n))]
-    rays = sum(auto.predicted_rays(s, b, m, n) for s, b in first)
-    work = sum(auto.predicted_work(s, b, m, n) for s, b in first)
-    assert 2.0 * rays < m * n <= 2.0 * work  # by rays alone AUTO would refine
-    out = _auto(scene, light_set, target_error=0.02)
-    ref = render(scene, RenderSettings(solver="BRUTE_FORCE", **light_set))
+def test_brute_force_where_the_cost_model_says_refining_costs_more(monkeypatch):
+    """The occluded box of 60 lights: brute force's m · n rays cost less CPU than the least that
+    refining costs (``refining_floor``: MRCS 100 × 300 and then the cheaper of Lightcuts' trial
+    and MRCS's second refinement, whose columns alone are more than 60 per pixel), so AUTO
+    brute-forces it from the start; the prediction is counts and the scene's triangles."""
+    monkeypatch.setattr(auto, "BRUTE_FORCE_SHARE", SHARE)
+    scene = occluded_scene(60, 24)
+    out = _auto(scene, {}, target_error=0.02)
+    m, n = out.stats.gather_points, out.stats.lights
+    ray_ns = auto.ray_cost(auto.scene_features(scene.vertices, scene.triangles[scene.casts_shadow]))
+    assert auto.cost("BRUTE_FORCE", dict(rays=m * n), ray_ns) <= SHARE * auto.refining_floor(m, n, 0, ray_ns)
+    ref = render(scene, RenderSettings(solver="BRUTE_FORCE"))
     np.testing.assert_array_equal(out.combined, ref.combined)
     assert "brute force" in out.stats.auto and out.stats.error_estimate == 0.0
 
 
+def test_auto_refines_an_area_light_scene_where_mrcs_is_cheaper_by_the_model(monkeypatch):
+    """The box room with an area light (an analytic emitter) and one bounce (80×60, 8000 light
+    paths), at AUTO's own brute-force share: by the model's counts refining is cheaper than brute force (the regression
+    of session 6: Lightcuts' per-point overhead made every such scene brute force), so AUTO
+    refines, with MRCS first, and it makes the same choices and image at 1 and 2 threads."""
+    monkeypatch.setattr(auto, "BRUTE_FORCE_SHARE", SHARE)
+    results, emitters = [], []
+    original = auto.solve
+
+    def spy(ctx):
+        emitters.append(len(np.unique(ctx.lights.emitter[ctx.lights.emitter >= 0])))
+        res = original(ctx)
+        results.append(res)
+        return res
+
+    monkeypatch.setitem(SOLVERS, "AUTO", dataclasses.replace(SOLVERS["AUTO"], solve=spy))
+    scene, light_set = refining("area light + bounce")
+    scene.resolution, light_set = (80, 60), dict(light_set, vpl_count=8000)
+    out = [_auto(scene, light_set, target_error=0.02, threads=t) for t in (1, 2)]
+    m, n = out[0].stats.gather_points, out[0].stats.lights
+    assert emitters[0] >= 1  # the area light is an analytic emitter
+    ray_ns = auto.ray_cost(auto.scene_features(scene.vertices, scene.triangles[scene.casts_shadow]))
+    assert auto.cost("BRUTE_FORCE", dict(rays=m * n), ray_ns) > SHARE * auto.refining_floor(m, n, emitters[0], ray_ns)
+    assert not results[0].exact or results[0].refinements[-1].solver == "BRUTE_FORCE"
+    assert results[0].refinements[0].solver == "MRCS" and len(results[0].refinements) >= 2
+    assert "is cheaper than refining" not in out[0].stats.auto
+    np.testing.assert_array_equal(out[0].combined, out[1].combined)
+    assert [(r.solver, r.budget, r.work) for r in results[0].refinements] == \
+        [(r.solver, r.budget, r.work) for r in results[1].refinements]
+    assert out[0].stats.auto == out[1].stats.auto and out[0].stats.error_estimate == out[1].stats.error_estimate
+
+
+def test_scene_features_and_the_ray_cost():
+    """``scene_features``: the shadow casters' count and depth 2A/S (Cauchy–Crofton: a closed box's
+    walls are crossed twice by every line through it, depth 2; a plane halving it, once more);
+    the ray cost grows with the triangles."""
+    cube = np.array([[x, y, z] for x in (0, 1) for y in (0, 2) for z in (0, 3)], np.float32)
+    quads = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
+    tris = np.array([t for a, b, c, d in quads for t in ((a, b, c), (a, c, d))], np.int32)
+    f = auto.scene_features(cube, tris)
+    assert f["triangles"] == 12 and f["depth"] == pytest.approx(2.0)
+    mid = np.array([[0, 0, 1.5], [1, 0, 1.5], [1, 2, 1.5], [0, 2, 1.5]], np.float32)
+    with_plane = auto.scene_features(np.concatenate([cube, mid]), np.concatenate([tris, [[8, 9, 10], [8, 10, 11]]]))
+    assert with_plane["depth"] == pytest.approx(2.0 + 2 * 2.0 / (2 * (2 + 6 + 3)))
+    assert auto.scene_features(cube, np.zeros((0, 3), np.int32)) == dict(triangles=0, depth=0.0)
+    assert auto.ray_cost(dict(triangles=10)) < auto.ray_cost(dict(triangles=300_000))
+
+
 def test_the_cost_model_weighs_what_a_refinement_counted():
-    """work = Σ weight · count (core/auto.py's calibrated constants): Lightcuts' rays and its
-    overhead per gather point (and per gather point and analytic emitter), MRCS's rays at their
-    weight and its clustering, brute force's rays at 1; a refinement's predicted work from its
-    budget is the same sum over its predicted counts."""
-    assert auto.cost("BRUTE_FORCE", dict(rays=1000, points=10)) == 1000
-    assert auto.cost("MRCS", dict(rays=1000, cluster=10 ** 6)) == pytest.approx(
-        auto.RAY_COST["MRCS"] * 1000 + auto.CLUSTER_COST * 10 ** 6)
-    lc = auto.cost("LIGHTCUTS", dict(rays=1000, bounds=500, points=10, emitter_points=20))
-    assert lc == pytest.approx(auto.RAY_COST["LIGHTCUTS"] * 1000 + auto.BOUND_COST * 500
-                               + auto.POINT_COST["LIGHTCUTS"] * 10 + auto.EMITTER_POINT_COST["LIGHTCUTS"] * 20)
-    assert auto.RAY_COST["MRCS"] > 1.0 and auto.POINT_COST["LIGHTCUTS"] > 0  # dearer than a brute-force ray
+    """work [ns] = Σ weight · count (core/auto.py's calibrated constants), rays × the scene's ray
+    cost: Lightcuts' rays and its overhead per gather point (more where analytic emitters are lit,
+    and per gather point and analytic emitter), MRCS's rays at their weight and its clustering,
+    brute force's rays at 1; a refinement's predicted work from its budget is the same sum over
+    its predicted counts."""
+    r = 300.0
+    assert auto.cost("BRUTE_FORCE", dict(rays=1000, points=10), r) == pytest.approx(1000 * r)
+    assert auto.cost("MRCS", dict(rays=1000, cluster=10 ** 6), r) == pytest.approx(
+        auto.RAY_COST["MRCS"] * 1000 * r + auto.CLUSTER_COST * 10 ** 6)
+    lc = auto.cost("LIGHTCUTS", dict(rays=1000, bounds=500, points=10, analytic_points=10, emitter_points=20), r)
+    assert lc == pytest.approx(auto.RAY_COST["LIGHTCUTS"] * 1000 * r + auto.BOUND_COST * 500
+                               + (auto.POINT_COST["LIGHTCUTS"] + auto.ANALYTIC_POINT_COST["LIGHTCUTS"]) * 10
+                               + auto.EMITTER_POINT_COST["LIGHTCUTS"] * 20)
+    assert auto.POINT_COST["LIGHTCUTS"] > 0
     m, n, budget = 1000, 5000, auto.lightcuts_budget(0)
-    assert auto.predicted_work("LIGHTCUTS", budget, m, n, 2) == pytest.approx(auto.cost(
-        "LIGHTCUTS", dict(rays=auto.predicted_rays("LIGHTCUTS", budget, m, n), points=m, emitter_points=2 * m)))
+    assert auto.predicted_work("LIGHTCUTS", budget, m, n, 2, r) == pytest.approx(auto.cost(
+        "LIGHTCUTS", dict(rays=auto.predicted_rays("LIGHTCUTS", budget, m, n), points=m, analytic_points=m,
+                          emitter_points=2 * m), r))
+    assert auto.predicted_work("LIGHTCUTS", budget, m, n, 0, r) == pytest.approx(auto.cost(
+        "LIGHTCUTS", dict(rays=auto.predicted_rays("LIGHTCUTS", budget, m, n), points=m), r))

@@ -9,9 +9,10 @@ import addon_util as U
 bpy = pytest.importorskip("bpy")
 
 
-def _sky_scene(width=48, height=36):
-    """A plane and a cube under a uniform sky of 8192 directions: enough lights that AUTO refines
-    (with fewer, brute force costs less CPU than its first refinements: core.auto.cost)."""
+def _sky_scene(width=64, height=48):
+    """A plane and a cube under a uniform sky of 8192 directions at 64×48: enough lights and pixels
+    that AUTO refines (with fewer, brute force costs less CPU than the least refining costs:
+    core.auto.refining_floor)."""
     scene = U.reset_scene(width, height)
     U.add_plane(6.0, material=U.diffuse_material("Grey"))
     U.add_cube(size=1.0, location=(0.3, 0.0, 0.5))

@@ -86,7 +86,8 @@ POINT_COST = {"LIGHTCUTS": 93.0e3}      # per gather point (Lightcuts: pilot, sl
 ANALYTIC_POINT_COST = {"LIGHTCUTS": 394e3}  # per gather point where an analytic emitter is lit (exact factors) [ns]
 EMITTER_POINT_COST = {"LIGHTCUTS": 90.5e3}  # per gather point × analytic emitter (its exact factors per task) [ns]
 TRIAL_ERROR = 0.01                     # Lightcuts' trial is skipped when MRCS reaches this error for less (below)
-PRIOR_ALPHA = 2.0                      # error² ∝ work^(−α) before two refinements measure α (MRCS's bench median)
+PRIOR_ALPHA = 2.0                      # error² ∝ work^(−α) before two refinements measure α (MRCS's bench
+                                       # median; 0: no brute-force finish before they do)
 WIDE_ABOVE = 0.5                       # ... or its rows' column locality is at least this and the trial is dear
 ROW_BYTES = 1 << 29                    # MRCS's rows grow while the reduced matrix stays below 512 MB
 LOCALITY_RULE = False                  # choose the solver by column locality instead of a step of each
@@ -542,10 +543,10 @@ def convergence(own: list) -> float:
     """The exponent α of the kept solver's error² ∝ work^(−α), from its last two refinements
     (clamped to [0.5, 3]; ``PRIOR_ALPHA`` with fewer)."""
     if len(own) < 2:
-        return PRIOR_ALPHA
+        return PRIOR_ALPHA or 1.0
     a, b = own[-2], own[-1]
     if not (a.relative > 0 and b.relative > 0 and b.work > a.work > 0):
-        return PRIOR_ALPHA
+        return PRIOR_ALPHA or 1.0
     return float(np.clip(2 * np.log(a.relative / b.relative) / np.log(b.work / a.work), 0.5, 3.0))
 
 
@@ -565,6 +566,8 @@ def _brute_force_is_cheaper(done, kept, target, brute_work) -> bool:
         return False
     if target <= 0 or brute_work <= GROWTH * last.work:
         return True
+    if len(own) < 2 and not PRIOR_ALPHA:  # no prior: its convergence measured first
+        return False
     w_t = last.work * (last.relative / target) ** (2.0 / convergence(own))
     return brute_work <= max(GROWTH * last.work, 2.0 * w_t - last.work)
 

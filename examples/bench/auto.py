@@ -31,6 +31,8 @@ import os
 import sys
 import time
 
+import numpy as np
+
 from common import OUT, ROOT, RenderSettings, reference, rel_l2, render, write_csv
 
 # isort: split
@@ -83,10 +85,11 @@ SWEEP = [("MRCS", dict(rows=100, columns=300)), ("MRCS", dict(rows=300, columns=
 
 # AUTO's cost model before the refit (session 6, core/auto.py before this commit): work in each
 # scene's brute-force rays (one ray cost for every scene), brute force from the start when m · n ≤ 2 ×
-# both first refinements' work, Lightcuts' trial always run; ``--model before`` restores it.
+# both first refinements' work, Lightcuts' trial always run, no brute-force finish before the kept
+# solver's second refinement; ``--model before`` restores it.
 BEFORE = dict(RAY_NS=(1.0, 0.0), RAY_COST={"MRCS": 1.9, "LIGHTCUTS": 1.0, "BRUTE_FORCE": 1.0}, CLUSTER_COST=0.0011,
               POINT_COST={"LIGHTCUTS": 652.0}, ANALYTIC_POINT_COST={"LIGHTCUTS": 0.0},
-              EMITTER_POINT_COST={"LIGHTCUTS": 793.0}, TRIAL_ERROR=1e-12)
+              EMITTER_POINT_COST={"LIGHTCUTS": 793.0}, TRIAL_ERROR=1e-12, WIDE_ABOVE=np.inf, PRIOR_ALPHA=0.0)
 
 
 def _before_floor(m, n, emitters=0, ray_ns=1.0):

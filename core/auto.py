@@ -86,8 +86,8 @@ POINT_COST = {"LIGHTCUTS": 93.0e3}      # per gather point (Lightcuts: pilot, sl
 ANALYTIC_POINT_COST = {"LIGHTCUTS": 394e3}  # per gather point where an analytic emitter is lit (exact factors) [ns]
 EMITTER_POINT_COST = {"LIGHTCUTS": 90.5e3}  # per gather point × analytic emitter (its exact factors per task) [ns]
 TRIAL_ERROR = 0.01                     # Lightcuts' trial is skipped when MRCS reaches this error for less (below)
-PRIOR_ALPHA = 2.0                      # error² ∝ work^(−α) before two refinements measure α (MRCS's bench
-                                       # median; 0: no brute-force finish before they do)
+PRIOR_ALPHA = {"MRCS": 2.0}            # error² ∝ work^(−α) before two refinements measure α (MRCS's bench
+                                       # median 2; Lightcuts' ranges 0.7-4: none, its second measures it)
 WIDE_ABOVE = 0.5                       # ... or its rows' column locality is at least this and the trial is dear
 ROW_BYTES = 1 << 29                    # MRCS's rows grow while the reduced matrix stays below 512 MB
 LOCALITY_RULE = False                  # choose the solver by column locality instead of a step of each
@@ -541,12 +541,13 @@ def _more_efficient(done: list) -> str:
 
 def convergence(own: list) -> float:
     """The exponent α of the kept solver's error² ∝ work^(−α), from its last two refinements
-    (clamped to [0.5, 3]; ``PRIOR_ALPHA`` with fewer)."""
+    (clamped to [0.5, 3]; its ``PRIOR_ALPHA`` with fewer, else 1)."""
+    prior = PRIOR_ALPHA.get(own[-1].solver, 1.0) if own else 1.0
     if len(own) < 2:
-        return PRIOR_ALPHA or 1.0
+        return prior
     a, b = own[-2], own[-1]
     if not (a.relative > 0 and b.relative > 0 and b.work > a.work > 0):
-        return PRIOR_ALPHA or 1.0
+        return prior
     return float(np.clip(2 * np.log(a.relative / b.relative) / np.log(b.work / a.work), 0.5, 3.0))
 
 
@@ -555,7 +556,8 @@ def _brute_force_is_cheaper(done, kept, target, brute_work) -> bool:
     no more than the refinements the kept solver is predicted to need to reach the target, or than
     its next refinement alone (twice its last). Prediction: one refinement of work W reaches the
     target at W_t = W_last · (e_last/target)^(2/α) (``convergence``: measured by its last two
-    refinements, ``PRIOR_ALPHA`` after its first), and the doubling schedule spends about
+    refinements; after its first, its ``PRIOR_ALPHA``: MRCS's, while Lightcuts, whose α ranged
+    0.7-4 on the bench scenes, waits for its second), and the doubling schedule spends about
     2 W_t − W_last to get there. A tighter target may so finish by brute force sooner: exact, so
     its error is still never larger."""
     own = [r for r in done if r.solver == kept and np.isfinite(r.relative)]
@@ -566,7 +568,7 @@ def _brute_force_is_cheaper(done, kept, target, brute_work) -> bool:
         return False
     if target <= 0 or brute_work <= GROWTH * last.work:
         return True
-    if len(own) < 2 and not PRIOR_ALPHA:  # no prior: its convergence measured first
+    if len(own) < 2 and kept not in PRIOR_ALPHA:  # no prior: its convergence measured first
         return False
     w_t = last.work * (last.relative / target) ** (2.0 / convergence(own))
     return brute_work <= max(GROWTH * last.work, 2.0 * w_t - last.work)

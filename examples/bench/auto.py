@@ -89,7 +89,7 @@ SWEEP = [("MRCS", dict(rows=100, columns=300)), ("MRCS", dict(rows=300, columns=
 # solver's second refinement; ``--model before`` restores it.
 BEFORE = dict(RAY_NS=(1.0, 0.0), RAY_COST={"MRCS": 1.9, "LIGHTCUTS": 1.0, "BRUTE_FORCE": 1.0}, CLUSTER_COST=0.0011,
               POINT_COST={"LIGHTCUTS": 652.0}, ANALYTIC_POINT_COST={"LIGHTCUTS": 0.0},
-              EMITTER_POINT_COST={"LIGHTCUTS": 793.0}, TRIAL_ERROR=1e-12, WIDE_ABOVE=np.inf, PRIOR_ALPHA=0.0)
+              EMITTER_POINT_COST={"LIGHTCUTS": 793.0}, TRIAL_ERROR=1e-12, WIDE_ABOVE=np.inf, PRIOR_ALPHA={})
 
 
 def _before_floor(m, n, emitters=0, ray_ns=1.0):

@@ -62,7 +62,7 @@ CHUNK_ENTRIES = 1 << 19  # (slice, node) entries of the cuts handled at once (me
 CUT_CHUNKS = 8  # at least this many chunks of slices (of CUT_CHUNK_SLICES or more): the next one's cut
 CUT_CHUNK_SLICES = 64  # and draws overlap this one's shading
 RATIO_FROM_REPRESENTATIVES = True  # analytic emitters' D_e from the cut's representatives (False: all samples)
-PURE_GROWTH = 2.0  # where pure cuts (each emitter's samples in nodes of their own) have at most this many times
+PURE_GROWTH = 3.0  # where pure cuts (each emitter's samples in nodes of their own) have at most this many times
 # the nodes, a chunk of slices takes the ratio over its representatives (else exact D_e)
 BATCH_ELEMENTS = 1 << 17  # (gather point, representative) elements per Embree call: ≥ 2¹⁶ rays mostly
 

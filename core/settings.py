@@ -131,7 +131,7 @@ SETTINGS: tuple[Setting, ...] = (
         "cut_size", int, 1000, "Cut Size",
         "Lightcuts: most lights or clusters of lights in the cut of a slice of similar pixels, "
         "one shadow ray per pixel each; more = less noise where many lights matter, cost up to "
-        "cut size × pixels shadow rays (twice that where it splits clusters that mix area lights' samples)",
+        "cut size × pixels shadow rays (three times that where it splits clusters that mix area lights' samples)",
         min=1, max=10_000_000, soft_max=10000, panel=SAMPLING),
     Setting(
         "cut_error", float, 0.01, "Cut Error",

@@ -312,7 +312,7 @@ class _EmitterSamples:
     instead of a second pass over all of e's samples, and the clusters' members are its columns
     ``keep``; the same values, so the same image."""
 
-    SPARE = 4  # such a block may hold up to this many times block_elements (b × lights)
+    SPARE = 2  # such a block may hold up to this many times block_elements (b × lights): memory
 
     def __init__(self, lights: LightSet):
         self.emitter = lights.emitter

@@ -121,7 +121,7 @@ PROJECT_CHUNK = 1 << 16  # lights per block when the splits are applied to every
 
 def _sample_costs(xw: np.ndarray, wt: np.ndarray, dl: np.ndarray, k: int):
     """Per cluster 0..k−1 of the sample: (draws (k,), W (k,) = Σw, Σwx (k, D), cost (k,) =
-    2 (W² − ‖Σwx‖²) ≥ 0) — the clustering cost of the draws as columns w·x; xw (S, D) = w·x
+    2 (W² − ‖Σwx‖²) ≥ 0, the draws in cluster order (S,)) — the clustering cost of the draws as columns w·x; xw (S, D) = w·x
     (x unit vectors), wt (S,) the draws' norm masses w, dl (S,) their clusters."""
     cnt = np.bincount(dl, minlength=k)
     W = np.bincount(dl, weights=wt, minlength=k)
@@ -130,7 +130,7 @@ def _sample_costs(xw: np.ndarray, wt: np.ndarray, dl: np.ndarray, k: int):
     filled = cnt > 0
     if np.any(filled):
         sx[filled] = np.add.reduceat(xw[by], np.r_[0, np.cumsum(cnt)[:-1]][filled], axis=0)
-    return cnt, W, sx, np.maximum(0.0, 2.0 * (W * W - np.einsum("kd,kd->k", sx, sx)))
+    return cnt, W, sx, np.maximum(0.0, 2.0 * (W * W - np.einsum("kd,kd->k", sx, sx))), by
 
 
 def refine(rho_local: np.ndarray, global_labels: np.ndarray, n_clusters: int, rng,
@@ -170,7 +170,8 @@ def refine(rho_local: np.ndarray, global_labels: np.ndarray, n_clusters: int, rn
     k = int(present.sum())
     ell = norms[seen]
     n_draws = max(2, draws_per_cluster * k)
-    if len(seen) <= n_draws:  # every seen light, with its own norm: the exact split search
+    exact = len(seen) <= n_draws
+    if exact:  # every seen light, with its own norm: the exact split search
         d = np.arange(len(seen))
         wt = ell
     else:
@@ -192,9 +193,8 @@ def refine(rho_local: np.ndarray, global_labels: np.ndarray, n_clusters: int, rn
         if k >= n_clusters:
             break
         dl = lab[d]
-        cnt, W, sx, parent = _sample_costs(xw, wt, dl, k)
+        cnt, W, sx, parent, by = _sample_costs(xw, wt, dl, k)
         first = np.r_[0, np.cumsum(cnt)[:-1]]
-        by = np.argsort(dl, kind="stable")
         # the line through two of each cluster's draws, drawn ∝ w (∝ norm)
         cw = np.cumsum(wt[by])
         base = np.r_[0.0, cw][first]
@@ -236,6 +236,11 @@ def refine(rho_local: np.ndarray, global_labels: np.ndarray, n_clusters: int, rn
         new_id[take] = k + np.arange(len(take))
         cut = np.zeros(k)
         cut[take] = 0.5 * (ps[pick[take]] + ps[pick[take] + 1])
+        if exact:  # the draws are the lights: their projections decide
+            move = (new_id[dl] >= 0) & (proj > cut[dl])
+            lab[move] = new_id[dl[move]]
+            k += len(take)
+            continue
         line32 = line.astype(rho_local.dtype)  # a side of a cut: float32 projections decide it
         members = np.flatnonzero(new_id[lab] >= 0)
         for a in range(0, len(members), PROJECT_CHUNK):

@@ -21,13 +21,14 @@ def _columns(n=3000, rows=9, seed=4, hidden=0.3):
     return rho.astype(np.float32)
 
 
-def test_refine_lowers_the_exact_local_cost_and_keeps_to_its_budget():
+@pytest.mark.parametrize("draws", [64, 10_000])  # 640 draws of 2100 seen lights; all of them (exact search)
+def test_refine_lowers_the_exact_local_cost_and_keeps_to_its_budget(draws):
     rho = _columns()
     norms = clustering.column_norms(rho)
     glabels = np.full(len(rho), -1, np.int64)
     nz = np.flatnonzero(norms > 0)
     glabels[nz] = clustering.cluster_columns(rho[nz], 10, np.random.default_rng(1), norms[nz])
-    lab, lnorm, before, after = lightslice.refine(rho, glabels, 60, np.random.default_rng(2))
+    lab, lnorm, before, after = lightslice.refine(rho, glabels, 60, np.random.default_rng(2), draws)
     np.testing.assert_array_equal(lnorm, norms)
     assert np.all((lab >= 0) == (norms > 0))  # lights the rows do not see are left to keep_unseen
     k = lab.max() + 1
@@ -39,6 +40,8 @@ def test_refine_lowers_the_exact_local_cost_and_keeps_to_its_budget():
     assert exact_after < 0.5 * exact_before
     # the sample's costs (what refine reports) estimate the exact ones
     assert after < before and before == pytest.approx(exact_before, rel=0.3)
+    if draws > len(nz):  # the sample is every light: its costs are the exact ones
+        assert before == pytest.approx(exact_before, rel=1e-9) and after == pytest.approx(exact_after, rel=1e-6)
     # as good as the exact split search (clustering.split_in_rounds), within a factor
     start = np.unique(glabels[nz], return_inverse=True)[1].ravel()
     exact_rounds = clustering.split_in_rounds(rho[nz].astype(np.float64), norms[nz], start, 60,

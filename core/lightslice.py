@@ -121,8 +121,9 @@ PROJECT_CHUNK = 1 << 16  # lights per block when the splits are applied to every
 
 def _sample_costs(xw: np.ndarray, wt: np.ndarray, dl: np.ndarray, k: int):
     """Per cluster 0..k−1 of the sample: (draws (k,), W (k,) = Σw, Σwx (k, D), cost (k,) =
-    2 (W² − ‖Σwx‖²) ≥ 0, the draws in cluster order (S,)) — the clustering cost of the draws as columns w·x; xw (S, D) = w·x
-    (x unit vectors), wt (S,) the draws' norm masses w, dl (S,) their clusters."""
+    2 (W² − ‖Σwx‖²) ≥ 0, the draws in cluster order (S,)) — the clustering cost of the draws as
+    columns w·x; xw (S, D) = w·x (x unit vectors), wt (S,) the draws' norm masses w, dl (S,) their
+    clusters."""
     cnt = np.bincount(dl, minlength=k)
     W = np.bincount(dl, weights=wt, minlength=k)
     sx = np.zeros((k, xw.shape[1]))

@@ -115,7 +115,7 @@ def seen_by(bits: np.ndarray, rows: np.ndarray, n: int) -> np.ndarray:
     return np.flatnonzero(np.unpackbits(np.bitwise_or.reduce(bits[rows], axis=0), count=n))
 
 
-SPLIT_DRAWS = 64  # lights drawn per starting cluster (on average, ∝ local norm) to search its splits on
+SPLIT_DRAWS = 32  # lights drawn per starting cluster (on average, ∝ local norm) to search its splits on
 PROJECT_CHUNK = 1 << 16  # lights per block when the splits are applied to every light
 
 

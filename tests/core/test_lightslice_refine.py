@@ -21,7 +21,7 @@ def _columns(n=3000, rows=9, seed=4, hidden=0.3):
     return rho.astype(np.float32)
 
 
-@pytest.mark.parametrize("draws", [64, 10_000])  # 640 draws of 2100 seen lights; all of them (exact search)
+@pytest.mark.parametrize("draws", [32, 10_000])  # 320 draws of 2100 seen lights; all of them (exact search)
 def test_refine_lowers_the_exact_local_cost_and_keeps_to_its_budget(draws):
     rho = _columns()
     norms = clustering.column_norms(rho)
@@ -94,7 +94,7 @@ def test_refine_memory_is_bounded_by_its_chunks_not_a_copy_of_the_columns(monkey
     monkeypatch.setattr(clustering, "CHUNK", 1024)
     rho = _columns(100_000, rows=30, hidden=0.0)
     norms = clustering.column_norms(rho)
-    glabels = (np.arange(len(rho)) * 7919) % 20  # S = 64 × 20 draws: O(S·D) ≪ O(n·D)
+    glabels = (np.arange(len(rho)) * 7919) % 20  # S = 32 × 20 draws: O(S·D) ≪ O(n·D)
     tracemalloc.start()
     try:
         tracemalloc.reset_peak()

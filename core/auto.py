@@ -42,8 +42,9 @@ gather points by a registered solver at a budget that doubles from one refinemen
    refinement: the result is then the last complete refinement (``AutoResult.stopped``).
 
 The refinement budgets and the trial rule do not depend on the target, so a tighter target runs the
-same refinements as a looser one, and more: its error is never larger (tests/core/test_auto.py). Each refinement goes
-to ``ctx.preview`` (the Image Editor while F12 runs).
+same refinements as a looser one, and more, or finishes by brute force sooner (exact): its error is
+never larger (tests/core/test_auto.py). Each refinement goes to ``ctx.preview`` (the Image Editor
+while F12 runs).
 """
 from __future__ import annotations
 
@@ -65,7 +66,7 @@ FIRST_ROWS, FIRST_COLUMNS = 100, 300   # MRCS's first refinement
 FIRST_CUT, FIRST_CUT_ERROR = 100, 0.04  # Lightcuts' first refinement
 GROWTH = 2                             # budget factor from one refinement to the next
 MAX_REFINEMENTS = 12                   # 2^11 × the first budget at most
-BRUTE_FORCE_SHARE = 2.0                # brute force when m · n ≤ this × the first refinements' work
+BRUTE_FORCE_SHARE = 2.0                # brute force when its work ≤ this × the least refining costs
 IMPORTANCE_ROWS = 0.5                  # share of MRCS's rows drawn where the last images disagree
 # AUTO's CPU cost model: a refinement's CPU time in nanoseconds (of the machine it was fitted on),
 # predicted from counted quantities and the scene's shadow-casting geometry only, so that the
@@ -82,8 +83,8 @@ RAY_COST = {"MRCS": 1.34, "LIGHTCUTS": 1.0, "BRUTE_FORCE": 1.0}  # per shadow ra
 SKIP_COST = 0.0                        # per element evaluated without a ray [ns]
 BOUND_COST = 0.0                       # per light-tree node bound [ns] (the fit: nothing apart from the overhead)
 CLUSTER_COST = 0.348                   # per MRCS rows × lights × clusters (its clustering) [ns]
-POINT_COST = {"LIGHTCUTS": 93.0e3}      # per gather point (Lightcuts: pilot, slices, cuts, small tasks) [ns]
-ANALYTIC_POINT_COST = {"LIGHTCUTS": 394e3}  # per gather point where an analytic emitter is lit (exact factors) [ns]
+POINT_COST = {"LIGHTCUTS": 93.0e3}     # per gather point (Lightcuts: pilot, slices, cuts, small tasks) [ns]
+ANALYTIC_POINT_COST = {"LIGHTCUTS": 394e3}  # per gather point of a pass with analytic emitters [ns]
 EMITTER_POINT_COST = {"LIGHTCUTS": 90.5e3}  # per gather point × analytic emitter (its exact factors per task) [ns]
 TRIAL_ERROR = 0.01                     # Lightcuts' trial is skipped when MRCS reaches this error for less (below)
 PRIOR_ALPHA = {"MRCS": 2.0}            # error² ∝ work^(−α) before two refinements measure α (MRCS's bench
@@ -137,8 +138,9 @@ def scene_features(vertices: np.ndarray, triangles: np.ndarray) -> dict:
     """What predicts a scene's CPU time per shadow ray, from its shadow-casting geometry alone
     (deterministic): ``triangles``, their count t, and ``depth`` = 2 A / S, A the triangles' total
     area and S the surface area of their bounding box: by Cauchy–Crofton the mean number of
-    triangles a random line through the box crosses (1 for a closed room's walls ... tens for
-    foliage), i.e. how many surfaces Embree's traversal must test along a ray.
+    triangles a random line through the box crosses (2 for a closed room's walls, more for
+    clutter), i.e. how many surfaces a ray meets. Only the count predicts the bench scenes' ray
+    cost (docs/benchmarks.md); the depth is reported beside it.
 
     vertices: (v, 3) float32 [m]; triangles: (t, 3) int32 into them. Sums in float64 over chunks
     of ``FEATURE_CHUNK`` triangles."""

@@ -423,10 +423,10 @@ def slice_representatives(mine: np.ndarray, sub: np.ndarray, local_norms: np.nda
     ell_j = np.where(is_seen, ell[where] if len(mine) else 0.0, 0.0)
     gk = np.where(Gk > 0, Gk, 1.0)
     p = (1 - beta) * ell_j / np.where(L > 0, L, 1.0) + beta * global_norms[j] / gk
-    weight[:k] = 1.0 / p
+    weight[:k] = np.divide(1.0, p, out=np.zeros(k), where=p > 0)  # p = 0 only by rounding at a cluster's end
     go = gc.G[orphans]
     po = np.where(go > 0, global_norms[chosen[k:]] / np.where(go > 0, go, 1.0), 1.0 / gc.size[orphans])
-    weight[k:] = 1.0 / po
+    weight[k:] = np.divide(1.0, po, out=np.zeros(len(po)), where=po > 0)
     return chosen, weight, np.r_[c_of, orphans]
 
 

@@ -95,10 +95,12 @@ def test_lightcuts_ratio_is_exact_for_an_unoccluded_emitter(monkeypatch):
 
 
 def test_lightcuts_ratio_converges_to_brute_force_as_the_cut_grows(glossy_lit, monkeypatch):
-    """Shadows of a box, glossy lobes, four emitters and a plain light: the error against brute
-    force falls as the cut grows, and a cut of every light is brute force."""
+    """Shadows of a box, glossy lobes, four emitters and a plain light, every cut made pure (no
+    growth bound): the error against brute force falls as the cut grows, and a cut of every light
+    is brute force."""
     from core import lightcuts as lc
     monkeypatch.setattr(lc, "RATIO_FROM_REPRESENTATIVES", True)
+    monkeypatch.setattr(lc, "PURE_GROWTH", np.inf)
     s = glossy_lit
     n = len(s.lights)
 

@@ -175,12 +175,12 @@ class MeasuredColumns:
         def shade_sum(gp, lights, tracer, delta, stats=None, progress=None, preview=None):
             if len(gp) != len(self.mask):
                 return self._orig(gp, lights, tracer, delta, stats, progress, preview)
-            c, r = time.process_time(), 0 if stats is None else stats.rays_cast + stats.rays_skipped
+            c, r = time.process_time(), 0 if stats is None else stats.rays_cast
             sel = np.flatnonzero(self.mask[gp.pixel])
             out = np.zeros((len(gp), 3))
             out[sel] = self._orig(gp.subset(sel), lights, tracer, delta, stats, progress, None)
             self.cpu += time.process_time() - c
-            self.rays += 0 if stats is None else stats.rays_cast + stats.rays_skipped - r
+            self.rays += 0 if stats is None else stats.rays_cast - r
             return out
 
         matrix.shade_sum = shade_sum
@@ -248,16 +248,18 @@ def render_sequence(scenes, settings, mask, path, measured_only=False):
 
 def run(scenes, settings, refs, label, seeds, mask=None, key="", tag="run", render_missing=True, measured_only=False):
     """One configuration over ``seeds`` (each a whole sequence, kept by :func:`render_sequence`): the
-    means over seeds, or None when a seed's run is not kept and ``render_missing`` is False. Flicker
+    means over seeds (with ``render_missing`` False, over the seeds kept; None if none is). Flicker
     is also split into the frame pairs that straddle a chunk boundary (t a multiple of the chunk) and
     those inside a chunk."""
     seconds, cpu, errors, flickers, clusterings, splits, lsplits = [], [], [], [], 0, 0, 0
     at_boundary, inside, rays, loads, phases = [], [], 0, [], {}
     boundary = np.arange(1, len(scenes)) % max(settings.frame_chunk, 1) == 0
+    if not render_missing:  # the seeds kept
+        seeds = [seed for seed in seeds if os.path.exists(run_path(key, tag, label, seed))]
+        if not seeds:
+            return None
     for seed in seeds:
         path = run_path(key, tag, label, seed)
-        if not render_missing and not os.path.exists(path):
-            return None
         rec = render_sequence(scenes, dataclasses.replace(settings, seed=seed), mask, path, measured_only)
         if refs is None:  # --render-only: kept for a later --report
             continue
@@ -379,8 +381,8 @@ def main():
     ap.add_argument("--tag", default="run",
                     help="the name under which each configuration's sequences are kept (.cache/bench/anim_runs/)")
     ap.add_argument("--report", action="store_true",
-                    help="render nothing: tabulate and plot the configurations kept under --tag (each with every "
-                         "seed of --seeds), e.g. from several processes")
+                    help="render nothing: tabulate and plot the configurations kept under --tag (each over the "
+                         "seeds of --seeds it has), e.g. from several processes")
     ap.add_argument("--measured-only", action="store_true",
                     help="with --reference-share: shade the columns at the measured pixels only (their values are "
                          "a whole image's), and extrapolate the whole image's CPU time from the columns' share")

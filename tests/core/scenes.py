@@ -46,6 +46,25 @@ def mixed_scene(res=32) -> Scene:
     return s
 
 
+def glossy_scene(res=20) -> Scene:
+    """A glossy dielectric plane (roughness 0.3) with a coated box on it, under a square light, a
+    disk light, a sphere light and a sky: every analytic kind, shadows, both GGX lobes."""
+    from core.scene import AREA_DISK, AREA_SQUARE
+    v, t, m = shapes.merge([(*shapes.plane(4), 0), (*shapes.box((-0.3, -0.3, 0), (0.3, 0.3, 0.4)), 1)])
+    mats = Materials([[0.5, 0.5, 0.5], [0.2, 0.3, 0.6]], [[0, 0, 0]] * 2, ["floor", "box"], roughness=[0.3, 0.5],
+                     specular_f0=[0.04, 0.04], coat_weight=[0.0, 1.0], coat_roughness=[0.03, 0.1])
+    m1, m2 = np.eye(4), np.eye(4)
+    m1[:3, 3] = [0.4, 0.3, 0.9]
+    m2[:3, 3] = [-0.7, -0.2, 0.7]
+    s = Scene(vertices=v, triangles=t, material_index=m, materials=mats,
+              area_lights=AreaLights(matrix=[m1, m2], shape=[AREA_SQUARE, AREA_DISK], size=[[0.6, 0.6], [0.4, 0.4]],
+                                     power=[[30.0] * 3, [15.0] * 3]),
+              point_lights=PointLights(position=[[0.9, -0.8, 0.5]], power=[[20.0] * 3], radius=[0.1]),
+              camera=Camera.look_at([0, -3, 2.5], [0, 0, 0], fov_y=0.8), resolution=(res, res))
+    s.world_color = np.float32([0.05, 0.06, 0.08])
+    return s
+
+
 class Prepared:
     """A scene's light set, gather points, tracer and brute-force radiance, built as render() does
     with seed 0 (the lights and pixels streams), for calling the solvers directly."""

@@ -228,14 +228,22 @@ def test_demo_runs_end_to_end(tmp_path, capsys, rowcol):
     if not cornell.DATA.exists():
         pytest.skip(f"Cornell box data not found at {cornell.DATA}")
     try:
-        code = demo.main(["--resolution", "24", "--light-budget", "600", "--rows", "40",
+        code = demo.main(["--resolution", "24", "--light-budget", "600", "--out", str(tmp_path)])
+        assert code == 0
+        out = capsys.readouterr().out
+        # the default: AUTO, with what it chose and the error it estimated for itself beside the true one
+        assert "relative L2 error of AUTO against brute force" in out and "its own estimate: " in out
+        assert "AUTO" in out.split("relative L2")[0].split("shadow rays", 1)[1]
+        code = demo.main(["--solver", "mrcs", "--resolution", "24", "--light-budget", "600", "--rows", "40",
                           "--columns", "80", "--out", str(tmp_path)])
+        assert code == 0
+        assert "relative L2 error of MRCS against brute force" in capsys.readouterr().out
+        with pytest.raises(SystemExit) as e:
+            demo.main(["--solver", "BRUTE_FORCE", "--resolution", "24", "--out", str(tmp_path)])
+        assert e.value.code == 2 and "--solver must be one of" in capsys.readouterr().err
     finally:
         engine.KEEP_LAST_RENDER = False
-    assert code == 0
-    out = capsys.readouterr().out
-    assert "relative L2 error of MRCS against brute force" in out
-    for name in ("cornell_mrcs", "cornell_brute_force"):
+    for name in ("cornell_auto", "cornell_mrcs", "cornell_brute_force"):
         assert (tmp_path / f"{name}.exr").exists() and (tmp_path / f"{name}.png").exists()
     img = U.rgba(U.read_exr(tmp_path / "cornell_brute_force.exr"))
     assert img.shape == (24, 24, 4) and img[..., :3].max() > 0.05

@@ -27,6 +27,7 @@ every light.
 from __future__ import annotations
 
 import dataclasses
+import math
 import threading
 import time
 from dataclasses import dataclass, field
@@ -486,7 +487,7 @@ _scratch = threading.local()
 def _buffer(name: str, shape, dtype=np.float32) -> np.ndarray:
     """A scratch array of this thread, reused from block to block (grown when too small): no fresh
     pages per block. Valid until the same thread asks for ``name`` again."""
-    size = int(np.prod(shape))
+    size = math.prod(shape)  # not np.prod: ~10 µs a call, several calls per pass
     buf = getattr(_scratch, name, None)
     if buf is None or buf.size < size or buf.dtype != dtype:
         buf = np.empty(max(size, 1), dtype)

@@ -120,6 +120,12 @@ def scenes(quick: bool) -> dict:
             hdri_settings, 0,
             [_mrcs(100, 300), _mrcs(300, 900)] if q else [_mrcs(100, 300), _mrcs(300, 900), _vc(300, 900)],
             (4, 16) if q else (4, 16, 64, 256), 256 if q else 1024),
+        "street": Spec(  # not in the default --scenes: the local-light case, for auto_cycles.py and --scenes
+            "street at night, 60 000 local point lights, 320×240, direct light" if not q
+            else "street, 20 000 lights, 96×72 (quick)",
+            {}, 0,
+            [_mrcs(100, 300), _mrcs(300, 900)],
+            (1, 8) if q else (1, 4, 16, 64), 128 if q else 512),
     }
 
 

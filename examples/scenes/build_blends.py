@@ -1,6 +1,7 @@
 """Build the example scenes as .blend files from nothing (no binary file is kept in the repository).
 
-    .venv/bin/python examples/scenes/build_blends.py [cornell hall temple trees hdri] [--quick] [--out out/scenes]
+    .venv/bin/python examples/scenes/build_blends.py [cornell hall temple trees hdri street] [--quick]
+                                                     [--out out/scenes]
 
 | scene | what | resolution | light |
 | --- | --- | --- | --- |
@@ -9,11 +10,13 @@
 | temple | ``temple.py``: a peristyle temple under sun and a gradient sky | 320×240 | one diffuse bounce |
 | trees | ``trees.py``: a grove of procedural trees, ≥ 200 k triangles, sun and sky | 320×240 | direct |
 | hdri | ``hdri.py``: four objects on a ground under bpy's own ``courtyard.exr`` | 320×240 | direct |
+| street | ``street.py``: a street at night, 60 000 small local lights (20 000 in the quick one) | 320×240 | direct |
 
 ``--quick`` writes the small versions the quick benchmark renders (60×60 or 80×60; the hall with
-5000 lights). Every file has its camera, resolution and a 0.01 px pixel filter (see
-``blend.BENCH_FILTER_WIDTH``) and renders with RowCol when the add-on is registered while it is
-built (otherwise choose RowCol in the Render Properties after opening it). Needs the ``bpy`` module.
+5000 lights; the street 96×72 with 20 000, as ``examples/bench/auto.py`` renders it). Every file has
+its camera, resolution and a 0.01 px pixel filter (see ``blend.BENCH_FILTER_WIDTH``) and renders
+with RowCol when the add-on is registered while it is built (otherwise choose RowCol in the Render
+Properties after opening it). Needs the ``bpy`` module.
 """
 from __future__ import annotations
 
@@ -34,6 +37,7 @@ CORE_SCENES = {
     "temple": ("temple.py", dict(width=320, height=240), dict(width=80, height=60)),
     "trees": ("trees.py", dict(width=320, height=240), dict(width=80, height=60)),
     "hdri": ("hdri.py", dict(width=320, height=240), dict(width=80, height=60)),
+    "street": ("street.py", dict(n_lights=60000, width=320, height=240), dict(n_lights=20000, width=96, height=72)),
 }
 SCENES = ("cornell",) + tuple(CORE_SCENES)
 CORNELL, CORNELL_QUICK = (250, 250), (60, 60)

@@ -291,7 +291,7 @@ def _mrcs_refinement(ctx: SolveContext, budget: dict, disagreement, measure: dic
         light_sums = mrcs.light_luminance(rho) if mrcs.RATIO_FROM_REPRESENTATIVES and lights.emitters is not None \
             else None
         labels, _ = mrcs.global_clustering(rho, norms, budget["columns"], lights, ctx.streams.clustering,
-                                           tracer.check_cancel, in_place=True)
+                                           tracer.check_cancel, in_place=True, with_cost=False)
         del rho
         chosen, w = mrcs.representatives(lights, labels, norms, ctx.streams.representatives)
     if stats is not None:

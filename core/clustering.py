@@ -277,11 +277,13 @@ def splitting_phase(rho: np.ndarray, norms: np.ndarray, labels: np.ndarray, n_cl
 
 def split_in_rounds(rho: np.ndarray, norms: np.ndarray, labels: np.ndarray, n_clusters: int,
                     rng: np.random.Generator, max_rounds: int = 64) -> np.ndarray:
-    """Splitting phase in vectorised rounds, for many small clusters (LightSlice's per-slice
-    refinement): each round finds the best split of *every* cluster at once (a random line
-    through two norm-sampled columns per cluster, segmented prefix sums over the sorted
-    projections) and applies the splits with the largest cost reduction, at most as many as the
-    budget n_clusters has left. Costs never rise. labels (n,) int64 0..k−1 → new labels."""
+    """Splitting phase in vectorised rounds, for many small clusters (no solver calls it since
+    LightSlice's refinement samples its splits, ``lightslice.refine``; it is the exact search the
+    tests and ``examples/bench/slice_refine.py`` compare that with): each round finds the best
+    split of *every* cluster at once (a random line through two norm-sampled columns per cluster,
+    segmented prefix sums over the sorted projections) and applies the splits with the largest
+    cost reduction, at most as many as the budget n_clusters has left. Costs never rise.
+    labels (n,) int64 0..k−1 → new labels."""
     labels = labels.astype(np.int64, copy=True)
     n = len(labels)
     if n == 0:

@@ -41,35 +41,57 @@ def slice_features(gp: GatherPoints, scale: float) -> np.ndarray:
                            gp.normal.astype(np.float64) * NORMAL_WEIGHT], 1)
 
 
+SLICE_CHUNK = 1 << 20  # points per block of leaves split together (make_slices)
+
+
 def make_slices(features: np.ndarray, n_slices: int) -> np.ndarray:
-    """kd-tree leaves over features (m, d): the most populous leaf is split at the median of its
-    widest dimension until there are n_slices leaves. Returns labels (m,) int64 in 0..k−1."""
+    """kd-tree leaves over features (m, d): the most populous leaf (the lowest-numbered of equal
+    ones) is split at the median of its widest dimension until there are n_slices leaves, its
+    first half (by a stable sort along that dimension) keeping its number and its second half
+    numbered next. Returns labels (m,) int64 in 0..k−1.
+
+    A split leaves two smaller leaves, so the leaves are split in falling order of size, and all
+    leaves of one size in ascending number: one vectorised step per size (at most two sizes per
+    depth), splitting all of them at once as rows of a (leaves, size) array of their points."""
     m = len(features)
-    leaves = [np.arange(m)] if m else []
-    while len(leaves) < n_slices:
-        big = max(range(len(leaves)), key=lambda i: (len(leaves[i]), -i))
-        pts = leaves[big]
-        if len(pts) < 2:
+    if m == 0 or n_slices < 1:
+        return np.zeros(m, np.int64)
+    order = np.arange(m)  # each leaf is a run order[start:start + size]
+    start, size = np.zeros(1, np.int64), np.full(1, m, np.int64)
+    cols = np.ascontiguousarray(features.T)
+    while len(size) < n_slices:
+        v = int(size.max())
+        if v < 2:
             break
-        f = features[pts]
-        dim = int(np.argmax(np.ptp(f, axis=0)))
-        order = np.argsort(f[:, dim], kind="stable")
-        half = len(pts) // 2
-        leaves[big] = pts[order[:half]]
-        leaves.append(pts[order[half:]])
+        which = np.flatnonzero(size == v)[:n_slices - len(size)]  # ascending number, as many as fit
+        pos = start[which, None] + np.arange(v)  # (c, v) positions in order
+        for a in range(0, len(which), max(1, SLICE_CHUNK // v)):
+            p = pos[a:a + max(1, SLICE_CHUNK // v)]
+            pts = order[p]
+            ptp = np.stack([np.ptp(col[pts], axis=1) for col in cols], 1)
+            dim = np.argmax(ptp, axis=1)
+            key = cols[dim[:, None], pts]
+            order[p] = np.take_along_axis(pts, np.argsort(key, axis=1, kind="stable"), axis=1)
+        half = v // 2
+        start = np.r_[start, start[which] + half]
+        size = np.r_[size, np.full(len(which), v - half, np.int64)]
+        size[which] = half
     labels = np.empty(m, np.int64)
-    for k, p in enumerate(leaves):
-        labels[p] = k
+    by = np.argsort(start, kind="stable")
+    labels[order] = np.repeat(by, size[by])
     return labels
 
 
 def slice_rows(labels: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     """One random gather point per slice (slice order), as ``mrcs.pick_rows`` draws per tile."""
     key = rng.random(len(labels))
-    order = np.lexsort((key, labels))
-    first = np.ones(len(order), bool)
-    first[1:] = labels[order][1:] != labels[order][:-1]
-    return order[first]
+    # the point of least key per slice (the lowest index among equal keys), as the first of each
+    # slice in a lexsort by (slice, key) — in O(m), without the sort
+    low = np.full(int(labels.max()) + 1 if len(labels) else 0, np.inf)
+    np.minimum.at(low, labels, key)
+    at = np.flatnonzero(key == low[labels])
+    _, first = np.unique(labels[at], return_index=True)
+    return at[first]
 
 
 def neighbours(features: np.ndarray, labels: np.ndarray, k: int) -> np.ndarray:
@@ -491,7 +513,8 @@ def solve(ctx: SolveContext) -> LightSliceResult:
         by_row = rho.reshape(len(candidates), len(rows), 3)
         light_sums = mrcs.light_luminance(rho) if mrcs.RATIO_FROM_REPRESENTATIVES and lights.emitters is not None \
             else None  # β_e of the slices' representatives (mrcs.column_lights), from every row
-        glabels, _ = global_clustering(rho, norms, n_columns, candidates, streams.clustering, tracer.check_cancel)
+        glabels, _ = global_clustering(rho, norms, n_columns, candidates, streams.clustering, tracer.check_cancel,
+                                       with_cost=False)
         tasks = []
         before = after = 0.0
         members = np.split(np.argsort(labels, kind="stable"),

@@ -80,7 +80,10 @@ def representatives(lights: LightSet, labels: np.ndarray, norms: np.ndarray, rng
     if not len(idx):
         return np.zeros(0, np.int64), np.zeros(0)
     lab = labels[idx]
-    order = np.lexsort((idx, lab))
+    # by cluster, then index (idx ascends): a stable sort of the labels alone, the same permutation
+    # as a lexsort of both; numpy's stable sort of ≤ 16-bit integers is a radix sort (O(n))
+    key = lab.astype(np.uint16) if lab.max() < 1 << 16 else lab
+    order = np.argsort(key, kind="stable")
     idx, lab = idx[order], lab[order]
     starts = np.flatnonzero(np.r_[True, lab[1:] != lab[:-1]])
     ends = np.r_[starts[1:], len(idx)]
@@ -153,13 +156,16 @@ def reduced_columns(R: np.ndarray) -> np.ndarray:
     return R.transpose(1, 0, 2).reshape(R.shape[1], -1)
 
 
-def global_clustering(rho, norms, n_columns: int, lights: LightSet, rng, check=None, in_place: bool = False):
+def global_clustering(rho, norms, n_columns: int, lights: LightSet, rng, check=None, in_place: bool = False,
+                      with_cost: bool = True):
     """Labels (n,) int64 (−1 = dropped) and the summed cost of clustering reduced columns rho.
 
     Columns with ‖ρ‖ = 0 are dropped; when the columns cover every seen light, each is its own
     cluster and the spare columns go to unseen lights, brightest first (so c ≥ n is exact).
     in_place: the non-zero columns may be moved to the front of rho (``clustering.compact``)
-    instead of copied out — rho is garbage afterwards, but no second O(n·r) array exists."""
+    instead of copied out — rho is garbage afterwards, but no second O(n·r) array exists.
+    with_cost=False: the cost is None, and its pass over rho (``clustering.total_cost``) is not
+    made (LightSlice and AUTO do not use it); the labels are the same."""
     labels = np.full(len(rho), -1, np.int64)
     nonzero = np.flatnonzero(norms > 0)
     if n_columns >= len(nonzero):
@@ -169,13 +175,13 @@ def global_clustering(rho, norms, n_columns: int, lights: LightSet, rng, check=N
         if spare > 0 and len(unseen):
             brightest = unseen[np.argsort(-lights.power_luminance()[unseen], kind="stable")[:spare]]
             labels[brightest] = len(nonzero) + np.arange(len(brightest))
-        return labels, 0.0
+        return labels, 0.0 if with_cost else None
     if len(nonzero) < len(rho):
         rho = clustering.compact(rho, nonzero) if in_place else rho[nonzero]
     nz_norms = norms[nonzero]
     lab = clustering.cluster_columns(rho, n_columns, rng, nz_norms, check)
     labels[nonzero] = lab
-    return labels, clustering.total_cost(rho, lab, nz_norms)
+    return labels, clustering.total_cost(rho, lab, nz_norms) if with_cost else None
 
 
 def solve(ctx: SolveContext) -> MRCSResult:

@@ -118,6 +118,35 @@ def test_representative_weights_are_unbiased():
     assert all(p[2] == 1.0 for p in picks)  # a zero-norm singleton keeps weight 1
 
 
+def _representatives_by_lexsort(labels, norms, rng):
+    """mrcs.representatives' definition: the clustered lights sorted by (cluster, index), one
+    inverse-CDF draw ∝ norm per cluster, weight W/‖ρ_k‖ (1 for a zero-norm pick)."""
+    idx = np.flatnonzero(labels >= 0)
+    idx = idx[np.lexsort((idx, labels[idx]))]
+    lab, nrm = labels[idx], norms[idx]
+    starts = np.flatnonzero(np.r_[True, lab[1:] != lab[:-1]])
+    ends = np.r_[starts[1:], len(idx)]
+    W = np.add.reduceat(nrm, starts)
+    W_of = np.repeat(W, ends - starts)
+    cdf = np.cumsum(np.divide(nrm, W_of, out=np.zeros_like(nrm), where=W_of > 0))
+    pick = np.clip(np.searchsorted(cdf, np.r_[0.0, cdf][starts] + rng.random(len(starts)) * (W > 0), side="right"),
+                   starts, ends - 1)
+    return idx[pick], np.where(nrm[pick] > 0, W / np.where(nrm[pick] > 0, nrm[pick], 1.0), 1.0)
+
+
+def test_representatives_draw_as_by_cluster_then_index():
+    """The same draws as the definition, with labels a 16-bit radix sort takes and with more
+    clusters than 16 bits hold."""
+    rng = np.random.default_rng(4)
+    for k in (5, 900, 70000):
+        labels = rng.integers(-1, k, 3 * k)
+        norms = rng.random(3 * k) * (rng.random(3 * k) < 0.9)
+        got = mrcs.representatives(None, labels, norms, np.random.default_rng(1))
+        want = _representatives_by_lexsort(labels, norms, np.random.default_rng(1))
+        np.testing.assert_array_equal(got[0], want[0])
+        np.testing.assert_array_equal(got[1], want[1])
+
+
 def test_render_switches_to_brute_force_when_lights_are_few():
     s = occluded_scene(50, 16)
     out = render(s, RenderSettings(solver="MRCS", rows=30, columns=30))

@@ -163,6 +163,58 @@ def test_slices_split_by_position_and_normal():
     assert len(np.unique(lab[:50])) == 1 and len(np.unique(lab[50:])) == 1 and lab[0] != lab[99]
 
 
+def _slices_leaf_by_leaf(features, n_slices):
+    """make_slices' definition, one leaf at a time: the most populous (lowest-numbered of equal
+    ones) split at the median of its widest dimension by a stable sort, its second half numbered next."""
+    leaves = [np.arange(len(features))] if len(features) else []
+    while len(leaves) < n_slices:
+        big = max(range(len(leaves)), key=lambda i: (len(leaves[i]), -i))
+        pts = leaves[big]
+        if len(pts) < 2:
+            break
+        f = features[pts]
+        order = np.argsort(f[:, int(np.argmax(np.ptp(f, axis=0)))], kind="stable")
+        leaves[big], tail = pts[order[:len(pts) // 2]], pts[order[len(pts) // 2:]]
+        leaves.append(tail)
+    labels = np.empty(len(features), np.int64)
+    for k, p in enumerate(leaves):
+        labels[p] = k
+    return labels
+
+
+def test_slices_equal_the_leaf_by_leaf_kd_tree(monkeypatch):
+    """The level-by-level build gives the leaf-by-leaf tree's labels exactly, with ties (points on a
+    grid, equal normals), sizes that are not powers of two, more slices than points, and blocks of
+    leaves split in several pieces (a small SLICE_CHUNK)."""
+    rng = np.random.default_rng(3)
+    for chunk in (1 << 20, 7):
+        monkeypatch.setattr(lightslice, "SLICE_CHUNK", chunk)
+        for m in (1, 2, 3, 10, 77, 1000):
+            for n_slices in (1, 2, 3, 13, 64, 300):
+                f = rng.random((m, 6))
+                g = np.round(f * 3) / 3  # many ties
+                for x in (f, g):
+                    np.testing.assert_array_equal(lightslice.make_slices(x, n_slices),
+                                                  _slices_leaf_by_leaf(x, n_slices))
+    assert len(lightslice.make_slices(np.zeros((0, 6)), 4)) == 0
+
+
+def test_slice_rows_are_each_slices_point_of_least_key():
+    """One row per slice in slice order: the first point of each slice in a lexsort by (slice,
+    key), also where keys tie (the lowest index wins)."""
+    labels = np.random.default_rng(5).integers(0, 40, 5000)
+
+    class Ties:
+        def random(self, n):
+            return np.round(np.random.default_rng(6).random(n) * 4) / 4
+
+    for rng in (np.random.default_rng(8), Ties()):
+        key = (np.random.default_rng(8) if isinstance(rng, np.random.Generator) else Ties()).random(len(labels))
+        order = np.lexsort((key, labels))
+        want = order[np.r_[True, labels[order][1:] != labels[order][:-1]]]
+        np.testing.assert_array_equal(lightslice.slice_rows(labels, rng), want)
+
+
 def test_refinement_never_increases_the_local_cost(occluded):
     res = occluded.ls(16, 3, 10, 40, seed=1)
     assert res.cost_after <= res.cost_before + 1e-12

@@ -5,11 +5,11 @@ from __future__ import annotations
 import struct
 
 import bpy
-from bpy.props import EnumProperty, FloatProperty, IntProperty, PointerProperty
+from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty
 
 from ..core.settings import EXPOSED, RenderSettings, Setting
 
-_PROPERTY = {int: IntProperty, float: FloatProperty, str: EnumProperty}
+_PROPERTY = {int: IntProperty, float: FloatProperty, str: EnumProperty, bool: BoolProperty}
 # Setting fields passed on to bpy.props when declared (None: Blender's default).
 _OPTIONS = ("min", "max", "soft_min", "soft_max", "step", "precision", "subtype")
 

@@ -512,13 +512,18 @@ class ErrorEstimate:
         if noise_r is not None:
             self.noise[slot] += np.asarray(noise_r, np.float64) * gp.weight
 
-    def value(self, image_rgb: np.ndarray, scale: float = 1.0) -> float | None:
+    def value(self, image_rgb: np.ndarray, scale=1.0) -> float | None:
         """The estimated relative error of the finished image (P, 3) or (h, w, ≥3), whose passes
-        were brightened by ``scale`` (a render stopped before its last pass); 0 when every pass was
-        exact; None when no pass was solved at all (no lights or no lit surface)."""
+        were brightened by ``scale`` (a render stopped before its last pass), a number or (P,) per
+        window pixel (adaptive pixel samples: N / the samples each pixel received); 0 when every
+        pass was exact; None when no pass was solved at all (no lights or no lit surface)."""
         if self.pixel is None:
             return 0.0 if self.exact else None
-        if self.given is not None and scale == 1.0:
+        if np.ndim(scale):
+            if self.given is not None and np.all(np.asarray(scale) == 1.0):
+                return float(self.given)
+            scale = np.asarray(scale, np.float64)[self.pixel][:, None]
+        elif self.given is not None and scale == 1.0:
             return float(self.given)
         img = np.asarray(image_rgb)[..., :3].reshape(-1, 3)
         return relative_error(img, self.pixel, self.diff * scale, self.weight, self.noise * scale)

@@ -142,24 +142,34 @@ class PixelPattern:
             self.seeds = rng.integers(0, 1 << 32, (2, self.pixels), dtype=np.uint32)
         self._inverse = blackman_harris_inverse_cdf(self.filter_width)
 
-    def unit(self, s: int, a: int, b: int) -> tuple[np.ndarray, np.ndarray]:
-        """Sample s's points (ux, uy) in [0, 1)², each (b − a,) float64, of window pixels a..b-1
-        (0.5, 0.5 for N = 1)."""
+    def unit(self, s: int, a, b: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Sample s's points (ux, uy) in [0, 1)², each (k,) float64, of window pixels a..b-1 (k = b − a),
+        or with b None of the window pixels ``a`` ((k,) int array) (0.5, 0.5 for N = 1)."""
+        sel = _pixels(a, b)
         if self.seeds is None:
-            half = np.full(b - a, 0.5)
+            half = np.full(_count(a, b), 0.5)
             return half, half.copy()
         x, y = sobol_2d(int(s))
-        ux = (_owen_scramble(x, self.seeds[0, a:b]).astype(np.float64) + 0.5) / 2.0 ** 32
-        uy = (_owen_scramble(y, self.seeds[1, a:b]).astype(np.float64) + 0.5) / 2.0 ** 32
+        ux = (_owen_scramble(x, self.seeds[0, sel]).astype(np.float64) + 0.5) / 2.0 ** 32
+        uy = (_owen_scramble(y, self.seeds[1, sel]).astype(np.float64) + 0.5) / 2.0 ** 32
         return ux, uy
 
-    def offsets(self, s: int, a: int, b: int) -> tuple[np.ndarray, np.ndarray]:
-        """Sample s's offsets (ox, oy) from the pixel centres [px], each (b − a,) float64, of window
-        pixels a..b-1 (zeros for N = 1)."""
+    def offsets(self, s: int, a, b: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Sample s's offsets (ox, oy) from the pixel centres [px], each (k,) float64, of window
+        pixels a..b-1, or with b None of the window pixels ``a`` (zeros for N = 1)."""
         if self.seeds is None:
-            return np.zeros(b - a), np.zeros(b - a)
+            return np.zeros(_count(a, b)), np.zeros(_count(a, b))
         ux, uy = self.unit(s, a, b)
         return self._inverse(ux), self._inverse(uy)
+
+
+def _pixels(a, b):
+    """The window pixels a..b-1 (a slice), or with b None the index array ``a``."""
+    return slice(a, b) if b is not None else np.asarray(a, np.int64)
+
+
+def _count(a, b) -> int:
+    return b - a if b is not None else len(a)
 
 
 @dataclass
@@ -263,7 +273,7 @@ def _sobol_2d_many(index: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return _reverse_bits(index), y
 
 
-def lens_unit(pattern: PixelPattern, s: int, a: int, b: int) -> np.ndarray | None:
+def lens_unit(pattern: PixelPattern, s: int, a, b: int | None = None) -> np.ndarray | None:
     """Sample s's aperture numbers (b − a, 2) float64 in [0, 1)² for window pixels a..b-1, drawn as
     Cycles' Sobol–Burley sampler draws a second pair of dimensions: the sample index is shuffled
     per pixel by a nested (Owen) scramble of its bits, which maps every aligned block of 2^k
@@ -274,8 +284,9 @@ def lens_unit(pattern: PixelPattern, s: int, a: int, b: int) -> np.ndarray | Non
     0.75). None for N = 1 (no per-pixel seeds: the caller draws the aperture points)."""
     if pattern.seeds is None:
         return None
-    s0 = _mix32(pattern.seeds[0, a:b] ^ LENS_KEY)
-    s1 = _mix32(pattern.seeds[1, a:b] ^ LENS_KEY)
+    sel = _pixels(a, b)  # window pixels a..b-1, or with b None the index array a
+    s0 = _mix32(pattern.seeds[0, sel] ^ LENS_KEY)
+    s1 = _mix32(pattern.seeds[1, sel] ^ LENS_KEY)
     index = _owen_scramble(int(s), _mix32(s0 ^ s1 ^ LENS_KEY))
     x, y = _sobol_2d_many(index)
     ux = (_owen_scramble(x, s0).astype(np.float64) + 0.5) / 2.0 ** 32
@@ -349,16 +360,18 @@ def camera_rays(scene: Scene, px: np.ndarray, py: np.ndarray, lens: np.ndarray |
 
 
 def gather(scene: Scene, tracer, pixel_samples: int, rng: np.random.Generator, camera_triangles=None,
-           samples=None, pattern: PixelPattern | None = None):
+           samples=None, pattern: PixelPattern | None = None, pixels=None):
     """Trace camera rays for the render window: the gather points of some of its pixel samples.
 
     tracer: a RayTracer over the camera-visible triangles; camera_triangles: (t_cam,) int indices
     mapping its primitive ids to ``scene.triangles`` (None = identity). pixel_samples: N, the
     gather points per pixel of the whole render, so every sample's film weight is 1/N; samples:
     the sample indices (in 0..N-1) this call traces, e.g. one pass's (None: all N); pattern: the
-    render's PixelPattern (None: drawn from ``rng``, the pixel stream). The Film holds these
-    samples' share of the image (background and seen emission summed with weight 1/N each, so
-    the films of disjoint sample sets add up).
+    render's PixelPattern (None: drawn from ``rng``, the pixel stream); pixels: the window pixels
+    to trace them at (sorted, unique (k,) int; None: every pixel), e.g. an adaptive pass's
+    (``core.adaptive``). The Film holds these samples' share of the image (background and seen
+    emission summed with weight 1/N each, so the films of disjoint sample sets add up; 0 at the
+    pixels not traced).
     Rays are traced and shaded PIXEL_CHUNK pixels at a time (the pattern's random numbers are
     drawn for the whole window first, so the result does not depend on the chunk size); what
     stays is the film, 56 bytes per pixel, and the gather points, 84 bytes each.
@@ -369,6 +382,9 @@ def gather(scene: Scene, tracer, pixel_samples: int, rng: np.random.Generator, c
     if pattern is None:
         pattern = PixelPattern(spp, P, scene.filter_width, rng)
     indices = range(spp) if samples is None else samples
+    if pixels is not None:
+        pixels = np.asarray(pixels, np.int64)
+    n_trace = P if pixels is None else len(pixels)
     radiance = np.zeros((P, 3))
     alpha = np.zeros(P, np.float32)
     depth = np.full(P, 1e10, np.float32)
@@ -390,11 +406,13 @@ def gather(scene: Scene, tracer, pixel_samples: int, rng: np.random.Generator, c
         # the aperture point of each pixel's sample s (depth of field): stratified per pixel by the
         # pattern (lens_unit), or with one sample per pixel drawn for the whole window
         lens = rng.random((P, 2)) if cam.has_dof and pattern.seeds is None else None
-        for a in range(0, P, chunk):
-            b = min(a + chunk, P)
-            iy, ix = np.divmod(np.arange(a, b, dtype=np.int64), win.width)
-            ox, oy = pattern.offsets(s, a, b)
-            aperture = None if not cam.has_dof else lens[a:b] if lens is not None else lens_unit(pattern, s, a, b)
+        for a in range(0, n_trace, chunk):
+            b = min(a + chunk, n_trace)
+            at = np.arange(a, b, dtype=np.int64) if pixels is None else pixels[a:b]  # window pixels
+            iy, ix = np.divmod(at, win.width)
+            ox, oy = pattern.offsets(s, a, b) if pixels is None else pattern.offsets(s, at)
+            aperture = None if not cam.has_dof else lens[at] if lens is not None else \
+                lens_unit(pattern, s, a, b) if pixels is None else lens_unit(pattern, s, at)
             o, d, dscale = camera_rays(scene, win.x0 + ix + 0.5 + ox, win.y0 + iy + 0.5 + oy, aperture)
             o = o + d * float(cam.clip_start)
             prim, t, u, v = tracer.intersect(o.astype(np.float32), d.astype(np.float32))
@@ -402,14 +420,14 @@ def gather(scene: Scene, tracer, pixel_samples: int, rng: np.random.Generator, c
             miss = ~hit
             if not scene.film_transparent:  # a transparent film shows no world: colour and alpha 0, as Cycles
                 sky = background(scene, d[miss]) / spp
-                radiance[a:b][miss] += sky
-                alpha[a:b][miss] += share
+                radiance[at[miss]] += sky
+                alpha[at[miss]] += share
                 if behind is not None:
-                    behind[a:b][miss] += sky
+                    behind[at[miss]] += sky
             hl = np.flatnonzero(hit)
             if not len(hl):
                 continue
-            hp = a + hl
+            hp = at[hl]
             tri = prim[hl].astype(np.int64)
             if camera_triangles is not None:
                 tri = camera_triangles[tri]

@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import adaptive as adaptive_mask
 from . import geometry, vpl, vpl_compensation
 from .error_estimate import ErrorEstimate
 from .errors import RenderCancelled, SceneError
@@ -85,14 +86,24 @@ def _check(scene: Scene, settings: RenderSettings):
         raise SceneError("The render border is empty: enlarge it or disable it")
 
 
-def _cheaper_solver(solver: str, settings: RenderSettings, n_lights: int, stats: RenderStats) -> str:
+def _cheaper_solver(solver: str, settings: RenderSettings, n_lights: int, stats: RenderStats,
+                    points: int | None = None) -> str:
     """Brute force when it casts no more rays than the chosen solver would (docs/architecture.md §6):
-    at or below the solver's registered budget."""
+    at or below the solver's registered budget. points: the gather points of an adaptive pass
+    (``core.adaptive``; None otherwise): there brute force also takes over where its points × lights
+    rays are no more than the solver's rows × lights + budget × points (its rows' setting, rows or
+    slices: a pass at a few pixels would spend its rays on rows)."""
     info = SOLVERS[solver]
     budget = info.budget(settings) if info.budget is not None else None
     if budget is not None and n_lights <= budget:
         stats.skip(f"{n_lights} lights ≤ the {solver} budget of {budget}: brute force is exact and no dearer")
         return REFERENCE_SOLVER
+    if budget is not None and points is not None:
+        rows = int(getattr(settings, info.row_setting, 0)) if info.row_setting else 0
+        if points * n_lights <= rows * n_lights + budget * points:
+            stats.skip(f"adaptive passes of ≤ {points} gather points: brute force is exact and no dearer than "
+                       f"{solver}")
+            return REFERENCE_SOLVER
     return solver
 
 
@@ -255,15 +266,16 @@ def sample_passes(pixel_samples: int) -> SamplePasses:
 
 
 def _solve_pass(gp, film, lights, tracer, delta, diagonal, settings, streams, stats, progress, preview, solve=None,
-                light_ids=None):
+                light_ids=None, masked=False):
     """One pass's solve: (radiance (m, 3) float64 per gather point, the solver that ran or None when
     there was nothing to solve, its warnings, its result or None). solve(ctx): replaces the chosen
     solver (not brute force where that is no dearer); light_ids: the lights' identities
-    (``vpl.light_identities``) for the solve context."""
+    (``vpl.light_identities``) for the solve context; masked: an adaptive pass at some of the pixels
+    (brute force where that is no dearer for its gather points, ``_cheaper_solver``)."""
     if not len(lights) or not len(gp):
         stats.skip("no lights or no lit surfaces: nothing to solve")
         return np.zeros((len(gp), 3)), None, [], None
-    solver = _cheaper_solver(settings.solver, settings, len(lights), stats)
+    solver = _cheaper_solver(settings.solver, settings, len(lights), stats, len(gp) if masked else None)
     ctx = SolveContext(gp=gp, window=film.window, lights=lights, tracer=tracer, delta=delta, scale=diagonal,
                        settings=settings, streams=streams, stats=stats, progress=progress, preview=preview,
                        film=film, light_ids=light_ids)
@@ -360,6 +372,10 @@ def render(scene: Scene, settings: RenderSettings | None = None, progress=None, 
         with stats.phase("gather"):
             pattern = PixelPattern(n, win.pixels, scene.filter_width, streams.pixels)
         total = depth = normal = None  # the passes' images summed (h, w, 4) float64; nearest Z; normal sum
+        # adaptive pixel samples (core/adaptive.py): pass 0 everywhere, the later passes at ``extra`` only
+        adaptive = bool(settings.adaptive_samples) and len(passes) > 1 and passes_only is None
+        count = extra = None  # adaptive: (p,) samples per window pixel so far; (k,) the later passes' pixels
+        stats.adaptive = adaptive
         estimate = ErrorEstimate(win.width, streams.estimate)  # held-out pixels (core/error_estimate.py)
         pass_warnings: list[str] = []
         solver, done, shown = "NONE", 0, time.perf_counter()
@@ -368,6 +384,8 @@ def render(scene: Scene, settings: RenderSettings | None = None, progress=None, 
                 continue
             if k:
                 shadow.check_cancel()  # Esc between passes, before the next camera rays
+            if adaptive and k and not len(extra):
+                break  # no pixel wants more samples
             pass_direct = direct_lights
             if redraw and samples[0] > 0:
                 with stats.phase("lights"):
@@ -382,13 +400,17 @@ def render(scene: Scene, settings: RenderSettings | None = None, progress=None, 
             say(lo, label + "Camera rays")
             with stats.phase("gather"):
                 gp, film = gather(scene, cam_tracer, n, streams.pixels, camera_triangles=cam_sel, samples=samples,
-                                  pattern=pattern)
+                                  pattern=pattern, pixels=extra if adaptive and k else None)
             stats.gather_points += len(gp)
             depth = film.depth if depth is None else np.minimum(depth, film.depth)
             normal = film.normal if normal is None else normal + film.normal
             show = None
             if image is not None:
                 scale = n / (done + len(samples))  # a partial image as bright as the finished one
+                if adaptive and k:
+                    now = count.copy()
+                    now[extra] += len(samples)
+                    scale = (n / now).reshape(win.height, win.width, 1)
 
                 def show(partial, film=film, gp=gp, scale=scale, before=total):
                     part = compose(film, gp, partial)[0]
@@ -401,7 +423,8 @@ def render(scene: Scene, settings: RenderSettings | None = None, progress=None, 
             radiance, solved, new_warnings, res = _solve_pass(gp, film, pass_lights, shadow, delta, diagonal, settings,
                                                               streams, stats, progress_k, show,
                                                               None if solve is None else lambda ctx, k=k: solve(ctx, k),
-                                                              vpl.light_identities(len(pass_direct), pass_vpls))
+                                                              vpl.light_identities(len(pass_direct), pass_vpls),
+                                                              masked=adaptive and k > 0 and len(extra) < win.pixels)
             solver = solved or solver
             pass_warnings += [w for w in new_warnings if k == 0 or w not in pass_warnings]
             stopped = getattr(res, "stopped", "")  # AUTO ended early (Esc): its last complete refinement
@@ -423,19 +446,38 @@ def render(scene: Scene, settings: RenderSettings | None = None, progress=None, 
                 total = combined.astype(np.float64) if total is None else total + combined
             done += len(samples)
             del gp, film, radiance, show, res, pass_lights, pass_vpls, pass_compensation  # one pass's at a time
+            if adaptive:
+                if k == 0:
+                    count = np.full(win.pixels, len(samples), np.int64)
+                    extra = np.zeros(0, np.int64)
+                    if not stopped:
+                        with stats.phase("adaptive"):
+                            flagged = adaptive_mask.mask(scene, cam_tracer, cam_sel, pattern, win,
+                                                         finish_film(total * n, scene.film_transparent),
+                                                         settings.adaptive_threshold, shadow, delta, 2.0 * diagonal)
+                        extra = np.flatnonzero(flagged)
+                    stats.adaptive_pixels, stats.window_pixels = len(extra), win.pixels
+                else:
+                    count[extra] += len(samples)
             if stopped:
                 stats.stopped = stopped
                 break
             if image is not None and done < n and time.perf_counter() - shown >= PREVIEW_SECONDS:
-                image(finish_film(total * (n / done), scene.film_transparent))  # the image so far, after a pass
+                so_far = n / done if not adaptive else (n / count).reshape(win.height, win.width, 1)
+                image(finish_film(total * so_far, scene.film_transparent))  # the image so far, after a pass
                 shown = time.perf_counter()
         stats.solver = solver
         warnings += pass_warnings
         if stats.vpl_dropped:  # over every pass's light paths
             warnings.append(f"{stats.vpl_dropped} virtual point lights with non-finite values were left out")
         brighten = n / done if passes_only is None and done else 1.0  # passes left out by a stop
-        combined = finish_film(total * brighten, scene.film_transparent)
-        stats.error_estimate = estimate.value(combined, brighten)
+        if adaptive:  # each pixel the mean of its own samples (count: those it received, a stop's included)
+            per_pixel = n / count
+            combined = finish_film(total * per_pixel.reshape(win.height, win.width, 1), scene.film_transparent)
+            stats.error_estimate = estimate.value(combined, per_pixel)
+        else:
+            combined = finish_film(total * brighten, scene.film_transparent)
+            stats.error_estimate = estimate.value(combined, brighten)
         if len(passes) > 1:
             nl = np.linalg.norm(normal, axis=1, keepdims=True)
             normal = np.where(nl > 0, normal / np.maximum(nl, 1e-30), 0).astype(np.float32)

@@ -27,8 +27,8 @@ PANELS = (SAMPLING, LIGHTS, INDIRECT, PERFORMANCE, ANIMATION)
 class Setting:
     """The declaration of one setting.
 
-    name: the ``RenderSettings`` field and the ``scene.rowcol`` property; type: int, float or str
-    (str: one of ``items``); default.
+    name: the ``RenderSettings`` field and the ``scene.rowcol`` property; type: int, float, bool or
+    str (str: one of ``items``); default.
     min, max: hard bounds (None: unbounded) — validate() refuses values outside them, Blender
     clamps to them; soft_min, soft_max: the range of Blender's slider (None: the hard bound).
     label: the panel's name for it; tooltip: what a larger value buys and what it costs.
@@ -67,6 +67,8 @@ class Setting:
             if isinstance(value, str) and value in ids:
                 return None
             return f"unknown {self.name} {value!r}; choose one of {', '.join(ids)}"
+        if self.type is bool:
+            return None if isinstance(value, bool) else f"{self.name} = {value!r} is not True or False"
         allowed = (int,) if self.type is int else (int, float)
         inside = (not isinstance(value, bool) and isinstance(value, allowed) and value == value
                   and (self.min is None or value >= self.min) and (self.max is None or value <= self.max))
@@ -163,6 +165,24 @@ SETTINGS: tuple[Setting, ...] = (
         "time and no more memory. Older RowCol read a value N as N × N gather points: type N² "
         "to keep an old file's anti-aliasing",
         min=1, max=1 << 24, soft_max=256, panel=SAMPLING, order=1),
+    Setting(
+        "adaptive_samples", bool, False, "Adaptive Samples",
+        "With Pixel Samples above 1: the first sample at every pixel, the others only at the pixels "
+        "where something crosses the pixel's filter footprint: a silhouette, a change of material, a "
+        "crease or step in depth, a sun's shadow edge (8 probe camera rays per pixel and their shadow "
+        "rays to the suns), and with a Pixel Filter of 0.5 px or more contrast with a neighbour in the "
+        "first sample's image; every other pixel keeps its one sample. Anti-aliases edges for a "
+        "fraction of the time, but does not average out noise away from edges (indirect light's, "
+        "the solver's)",
+        panel=SAMPLING, order=2),
+    Setting(
+        "adaptive_threshold", float, 0.05, "Adaptive Threshold",
+        "Adaptive Samples: the contrast between neighbouring pixels (as a fraction of the brighter "
+        "one) above which both get every pixel sample, with a Pixel Filter of 0.5 px or more; lower = "
+        "more pixels sampled (smoother shadow and texture edges), higher = fewer (faster). Geometric "
+        "and sun-shadow edges are sampled at any value",
+        min=0.0, max=1e3, soft_max=1.0, step=1, precision=3, panel=SAMPLING, order=3,
+        active_when="adaptive_samples"),
     Setting(
         "seed", int, 0, "Seed",
         "Seed for the row, cluster and light samples; the same seed gives the same image at "

@@ -33,7 +33,9 @@ class SolverInfo:
     order the Sampling panel shows them; solve(ctx) → result with ``radiance`` (m, 3) float64;
     budget(settings) → the light count at or below which brute force is exact and no dearer
     (None: no such shortcut); structure: the stats line's account of what it built, formatted with
-    the RenderStats fields ``rows`` and ``clusters`` ('' when there is nothing to say)."""
+    the RenderStats fields ``rows`` and ``clusters`` ('' when there is nothing to say); row_setting: the
+    setting that counts its sampled rows ('rows', 'slices'; None: no rows), whose rows × lights rays an
+    adaptive pass at few pixels weighs against brute force (``core.render._cheaper_solver``)."""
     id: str
     label: str
     description: str
@@ -41,6 +43,7 @@ class SolverInfo:
     solve: Callable | None = None
     budget: Callable | None = None
     structure: str = ""
+    row_setting: str | None = None
 
 
 # budgets: the rule render.py applied before the registry (docs/architecture.md §6); with as many
@@ -73,7 +76,7 @@ SOLVERS: dict[str, SolverInfo] = {info.id: info for info in (
         "lights relate, cluster the lights and render one representative column per cluster. "
         "Cost rows × lights + columns × pixels shadow rays instead of pixels × lights",
         ("rows", "columns"),
-        solve=mrcs.solve, budget=_mrcs_budget, structure="{rows} rows, {clusters} clusters"),
+        solve=mrcs.solve, budget=_mrcs_budget, structure="{rows} rows, {clusters} clusters", row_setting="rows"),
     SolverInfo(
         'VISIBILITY_CLUSTERING', "Visibility Clustering",
         "Visibility clustering (Davidovic et al. 2010): every light shades every pixel exactly "
@@ -83,14 +86,15 @@ SOLVERS: dict[str, SolverInfo] = {info.id: info for info in (
         "where shadows are coherent but lights are many",
         ("rows", "visibility_clusters"),
         solve=visibility_clustering.solve, budget=_visibility_clustering_budget,
-        structure="{rows} rows, {clusters} clusters"),
+        structure="{rows} rows, {clusters} clusters", row_setting="rows"),
     SolverInfo(
         'LIGHTSLICE', "LightSlice",
         "LightSlice (Ou and Pellacini 2011): row-column sampling whose light clustering is refined "
         "per slice of similar pixels, so each part of the image gets representatives of the lights "
         "that matter there. Cost slices × lights + slice columns × pixels shadow rays",
         ("slices", "slice_neighbors", "global_clusters", "slice_columns"),
-        solve=lightslice.solve, budget=_lightslice_budget, structure="{rows} slices, {clusters} clusters per slice"),
+        solve=lightslice.solve, budget=_lightslice_budget, structure="{rows} slices, {clusters} clusters per slice",
+        row_setting="slices"),
     SolverInfo(
         'LIGHTCUTS', "Lightcuts",
         "Stochastic lightcuts per slice of similar pixels (Walter et al. 2005, Yuksel 2019): a tree of "

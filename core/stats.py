@@ -24,6 +24,8 @@ class RenderStats:
     solver: the solver that ran; structure: its registry entry's account of what it built (a format
         string over ``rows`` and ``clusters``, see core.solvers.SolverInfo)
     pixel_samples: gather points per pixel; passes: solves they were traced in (one per sample)
+    adaptive: the passes after the first traced only the pixels that need them (``core.adaptive``);
+    adaptive_pixels: those pixels, of window_pixels
     rays_cast: occlusion rays traced (shadow rays); camera_rays: primary rays
     rays_skipped: matrix elements whose unoccluded term was 0, so no ray was cast
     shading_evaluations: unoccluded terms computed without a ray (visibility clustering)
@@ -55,6 +57,9 @@ class RenderStats:
     gather_points: int = 0
     pixel_samples: int = 0
     passes: int = 0
+    adaptive: bool = False
+    adaptive_pixels: int = 0
+    window_pixels: int = 0
     rows: int = 0
     clusters: int = 0
     camera_rays: int = 0
@@ -151,7 +156,10 @@ class RenderStats:
         if self.structure:
             parts.append(self.structure.format(rows=self.rows, clusters=self.clusters)
                          + (" per pass" if self.passes > 1 else ""))
-        if self.pixel_samples > 1:
+        if self.pixel_samples > 1 and self.adaptive:
+            parts.append(f"{self.pixel_samples} samples at {self.adaptive_pixels} of {self.window_pixels} pixels "
+                         "(adaptive), 1 elsewhere")
+        elif self.pixel_samples > 1:
             parts.append(f"{self.pixel_samples} samples")
         if self.budgets:
             ks = [int(k) for _, k in self.budgets]
@@ -178,7 +186,10 @@ class RenderStats:
                                              if k in self.phase_peak_bytes else "")
                   for k, v in self.phase_seconds.items()]
         lines.append(f"  in ray queries {self.ray_seconds:.3f} s ({100 * self.ray_share:.0f} % of wall time)")
-        if self.passes > 1:
+        if self.passes > 1 and self.adaptive:
+            lines.append(f"  adaptive: 1 sample per pixel, then {self.pixel_samples - 1} passes at the "
+                         f"{self.adaptive_pixels} of {self.window_pixels} pixels with edges, a solve each")
+        elif self.passes > 1:
             lines.append(f"  {self.pixel_samples} samples per pixel in {self.passes} passes, a solve each")
         if self.estimate_rays:
             lines.append(f"  error estimate: {self.estimate_rays / 1e6:.2f} M rays (held-out pixels)")

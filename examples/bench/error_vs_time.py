@@ -183,7 +183,8 @@ def render_rowcol(scene, solver, settings: dict, threads: int):
     from rowcol.addon import engine
     scene.render.engine = 'ROWCOL'
     props = scene.rowcol
-    for k, v in {"solver": solver, "threads": threads, "seed": 0, "pixel_samples": 1, **settings}.items():
+    for k, v in {"solver": solver, "threads": threads, "seed": 0, "pixel_samples": 1, "adaptive_samples": False,
+                 **settings}.items():
         setattr(props, k, v)
     img, sec = _timed_still(scene)
     return img, sec, engine.last_stats(scene.name)
@@ -220,7 +221,8 @@ def time_to(points, target):
 
 
 # -- one scene --------------------------------------------------------------------------------------
-def run_scene(name, spec, quick, threads, log, budgets=(), pixel_samples=1, ps_sweep=(), ps_auto=None, ps_split=None):
+def run_scene(name, spec, quick, threads, log, budgets=(), pixel_samples=1, ps_sweep=(), ps_auto=None, ps_split=None,
+              ps_adaptive=()):
     log(f"\n== {name}: {spec.title}")
     path = blend_file(name, quick)
     scene = open_scene(path)
@@ -336,7 +338,7 @@ def run_scene(name, spec, quick, threads, log, budgets=(), pixel_samples=1, ps_s
     #     vpl_count/N paths per pass (the same paths in all, spread over the passes) to decide which
     #     of the two the passes should draw, by error against CPU time.
     ps_rows = ps_sweep_rows(name, spec, scene, tag, setting_key, threads, ref, ref_img, cyc, sigma, prefix, log,
-                            ps_sweep, ps_auto, ps_split)
+                            ps_sweep, ps_auto, ps_split, ps_adaptive)
     rows += ps_rows
 
     # 4. Cycles sweep: the listed sample counts, then doubling until Cycles has taken longer than
@@ -373,32 +375,43 @@ def run_scene(name, spec, quick, threads, log, budgets=(), pixel_samples=1, ps_s
     return rows, summary
 
 
-PS_METHODS = ("brute force", "AUTO")  # the equal-pixel-sample sweep's renderers (and "… V/N" below)
+# the equal-pixel-sample sweep's renderers (and "… V/N" below); "… adaptive": adaptive_samples on
+PS_METHODS = ("brute force", "AUTO", "brute force adaptive", "AUTO adaptive")
 
 
 def ps_sweep_rows(name, spec, scene, tag, setting_key, threads, ref, ref_img, cyc, sigma, prefix, log, ps_sweep,
-                  ps_auto=None, ps_split=None):
+                  ps_auto=None, ps_split=None, ps_adaptive=()):
     """The rows of the equal-pixel-sample sweep (3d): for each N in ps_sweep, brute force (cached in
     .cache/bench/, as the one-sample reference is; N = 1 is that reference), AUTO where N is in
     ps_auto (None: every N), and on scenes with light paths brute force with vpl_count/N paths per
-    pass where N > 1 is in ps_split (None: every N). Method "<renderer> N=<N>"."""
+    pass where N > 1 is in ps_split (None: every N); then for each N of ps_adaptive brute force and (where
+    N is in ps_auto) AUTO with adaptive_samples on (rendered afresh every run: the code under test).
+    Method "<renderer> N=<N>"."""
     from core import png as core_png
     rows = []
     paths = int(spec.rowcol.get("vpl_count", 10000)) if spec.rowcol.get("indirect_bounces", 0) else 0
     # brute force at N > 1 with light paths changed when the passes got their own (2026-12-15)
     per_pass = "_vp1" if paths else ""
+    plan = []
     for n in ps_sweep:
         renders = [("brute force", "BRUTE_FORCE", {})]
         if ps_auto is None or n in ps_auto:
             renders.append(("AUTO", "AUTO", {}))
         if paths and n > 1 and (ps_split is None or n in ps_split):
             renders.append(("brute force V/N", "BRUTE_FORCE", {"vpl_count": max(1, paths // n)}))
+        plan.append((n, renders))
+    for n in ps_adaptive:
+        renders = [("brute force adaptive", "BRUTE_FORCE", {"adaptive_samples": True})]
+        if ps_auto is None or n in ps_auto:
+            renders.append(("AUTO adaptive", "AUTO", {"adaptive_samples": True}))
+        plan.append((n, renders))
+    for n, renders in plan:
         for method, solver, extra in renders:
             settings = {**spec.rowcol, **extra, "pixel_samples": n}
             if method == "brute force" and n == 1:
                 img, sec, stats, cpu, load = (ref_img, float(ref["seconds"]), str(ref["stats"]),
                                               float(ref.get("cpu", np.nan)), float(ref["load"]))
-            elif method.startswith("brute force"):
+            elif method.startswith("brute force") and "adaptive" not in method:
                 def make(settings=settings, method=method):
                     log(f"  {method}, {n} pixel samples (cached afterwards) ...")
                     img, sec, stats = render_rowcol(scene, "BRUTE_FORCE", settings, threads)
@@ -418,7 +431,8 @@ def ps_sweep_rows(name, spec, scene, tag, setting_key, threads, ref, ref_img, cy
                              cycles_sigma=round(sigma, 5), stats=stats, cpu_seconds=round(cpu, 2), load=round(load, 1)))
             log(f"  {method + f' N={n}':<28} {sec:7.1f} s ({cpu:.1f} s CPU, load {load:.1f})  vs brute force "
                 f"{e_bf:.4f}  vs Cycles {e_cy:.4f}  [{stats}]")
-            core_png.write_png(prefix + f"_ps{n}_{method.split()[0].lower()}{'_vn' if extra else ''}.png", img)
+            tail = "_vn" if "vpl_count" in extra else "_adaptive" if extra else ""
+            core_png.write_png(prefix + f"_ps{n}_{method.split()[0].lower()}{tail}.png", img)
     return rows
 
 
@@ -631,6 +645,9 @@ def main(argv=None):
                     help="AUTO only at these of --ps-sweep's counts (default: all)")
     ap.add_argument("--ps-split", type=lambda v: [int(x) for x in v.split(",") if x.strip()], default=None,
                     help="brute force with vpl_count/N paths per pass only at these counts N (default: all > 1)")
+    ap.add_argument("--ps-adaptive", type=lambda v: [int(x) for x in v.split(",") if x.strip()], default=[],
+                    help="also brute force (and AUTO at --ps-auto's counts) with adaptive_samples on at these "
+                         "pixel-sample counts (rendered every run, not cached)")
     ap.add_argument("--converged-spp", type=int, default=0,
                     help="samples per seed of the converged Cycles references (default: the scene's)")
     ap.add_argument("--sweep", default="",
@@ -667,7 +684,8 @@ def main(argv=None):
             if "AUTO" in want:
                 sweep.append(("AUTO", "AUTO", {}))  # the default solver at its default target
             spec = dataclasses.replace(spec, sweep=sweep)
-        run_scene(n, spec, a.quick, a.threads, log, a.budgets, a.pixel_samples, a.ps_sweep, a.ps_auto, a.ps_split)
+        run_scene(n, spec, a.quick, a.threads, log, a.budgets, a.pixel_samples, a.ps_sweep, a.ps_auto, a.ps_split,
+                  a.ps_adaptive)
     # the summary and the combined CSV hold every scene's last run (this one's and earlier ones')
     summaries, all_rows = [], []
     for n in specs:

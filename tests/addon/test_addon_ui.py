@@ -81,15 +81,18 @@ def test_sampling_panel_greys_out_the_default_solver_s_settings_for_brute_force(
     props = bpy.context.scene.rowcol
     props.solver = 'MRCS'
     log = _draw(ui.ROWCOL_PT_sampling)
-    assert [e[1] for e in log] == ["solver", "rows", "columns", "pixel_samples"]
-    assert all(active for _, _, active in log)
+    assert [e[1] for e in log] == ["solver", "rows", "columns", "pixel_samples", "adaptive_samples",
+                                   "adaptive_threshold"]
+    assert all(active for _, name, active in log if name != "adaptive_threshold")
     props.solver = 'BRUTE_FORCE'
     log = _draw(ui.ROWCOL_PT_sampling)
     active = {name: a for _, name, a in log}
     # brute force reads nothing: the default solver's (AUTO's) settings, greyed out
-    assert active == {"solver": True, "target_error": False, "time_limit": False, "pixel_samples": True}
-    # Pixel Samples, as Cycles' samples, sits in Sampling, after the solver's own settings
-    assert [e[1] for e in log][-1] == "pixel_samples"
+    assert active == {"solver": True, "target_error": False, "time_limit": False, "pixel_samples": True,
+                      "adaptive_samples": True, "adaptive_threshold": False}
+    # Pixel Samples, as Cycles' samples, sits in Sampling, after the solver's own settings, then Adaptive
+    # Samples and its threshold (greyed out while it is off)
+    assert [e[1] for e in log][-3:] == ["pixel_samples", "adaptive_samples", "adaptive_threshold"]
 
 
 def test_other_panels_draw():
@@ -120,6 +123,9 @@ def test_every_exposed_setting_is_a_property_as_declared():
         assert (p.name, p.description) == (s.label, s.tooltip), s.name
         if s.type is str:
             assert (p.type, p.default) == ('ENUM', s.default), s.name
+            continue
+        if s.type is bool:
+            assert (p.type, p.default) == ('BOOLEAN', s.default), s.name
             continue
         assert p.type == {int: 'INT', float: 'FLOAT'}[s.type], s.name
         assert p.default == pytest.approx(s.default, rel=1e-7), s.name
@@ -153,6 +159,8 @@ def _other_value(s):
     """A valid value of setting ``s`` other than its default."""
     if s.items is not None:
         return [item[0] for item in s.items if item[0] != s.default][-1]
+    if s.type is bool:
+        return not s.default
     if s.type is float:
         return 0.02 if s.default != 0.02 else 0.03
     return s.default + 1 if s.max is None or s.default < s.max else s.default - 1
@@ -197,7 +205,7 @@ def test_each_solver_draws_its_settings(solver):
     own = SOLVERS[solver].settings
     shown = own or SOLVERS[DEFAULT_SOLVER].settings
     assert log == [("prop", "solver", True)] + [("prop", name, bool(own)) for name in shown] + \
-        [("prop", "pixel_samples", True)]
+        [("prop", "pixel_samples", True), ("prop", "adaptive_samples", True), ("prop", "adaptive_threshold", False)]
 
 
 def test_auto_shows_its_target_and_limit_first_and_after_a_render_what_it_chose(tmp_path):
@@ -277,3 +285,22 @@ def test_the_animation_panel_says_what_tensor_does_with_the_solver():
                          ('LIGHTCUTS', ["Tensor needs Row-Column Sampling or Automatic: frames render on their own"])):
         props.solver = solver
         assert [e[1] for e in _draw(ui.ROWCOL_PT_animation) if e[0] == "label"] == says, solver
+
+
+def test_adaptive_samples_are_properties_drawn_in_sampling_that_reach_the_render(tmp_path):
+    from rowcol.addon import engine, ui
+    props = bpy.context.scene.rowcol
+    rna = props.bl_rna.properties
+    assert (props.adaptive_samples, props.adaptive_threshold) == (False, pytest.approx(0.05))
+    assert rna["adaptive_samples"].type == 'BOOLEAN' and "Pixel Samples" in rna["adaptive_samples"].description
+    props.adaptive_samples = True
+    log = [e for e in _draw(ui.ROWCOL_PT_sampling) if e[0] == "prop"]
+    assert log[-3:] == [("prop", "pixel_samples", True), ("prop", "adaptive_samples", True),
+                        ("prop", "adaptive_threshold", True)]
+    props.adaptive_threshold = 0.2
+    s = props.to_render_settings()
+    assert (s.adaptive_samples, s.adaptive_threshold) == (True, 0.2)
+    scene = U.lit_plane_scene(8, 8)
+    scene.rowcol.pixel_samples, scene.rowcol.adaptive_samples = 4, True
+    U.render_still(scene, tmp_path / "adaptive.exr")
+    assert "4 samples at " in engine.last_stats(scene.name) and "(adaptive)" in engine.last_stats(scene.name)

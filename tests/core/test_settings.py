@@ -19,7 +19,7 @@ STABLE = {
     "pixel_samples": (int, 1), "seed": (int, 0), "threads": (int, 0), "indirect_bounces": (int, 0),
     "vpl_count": (int, 10000), "clamp": (float, 0.01), "temporal": (str, "PER_FRAME"), "frame_chunk": (int, 8),
 }
-NUMERIC = [s for s in SETTINGS if s.items is None]
+NUMERIC = [s for s in SETTINGS if s.items is None and s.type is not bool]
 
 
 def test_the_dataclass_is_the_declarations():
@@ -46,10 +46,14 @@ def test_the_stable_interface_is_unchanged():
 def test_declarations_are_consistent():
     assert len(SETTING) == len(SETTINGS)
     for s in SETTINGS:
-        assert s.type in (int, float, str), s.name
-        assert isinstance(s.default, s.type) and not isinstance(s.default, bool), s.name
+        assert s.type in (int, float, str, bool), s.name
+        assert isinstance(s.default, s.type) and (s.type is bool) == isinstance(s.default, bool), s.name
         assert s.label and len(s.tooltip) > 40, s.name
         assert s.problem(s.default) is None, s.name
+        if s.type is bool:  # a checkbox: no bounds, and only True or False
+            assert s.min is s.max is s.soft_min is s.soft_max is s.step is s.items is None, s.name
+            assert s.problem(not s.default) is None and s.problem(1) and s.problem("yes"), s.name
+            continue
         if s.type is str:
             assert s.items and all(len(item) == 3 for item in s.items), s.name
             continue
@@ -97,7 +101,7 @@ def test_every_solver_reads_declared_sampling_settings(solver):
 
 def test_every_sampling_setting_is_drawn_by_some_solver_or_is_common_to_all():
     sampling = {s.name for s in SETTINGS if s.panel == S.SAMPLING}
-    assert sampling == S._SOLVER_READS | {"solver", "pixel_samples"}
+    assert sampling == S._SOLVER_READS | {"solver", "pixel_samples", "adaptive_samples", "adaptive_threshold"}
 
 
 def test_defaults_and_bounds_are_accepted():
@@ -173,16 +177,20 @@ def test_sampling_shows_the_solver_then_its_settings_then_pixel_samples(solver):
     groups = S.panel_groups(S.SAMPLING, RenderSettings(solver=solver))
     info = SOLVERS[solver]
     assert groups[0] == (True, ("solver",))
-    assert groups[-1] == (True, ("pixel_samples",))  # as Cycles' samples, in Sampling, for every solver
+    # as Cycles' samples, in Sampling, for every solver; the adaptive threshold greyed out while adaptive is off
+    assert groups[-2:] == [(True, ("pixel_samples", "adaptive_samples")), (False, ("adaptive_threshold",))]
     if info.settings:
-        assert groups[1:-1] == [(True, info.settings)]
+        assert groups[1:-2] == [(True, info.settings)]
     else:  # nothing of its own: the default solver's settings, greyed out
-        assert groups[1:-1] == [(False, SOLVERS[DEFAULT_SOLVER].settings)]
+        assert groups[1:-2] == [(False, SOLVERS[DEFAULT_SOLVER].settings)]
+    on = S.panel_groups(S.SAMPLING, RenderSettings(solver=solver, adaptive_samples=True))
+    assert on[-1] == (True, ("adaptive_threshold",))
 
 
 def test_sampling_copes_with_an_unknown_solver():
     groups = S.panel_groups(S.SAMPLING, RenderSettings(solver="NOPE"))
-    assert groups == [(True, ("solver",)), (True, SOLVERS[DEFAULT_SOLVER].settings), (True, ("pixel_samples",))]
+    assert groups == [(True, ("solver",)), (True, SOLVERS[DEFAULT_SOLVER].settings),
+                      (True, ("pixel_samples", "adaptive_samples")), (False, ("adaptive_threshold",))]
 
 
 def test_other_panels_show_their_settings_in_declared_order():

@@ -1,0 +1,208 @@
+"""Adaptive pixel samples (core/adaptive.py, core.render): pass 0 at every pixel, the later passes
+only at the pixels the probe and the contrast flag, each pixel the mean of its own samples."""
+import numpy as np
+import pytest
+
+from core import adaptive as A
+from core import render as R
+from core import shapes
+from core.errors import RenderCancelled
+from core.render import render
+from core.scene import Camera, Materials, Scene, SunLights
+from core.settings import RenderSettings
+
+from scenes import occluded_scene
+
+
+def posts_scene(res=(32, 24), filter_width=0.01) -> Scene:
+    """Six thin posts and a low box (a step in depth, the ground's material) on a ground under a
+    hard sun (angle 0: one light), against a black world: every edge is a silhouette, a step or a
+    sun shadow, and nothing else in the image varies. filter_width 0.01 px: the benchmark files'."""
+    meshes = [(*shapes.plane(8), 0)]
+    for i in range(6):
+        x = -2.5 + i
+        meshes.append((*shapes.box((x - 0.04, -0.04, 0), (x + 0.04, 0.04, 1.5)), 1))
+    meshes.append((*shapes.box((-1.0, 1.0, 0), (1.0, 2.0, 0.4)), 0))
+    v, t, m = shapes.merge(meshes)
+    s = Scene(vertices=v, triangles=t, material_index=m,
+              materials=Materials([[0.6, 0.6, 0.6], [0.8, 0.3, 0.2]], [[0, 0, 0]] * 2, ["ground", "post"]),
+              sun_lights=SunLights(direction=[[0.5, 0.3, -1]], strength=[[3, 3, 3]], angle=[0.0]),
+              camera=Camera.look_at([0, -5, 3], [0, 0, 0.5], fov_y=0.9, aspect=res[0] / res[1]), resolution=res)
+    s.filter_width = filter_width
+    return s
+
+
+def _rel(a, b):
+    return float(np.linalg.norm(a[..., :3] - b[..., :3]) / np.linalg.norm(b[..., :3]))
+
+
+def force_mask(monkeypatch, make):
+    """Replace the detector by make(p) → (p,) bool; returns the list of masks it gave."""
+    given = []
+
+    def fixed(scene, tracer, cam_sel, pattern, window, image, threshold, *rest):
+        m = np.asarray(make(window.pixels), bool)
+        given.append(m)
+        return m
+
+    monkeypatch.setattr(R.adaptive_mask, "mask", fixed)
+    return given
+
+
+BF = dict(solver="BRUTE_FORCE", light_budget=4)
+
+
+def test_one_sample_is_unchanged():
+    s = occluded_scene(60, 16)
+    for solver in ("BRUTE_FORCE", "MRCS"):
+        base = dict(solver=solver, rows=10, columns=20, seed=2)
+        off = render(s, RenderSettings(**base))
+        on = render(s, RenderSettings(**base, adaptive_samples=True))
+        np.testing.assert_array_equal(on.combined, off.combined)
+        np.testing.assert_array_equal(on.depth, off.depth)
+        np.testing.assert_array_equal(on.normal, off.normal)
+        assert on.stats.summary().split(" | ")[1:] == off.stats.summary().split(" | ")[1:]
+
+
+@pytest.mark.parametrize("solver", ["BRUTE_FORCE", "MRCS"])
+def test_the_mask_of_every_pixel_is_the_uniform_render(monkeypatch, solver):
+    s = occluded_scene(60, 16)
+    base = dict(solver=solver, rows=10, columns=20, pixel_samples=4, seed=1)
+    uniform = render(s, RenderSettings(**base))
+    force_mask(monkeypatch, lambda p: np.ones(p, bool))
+    every = render(s, RenderSettings(**base, adaptive_samples=True))
+    np.testing.assert_array_equal(every.combined, uniform.combined)
+    np.testing.assert_array_equal(every.depth, uniform.depth)
+    np.testing.assert_array_equal(every.normal, uniform.normal)
+    assert every.stats.gather_points == uniform.stats.gather_points
+    assert every.stats.error_estimate == uniform.stats.error_estimate
+
+
+def test_a_pixel_is_the_mean_of_its_samples_and_unflagged_pixels_keep_pass_0(monkeypatch):
+    # brute force: a pixel's samples do not depend on which other pixels a pass traces, so a
+    # flagged pixel is the uniform render's and an unflagged one the first pass's alone
+    s = occluded_scene(60, 16)
+    base = dict(BF, pixel_samples=4, seed=1)
+    uniform = render(s, RenderSettings(**base))
+    first = render(s, RenderSettings(**base), passes=[0])  # pass 0's share (1/4) of the image
+    flag = (np.arange(16 * 16) % 3 == 0)
+    force_mask(monkeypatch, lambda p: flag)
+    out = render(s, RenderSettings(**base, adaptive_samples=True))
+    img = out.combined.reshape(-1, 4)
+    np.testing.assert_allclose(img[flag], uniform.combined.reshape(-1, 4)[flag], rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(img[~flag], 4 * first.combined.reshape(-1, 4)[~flag], rtol=1e-6, atol=1e-9)
+    np.testing.assert_array_equal(out.depth.reshape(-1)[flag], uniform.depth.reshape(-1)[flag])
+    np.testing.assert_array_equal(out.depth.reshape(-1)[~flag], first.depth.reshape(-1)[~flag])
+    np.testing.assert_allclose(out.normal.reshape(-1, 3)[flag], uniform.normal.reshape(-1, 3)[flag], atol=1e-6)
+    np.testing.assert_allclose(out.normal.reshape(-1, 3)[~flag], first.normal.reshape(-1, 3)[~flag], atol=1e-6)
+    lit = int(np.count_nonzero(first.depth.reshape(-1) < 1e9))
+    assert out.stats.gather_points < lit + 3 * int(flag.sum()) + 1
+    assert f"4 samples at {int(flag.sum())} of 256 pixels (adaptive)" in out.stats.summary()
+
+
+@pytest.mark.parametrize("filter_width", [0.01, 1.5])
+def test_the_flagged_pixels_hold_the_error_of_one_sample(filter_width):
+    # posts, a step and their sun shadows: the pixels the detector flags (probe; with the 1.5 px
+    # filter the contrast too) hold nearly all of one sample's squared error against 64 samples
+    s = posts_scene(filter_width=filter_width)
+    w, h = s.resolution
+    ref = render(s, RenderSettings(**BF, pixel_samples=64))
+    one = render(s, RenderSettings(**BF, pixel_samples=64), passes=[0])
+    err2 = np.sum((ref.combined[..., :3] - 64 * one.combined[..., :3]) ** 2, -1).reshape(-1)
+    flagged = {}
+    original = A.mask
+
+    def spy(*args, **kwargs):
+        flagged["m"] = original(*args, **kwargs)
+        return flagged["m"]
+
+    R.adaptive_mask.mask = spy
+    try:
+        render(s, RenderSettings(**BF, pixel_samples=64, adaptive_samples=True))
+    finally:
+        R.adaptive_mask.mask = original
+    m = flagged["m"]
+    print(filter_width, m.sum(), err2[m].sum() / err2.sum(), np.count_nonzero(err2 > 1e-8))
+    assert err2[m].sum() >= 0.99 * err2.sum()
+    assert m.sum() < 0.35 * w * h  # and few others
+
+
+@pytest.mark.parametrize("filter_width, share", [(0.01, 0.1), (1.5, 0.45)])
+def test_adaptive_reaches_the_uniform_error_at_a_fraction_of_the_gather_points(filter_width, share):
+    # posts under a hard sun: all the error of few samples is at edges, so adaptive N = 16 is
+    # within 5 % of uniform N = 16's error against a 256-sample reference with a fraction of its
+    # gather points. Measured: at the benchmarks' 0.01 px filter 0.26 % for both against 2.17 % at
+    # one sample, with 6.8 % of the gather points; at Blender's 1.5 px 2.93 % against 2.89 %
+    # (17.8 % at one sample), with 37 %
+    s = posts_scene(filter_width=filter_width)
+    ref = render(s, RenderSettings(**BF, pixel_samples=256)).combined
+    uniform = render(s, RenderSettings(**BF, pixel_samples=16))
+    adaptive = render(s, RenderSettings(**BF, pixel_samples=16, adaptive_samples=True))
+    one = render(s, RenderSettings(**BF))
+    e_u, e_a, e_1 = _rel(uniform.combined, ref), _rel(adaptive.combined, ref), _rel(one.combined, ref)
+    ratio = adaptive.stats.gather_points / uniform.stats.gather_points
+    print(e_1, e_u, e_a, ratio)
+    assert e_a <= 1.05 * e_u and e_u < 0.3 * e_1
+    assert ratio < share
+
+
+def test_contrast_flags_both_sides_of_a_step_and_not_a_gentle_ramp():
+    img = np.ones((6, 8, 3))
+    img[:, 4:] = 2.0
+    img[:, :4] *= np.linspace(1.0, 1.03, 4)[None, :, None]  # a 1 % ramp per pixel
+    flag = A.contrast(img, 0.05).reshape(6, 8)
+    assert flag[:, 3:5].all() and not flag[:, :3].any() and not flag[:, 5:].any()
+    np.testing.assert_array_equal(A.dilate(flag.reshape(-1), 8, 6, 1).reshape(6, 8), np.abs(
+        np.arange(8) - 3.5)[None, :].repeat(6, 0) < 2)
+
+
+def test_same_image_at_any_thread_count(monkeypatch):
+    s = occluded_scene(400, 20)
+    base = dict(solver="MRCS", rows=20, columns=30, pixel_samples=8, adaptive_samples=True, seed=3)
+    a = render(s, RenderSettings(threads=1, chunk_rays=4096, **base))
+    b = render(s, RenderSettings(threads=2, **base))
+    assert a.stats.adaptive_pixels == b.stats.adaptive_pixels > 0 and a.stats.solver == "MRCS"
+    np.testing.assert_array_equal(a.combined, b.combined)
+    np.testing.assert_array_equal(a.depth, b.depth)
+    np.testing.assert_array_equal(a.normal, b.normal)
+
+
+def test_esc_and_previews_with_adaptive_passes(monkeypatch):
+    s = posts_scene((24, 16), filter_width=1.5)
+    monkeypatch.setattr(R, "PREVIEW_SECONDS", 0.0)
+    images = []
+    out = render(s, RenderSettings(**BF, pixel_samples=6, adaptive_samples=True), image=lambda im: images.append(im))
+    assert len(images) >= 1 + 5
+    for im in images[-4:]:  # every preview as bright as the finished image
+        assert im[..., :3].mean() == pytest.approx(out.combined[..., :3].mean(), rel=0.05)
+    passes = []
+    original = R._solve_pass
+
+    def solve_then_press_esc(*args, **kwargs):
+        passes.append(len(args[0]))
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(R, "_solve_pass", solve_then_press_esc)
+    with pytest.raises(RenderCancelled):
+        render(s, RenderSettings(**BF, pixel_samples=6, adaptive_samples=True), cancelled=lambda: len(passes) >= 2)
+    assert len(passes) == 2 and passes[1] < passes[0]  # the second pass: the flagged pixels only
+
+
+def test_tensor_animations_take_adaptive_passes(monkeypatch):
+    # core.tensor samples each pass's rows over every pixel (render(passes=[k]) traces no pass 0, so
+    # no mask), then each frame's render shades its adaptive passes with the chunk's representatives
+    import copy
+
+    from core import tensor
+    frames = [copy.deepcopy(occluded_scene(200, 24)) for _ in range(2)]
+    base = dict(solver="MRCS", rows=16, columns=24, temporal="TENSOR", frame_chunk=2, pixel_samples=4,
+                adaptive_threshold=0.3)
+    adaptive = tensor.render_animation(frames, RenderSettings(**base, adaptive_samples=True))
+    uniform = tensor.render_animation(frames, RenderSettings(**base))
+    for a, u in zip(adaptive, uniform):
+        assert 0 < a.stats.adaptive_pixels < 400 and a.stats.gather_points < u.stats.gather_points
+        assert np.all(np.isfinite(a.combined)) and _rel(a.combined, u.combined) < 0.2
+    force_mask(monkeypatch, lambda p: np.ones(p, bool))
+    every = tensor.render_animation(frames, RenderSettings(**base, adaptive_samples=True))
+    for e, u in zip(every, uniform):
+        np.testing.assert_array_equal(e.combined, u.combined)

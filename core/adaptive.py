@@ -39,6 +39,7 @@ PROBE_SUNS = 4        # the brightest suns whose visibility the probe's hits tes
 FLOOR = 0.1           # the contrast's floor, a share of the image's mean luminance
 DILATE = 0            # pixels the mask grows by (8-neighbourhood)
 CONTRAST_FOOTPRINT = 0.5  # the pixel filter width [px] from which the contrast detector is used
+REUSE_FIRST_PASS_LIGHTS = True  # the adaptive passes shade with pass 0's light set, VPLs and compensation
 LUMA = np.array([0.2126, 0.7152, 0.0722])
 
 

@@ -375,6 +375,7 @@ def render(scene: Scene, settings: RenderSettings | None = None, progress=None, 
         # adaptive pixel samples (core/adaptive.py): pass 0 everywhere, the later passes at ``extra`` only
         adaptive = bool(settings.adaptive_samples) and len(passes) > 1 and passes_only is None
         count = extra = None  # adaptive: (p,) samples per window pixel so far; (k,) the later passes' pixels
+        first_lights = None  # adaptive: pass 0's (direct lights, all lights, VPLs, compensation)
         stats.adaptive = adaptive
         estimate = ErrorEstimate(win.width, streams.estimate)  # held-out pixels (core/error_estimate.py)
         pass_warnings: list[str] = []
@@ -386,15 +387,21 @@ def render(scene: Scene, settings: RenderSettings | None = None, progress=None, 
                 shadow.check_cancel()  # Esc between passes, before the next camera rays
             if adaptive and k and not len(extra):
                 break  # no pixel wants more samples
-            pass_direct = direct_lights
-            if redraw and samples[0] > 0:
-                with stats.phase("lights"):
-                    pass_direct = pass_light_set(scene, settings, samples[0], light_cache)
             label = "" if len(passes) == 1 else f"Sample {samples[-1] + 1}/{n}: "
             lo, hi = k / len(passes), (k + 1) / len(passes)  # this pass's share of the progress
-            # every pass its own light paths (issue 11): their noise averages out over the pixel samples
-            pass_lights, pass_vpls, pass_compensation = pass_indirect(
-                samples[0], pass_direct, lambda f, m, lo=lo, label=label: say(lo, label + m))
+            reuse = adaptive and k > 0 and adaptive_mask.REUSE_FIRST_PASS_LIGHTS
+            if reuse:  # an adaptive pass: pass 0's light set, light paths and compensation (core/adaptive.py)
+                pass_direct, pass_lights, pass_vpls, pass_compensation = first_lights
+            else:
+                pass_direct = direct_lights
+                if redraw and samples[0] > 0:
+                    with stats.phase("lights"):
+                        pass_direct = pass_light_set(scene, settings, samples[0], light_cache)
+                # every pass its own light paths (issue 11): their noise averages out over the pixel samples
+                pass_lights, pass_vpls, pass_compensation = pass_indirect(
+                    samples[0], pass_direct, lambda f, m, lo=lo, label=label: say(lo, label + m))
+            if adaptive and k == 0:
+                first_lights = pass_direct, pass_lights, pass_vpls, pass_compensation
             if not done:
                 stats.lights = len(pass_lights)  # the first pass traced: its direct lights and VPLs
             say(lo, label + "Camera rays")
@@ -422,7 +429,8 @@ def render(scene: Scene, settings: RenderSettings | None = None, progress=None, 
                                                                      label + m)
             radiance, solved, new_warnings, res = _solve_pass(gp, film, pass_lights, shadow, delta, diagonal, settings,
                                                               streams, stats, progress_k, show,
-                                                              None if solve is None else lambda ctx, k=k: solve(ctx, k),
+                                                              None if solve is None else
+                                                              lambda ctx, k=0 if reuse else k: solve(ctx, k),
                                                               vpl.light_identities(len(pass_direct), pass_vpls),
                                                               masked=adaptive and k > 0 and len(extra) < win.pixels)
             solver = solved or solver
@@ -466,6 +474,7 @@ def render(scene: Scene, settings: RenderSettings | None = None, progress=None, 
                 so_far = n / done if not adaptive else (n / count).reshape(win.height, win.width, 1)
                 image(finish_film(total * so_far, scene.film_transparent))  # the image so far, after a pass
                 shown = time.perf_counter()
+        first_lights = None
         stats.solver = solver
         warnings += pass_warnings
         if stats.vpl_dropped:  # over every pass's light paths

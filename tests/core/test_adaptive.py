@@ -190,7 +190,8 @@ def test_esc_and_previews_with_adaptive_passes(monkeypatch):
 
 def test_tensor_animations_take_adaptive_passes(monkeypatch):
     # core.tensor samples each pass's rows over every pixel (render(passes=[k]) traces no pass 0, so
-    # no mask), then each frame's render shades its adaptive passes with the chunk's representatives
+    # no mask), then each frame's render shades its adaptive passes with the chunk's pass-0
+    # representatives (the adaptive passes reuse pass 0's light set)
     import copy
 
     from core import tensor
@@ -202,7 +203,26 @@ def test_tensor_animations_take_adaptive_passes(monkeypatch):
     for a, u in zip(adaptive, uniform):
         assert 0 < a.stats.adaptive_pixels < 400 and a.stats.gather_points < u.stats.gather_points
         assert np.all(np.isfinite(a.combined)) and _rel(a.combined, u.combined) < 0.2
-    force_mask(monkeypatch, lambda p: np.ones(p, bool))
-    every = tensor.render_animation(frames, RenderSettings(**base, adaptive_samples=True))
-    for e, u in zip(every, uniform):
-        np.testing.assert_array_equal(e.combined, u.combined)
+    # the adaptive passes shade with pass 0's representatives (as with its light set)
+    calls = []
+    original = tensor.FrameColumns.__call__
+    monkeypatch.setattr(tensor.FrameColumns, "__call__", lambda self, ctx, k: calls.append(k) or original(self, ctx, k))
+    tensor.render_animation(frames, RenderSettings(**base, adaptive_samples=True))
+    assert calls and set(calls) == {0}
+
+
+def test_the_adaptive_passes_reuse_pass_0s_light_set_and_light_paths(monkeypatch):
+    # a pass at a few pixels costs about its share: no light set, light paths or clamp compensation of
+    # its own (pass 0's are the flagged pixels' neighbours' too, so the image's noise stays alike)
+    from core import vpl
+    s = posts_scene((24, 16), filter_width=1.5)
+    s.sun_lights.angle = np.float32([0.05])  # a sun disc: sampled, so the uniform passes draw their own
+    traced, drawn = [], []
+    vpl_trace, light_set = vpl.trace, R.pass_light_set
+    monkeypatch.setattr(R.vpl, "trace", lambda *a, **k: traced.append(1) or vpl_trace(*a, **k))
+    monkeypatch.setattr(R, "pass_light_set", lambda *a, **k: drawn.append(1) or light_set(*a, **k))
+    base = dict(solver="BRUTE_FORCE", light_budget=4, indirect_bounces=1, vpl_count=200, pixel_samples=6)
+    out = render(s, RenderSettings(**base, adaptive_samples=True))
+    assert out.stats.adaptive_pixels > 0 and (len(traced), len(drawn)) == (1, 0)
+    render(s, RenderSettings(**base))
+    assert (len(traced), len(drawn)) == (1 + 6, 5)

@@ -1,6 +1,7 @@
 """AUTO (core/auto.py): refinements until the estimated error is below the target, or the time
 limit; brute force where cheaper; the solver the first refinement measures to be more efficient."""
 import dataclasses
+import time
 
 import numpy as np
 import pytest
@@ -144,15 +145,34 @@ def test_a_time_limit_is_honoured_within_one_refinement():
     assert np.all(np.isfinite(out.combined))
 
 
+class RayClock:
+    """``auto``'s clock made of the rays a solve has cast (1 µs a ray, the estimate's too), so that
+    a test of the time limit does not depend on the machine's load: the wall clock of two runs of
+    the same refinements can differ by 1.5× on a shared machine, and a limit set from one run's
+    times then lets the other fit one more refinement."""
+
+    def __init__(self, stats):
+        self.stats = stats
+
+    def perf_counter(self) -> float:
+        return 1e-6 * (self.stats.rays_cast + self.stats.estimate_rays)
+
+    def process_time(self) -> float:
+        return time.process_time()
+
+
 def test_the_time_limit_cuts_the_same_refinements_short(monkeypatch):
     """With a limit the refinements are a prefix of the unlimited run's, and each started only
-    when the time it was predicted to take (twice the last one's) fitted."""
+    when the time it was predicted to take (twice the last one's) fitted; timed by the rays cast
+    (``RayClock``), so the same on any machine."""
     scene, light_set = refining("local lights")
     results = {}
     original = auto.solve
 
     def spy(ctx):
-        res = original(ctx)
+        with monkeypatch.context() as m:
+            m.setattr(auto, "time", RayClock(ctx.stats))
+            res = original(ctx)
         results[ctx.settings.time_limit] = res
         return res
 

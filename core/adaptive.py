@@ -32,7 +32,7 @@ import numpy as np
 
 from .gather import PIXEL_CHUNK, PixelPattern, Window, camera_rays
 
-PROBE_RAYS = 8        # camera rays per pixel of the geometric probe (at most N)
+PROBE_RAYS = 16       # camera rays per pixel of the geometric probe (at most N)
 PROBE_ANGLE = 25.0    # degrees between two probe hits' face normals that make an edge
 PROBE_SLOPE = 0.1     # |n0 · (x − x0)| / |x − x0| above which a probe hit leaves the first hit's plane
 PROBE_SUNS = 4        # the brightest suns whose visibility the probe's hits test (one shadow ray each)

@@ -169,7 +169,7 @@ SETTINGS: tuple[Setting, ...] = (
         "adaptive_samples", bool, False, "Adaptive Samples",
         "With Pixel Samples above 1: the first sample at every pixel, the others only at the pixels "
         "where something crosses the pixel's filter footprint: a silhouette, a change of material, a "
-        "crease or step in depth, a sun's shadow edge (8 probe camera rays per pixel and their shadow "
+        "crease or step in depth, a sun's shadow edge (up to 16 probe camera rays per pixel and their shadow "
         "rays to the suns), and with a Pixel Filter of 0.5 px or more contrast with a neighbour in the "
         "first sample's image; every other pixel keeps its one sample. Anti-aliases edges for a "
         "fraction of the time, but does not average out noise away from edges (indirect light's, "

@@ -222,7 +222,7 @@ def time_to(points, target):
 
 # -- one scene --------------------------------------------------------------------------------------
 def run_scene(name, spec, quick, threads, log, budgets=(), pixel_samples=1, ps_sweep=(), ps_auto=None, ps_split=None,
-              ps_adaptive=()):
+              ps_adaptive=(), adaptive_solvers=("BRUTE_FORCE", "AUTO")):
     log(f"\n== {name}: {spec.title}")
     path = blend_file(name, quick)
     scene = open_scene(path)
@@ -338,7 +338,7 @@ def run_scene(name, spec, quick, threads, log, budgets=(), pixel_samples=1, ps_s
     #     vpl_count/N paths per pass (the same paths in all, spread over the passes) to decide which
     #     of the two the passes should draw, by error against CPU time.
     ps_rows = ps_sweep_rows(name, spec, scene, tag, setting_key, threads, ref, ref_img, cyc, sigma, prefix, log,
-                            ps_sweep, ps_auto, ps_split, ps_adaptive)
+                            ps_sweep, ps_auto, ps_split, ps_adaptive, adaptive_solvers)
     rows += ps_rows
 
     # 4. Cycles sweep: the listed sample counts, then doubling until Cycles has taken longer than
@@ -376,16 +376,18 @@ def run_scene(name, spec, quick, threads, log, budgets=(), pixel_samples=1, ps_s
 
 
 # the equal-pixel-sample sweep's renderers (and "… V/N" below); "… adaptive": adaptive_samples on
-PS_METHODS = ("brute force", "AUTO", "brute force adaptive", "AUTO adaptive")
+PS_METHODS = ("brute force", "AUTO", "brute force adaptive", "AUTO adaptive", "MRCS adaptive")
+ADAPTIVE_METHODS = {"BRUTE_FORCE": "brute force adaptive", "AUTO": "AUTO adaptive", "MRCS": "MRCS adaptive"}
 
 
 def ps_sweep_rows(name, spec, scene, tag, setting_key, threads, ref, ref_img, cyc, sigma, prefix, log, ps_sweep,
-                  ps_auto=None, ps_split=None, ps_adaptive=()):
+                  ps_auto=None, ps_split=None, ps_adaptive=(), adaptive_solvers=("BRUTE_FORCE", "AUTO")):
     """The rows of the equal-pixel-sample sweep (3d): for each N in ps_sweep, brute force (cached in
     .cache/bench/, as the one-sample reference is; N = 1 is that reference), AUTO where N is in
     ps_auto (None: every N), and on scenes with light paths brute force with vpl_count/N paths per
-    pass where N > 1 is in ps_split (None: every N); then for each N of ps_adaptive brute force and (where
-    N is in ps_auto) AUTO with adaptive_samples on (rendered afresh every run: the code under test).
+    pass where N > 1 is in ps_split (None: every N); then for each N of ps_adaptive each of
+    adaptive_solvers (AUTO only where N is in ps_auto; MRCS at its defaults, 300 × 900) with
+    adaptive_samples on (rendered afresh every run: the code under test).
     Method "<renderer> N=<N>"."""
     from core import png as core_png
     rows = []
@@ -401,9 +403,8 @@ def ps_sweep_rows(name, spec, scene, tag, setting_key, threads, ref, ref_img, cy
             renders.append(("brute force V/N", "BRUTE_FORCE", {"vpl_count": max(1, paths // n)}))
         plan.append((n, renders))
     for n in ps_adaptive:
-        renders = [("brute force adaptive", "BRUTE_FORCE", {"adaptive_samples": True})]
-        if ps_auto is None or n in ps_auto:
-            renders.append(("AUTO adaptive", "AUTO", {"adaptive_samples": True}))
+        renders = [(ADAPTIVE_METHODS[solver], solver, {"adaptive_samples": True}) for solver in adaptive_solvers
+                   if solver != "AUTO" or ps_auto is None or n in ps_auto]
         plan.append((n, renders))
     for n, renders in plan:
         for method, solver, extra in renders:
@@ -648,6 +649,8 @@ def main(argv=None):
     ap.add_argument("--ps-adaptive", type=lambda v: [int(x) for x in v.split(",") if x.strip()], default=[],
                     help="also brute force (and AUTO at --ps-auto's counts) with adaptive_samples on at these "
                          "pixel-sample counts (rendered every run, not cached)")
+    ap.add_argument("--ps-adaptive-solvers", default="BRUTE_FORCE,AUTO",
+                    help="the solvers of --ps-adaptive (of BRUTE_FORCE, AUTO, MRCS)")
     ap.add_argument("--converged-spp", type=int, default=0,
                     help="samples per seed of the converged Cycles references (default: the scene's)")
     ap.add_argument("--sweep", default="",
@@ -685,7 +688,7 @@ def main(argv=None):
                 sweep.append(("AUTO", "AUTO", {}))  # the default solver at its default target
             spec = dataclasses.replace(spec, sweep=sweep)
         run_scene(n, spec, a.quick, a.threads, log, a.budgets, a.pixel_samples, a.ps_sweep, a.ps_auto, a.ps_split,
-                  a.ps_adaptive)
+                  a.ps_adaptive, tuple(x.strip() for x in a.ps_adaptive_solvers.split(",") if x.strip()))
     # the summary and the combined CSV hold every scene's last run (this one's and earlier ones')
     summaries, all_rows = [], []
     for n in specs:

@@ -132,7 +132,7 @@ def test_adaptive_reaches_the_uniform_error_at_a_fraction_of_the_gather_points(f
     # posts under a hard sun: all the error of few samples is at edges, so adaptive N = 16 is
     # within 5 % of uniform N = 16's error against a 256-sample reference with a fraction of its
     # gather points. Measured: at the benchmarks' 0.01 px filter 0.26 % for both against 2.17 % at
-    # one sample, with 6.8 % of the gather points; at Blender's 1.5 px 2.93 % against 2.89 %
+    # one sample, with 6.8 % of the gather points; at Blender's 1.5 px 2.89 % for both
     # (17.8 % at one sample), with 37 %
     s = posts_scene(filter_width=filter_width)
     ref = render(s, RenderSettings(**BF, pixel_samples=256)).combined

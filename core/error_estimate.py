@@ -34,9 +34,13 @@ one. A point whose lights with a non-zero element are at most s_i is shaded exac
 
 Local lights make the error heavy-tailed (hot spots a few pixels wide), which few uniform pixels
 miss. The pixels are therefore drawn with probability q_p, a defensive mixture of uniform over the
-lit pixels and ∝ the squared luminance of the solver's own first-pass radiance (hot spots are
-bright where a solver over-weights a near light), by systematic sampling along a Morton curve of
-the window (stratified in the image). With count_p the times pixel p was drawn in h draws, the
+lit pixels (what the others leave), ∝ the squared luminance of the solver's own first-pass radiance
+(``RADIANCE_SHARE``: hot spots are bright where a solver over-weights a near light) and ∝ the
+square of the point's strongest unshadowed term from a positional light within about a grid cell
+of it (``NEAR_SHARE``, ``near_light``: hot spots are dark where a solver misses a near light, which
+its image cannot show), by systematic sampling along a Morton curve of the window (stratified in
+the image). Without a positional light near a lit surface (a sky) the near-light share goes to
+the radiance's part, which gives the draws of before that part. With count_p the times pixel p was drawn in h draws, the
 Horvitz–Thompson estimates
 
     ‖I − I_ref‖² ≈ Σ_p count_p / (h q_p) · ‖ΔI_p‖²,
@@ -59,11 +63,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import matrix
-from .lights import DIRECTIONAL, LUMINANCE
+from .lights import DIRECTIONAL, LUMINANCE, ORIENTED
 
 HELD_OUT = 256         # held-out pixel draws per render (h)
 MIN_HELD_OUT = 64      # and at least this many, with few lit pixels all of them
-UNIFORM_SHARE = 0.5    # the uniform part of the defensive mixture q
+RADIANCE_SHARE = 0.25  # the part of the defensive mixture q ∝ the solver's luminance²,
+NEAR_SHARE = 0.25      # its part ∝ the nearest lights' unshadowed luminance² (``near_light``); the rest uniform
+NEAR_CELL_LIGHTS = 2   # ``near_light``'s grid: about this many positional lights a cell on a surface,
+NEAR_PAIRS = 32        # and at most this many (point, light) pairs a gather point on average
+NEAR_CHUNK = 1 << 15   # gather points' cell lookups evaluated at a time
 RAY_SHARE = 0.1        # the held-out pixels' shadow rays per pass: this share of the solver's,
 MIN_RAYS = 1 << 16     # but at least this many (one Embree batch: a cost no render notices)
 NOISE_SHARE = 0.5      # the subsample's noise² may be at most this share of the raw ‖ΔI‖² ...
@@ -122,34 +130,131 @@ class HeldOut:
 
 
 
-def draw(gp, radiance: np.ndarray, width: int, rng: np.random.Generator, draws: int = HELD_OUT):
+def draw(gp, radiance: np.ndarray, width: int, rng: np.random.Generator, draws: int = HELD_OUT, lights=None):
     """Draw held-out gather points: (index (k,) int64 sorted, count (k,) int64, q (k,) float64, draws)
     (``picks``, counted)."""
-    pick, q, n = picks(gp, radiance, width, rng, draws)
+    pick, q, n = picks(gp, radiance, width, rng, draws, lights)
     index, count = np.unique(pick, return_counts=True)
     return index.astype(np.int64), count.astype(np.int64), q[index], n
 
 
-def picks(gp, radiance: np.ndarray, width: int, rng: np.random.Generator, draws: int = HELD_OUT):
+_NEIGHBOURS = np.stack(np.meshgrid([-1, 0, 1], [-1, 0, 1], [-1, 0, 1], indexing="ij"), -1).reshape(-1, 3)
+
+
+def _near_cells(x, lp, lo, hi, h):
+    """The lights' grid of cell size ``h`` over their box [lo, hi] and the cells around each point
+    x (m, 3): (order (n,) the lights sorted by cell, start (c,), count (c,) of each occupied cell
+    in that order, [(points (k,), their occupied cell (k,))] for each of the 27 neighbour offsets),
+    or None when the grid's cells would not fit in int64 keys."""
+    dims = np.floor((hi - lo) / h).astype(np.int64) + 1
+    if float(np.prod(dims.astype(np.float64))) > 2.0 ** 62:
+        return None
+    cell = np.floor((lp - lo) / h).astype(np.int64)
+    key = (cell[:, 0] * dims[1] + cell[:, 1]) * dims[2] + cell[:, 2]
+    order = np.argsort(key, kind="stable")
+    ukey, start, count = np.unique(key[order], return_index=True, return_counts=True)
+    gc = np.floor((x - lo) / h)
+    gc = np.clip(np.nan_to_num(gc, nan=-2.0), -2, dims + 1).astype(np.int64)
+    found = []
+    for off in _NEIGHBOURS:
+        c = gc + off
+        inside = np.all((c >= 0) & (c < dims), axis=1)
+        k = (c[:, 0] * dims[1] + c[:, 1]) * dims[2] + c[:, 2]
+        at = np.minimum(np.searchsorted(ukey, k), len(ukey) - 1)
+        hit = inside & (ukey[at] == k)
+        found.append((np.flatnonzero(hit), at[hit]))
+    return order, start, count, found
+
+
+def near_light(gp, lights) -> np.ndarray:
+    """(m,) float64 for each gather point the largest unshadowed term lum(I_j) cos θ_i cos θ_j /
+    max(d², d2_min, r²) of the positional lights in the 27 cells around it of a grid over the
+    lights (cell size: about NEAR_CELL_LIGHTS lights a cell were they spread on a surface, halved
+    until the pairs are at most NEAR_PAIRS a point); 0 where none is near. A proxy of where a near
+    light puts a hot spot (no BRDF, spot cone or visibility), for ``picks``: O(m · pairs), no
+    (points × lights) array."""
+    m = len(gp)
+    out = np.zeros(m)
+    idx = np.flatnonzero(lights.kind != DIRECTIONAL) if len(lights) else np.zeros(0, np.int64)
+    if m == 0 or len(idx) == 0:
+        return out
+    y = np.asarray(lights.intensity[idx], np.float64) @ LUMINANCE
+    idx = idx[np.isfinite(y) & (y > 0)]
+    if len(idx) == 0:
+        return out
+    lp = np.asarray(lights.position[idx], np.float64)
+    y = np.asarray(lights.intensity[idx], np.float64) @ LUMINANCE
+    lo, hi = lp.min(0), lp.max(0)
+    extent = float(np.max(hi - lo))
+    if not extent > 0:
+        return out
+    x = np.asarray(gp.position, np.float64)
+    h = extent * np.sqrt(NEAR_CELL_LIGHTS / len(idx))
+    for _ in range(8):
+        grid = _near_cells(x, lp, lo, hi, h)
+        if grid is None:
+            return out
+        order, start, count, found = grid
+        pairs = sum(int(count[at].sum()) for _, at in found)
+        if pairs <= NEAR_PAIRS * m:
+            break
+        h /= max(np.sqrt(pairs / (NEAR_PAIRS * m)), 1.5)
+    else:
+        return out
+    normal = np.asarray(gp.normal, np.float64)
+    oriented = lights.kind[idx] == ORIENTED
+    ln = np.asarray(lights.normal[idx], np.float64)
+    two_sided = np.asarray(lights.two_sided[idx], bool)
+    floor = np.maximum(np.maximum(lights.d2_min[idx], lights.soft_r2[idx]).astype(np.float64), 1e-30)
+    for points, at in found:
+        for a in range(0, len(points), NEAR_CHUNK):
+            cells = at[a:a + NEAR_CHUNK]
+            cnt = count[cells]
+            rows = np.repeat(points[a:a + NEAR_CHUNK], cnt)
+            ends = np.cumsum(cnt)  # the pairs of these points, each cell's lights in a run
+            j = order[np.repeat(start[cells] - ends + cnt, cnt) + np.arange(len(rows))]
+            w = lp[j] - x[rows]
+            d2 = np.einsum("ij,ij->i", w, w)
+            d = np.sqrt(np.maximum(d2, 1e-300))
+            cos_i = np.maximum(np.einsum("ij,ij->i", normal[rows], w), 0) / d
+            cos_j = -np.einsum("ij,ij->i", ln[j], w) / d
+            cos_j = np.where(oriented[j], np.where(two_sided[j], np.abs(cos_j), np.maximum(cos_j, 0)), 1.0)
+            u = y[j] * cos_i * cos_j / np.maximum(d2, floor[j])
+            np.maximum.at(out, rows, np.where(np.isfinite(u), u, 0.0))
+    return out
+
+
+def picks(gp, radiance: np.ndarray, width: int, rng: np.random.Generator, draws: int = HELD_OUT, lights=None):
     """The held-out draws: (pick (draws,) int64 gather point of each draw in draw order, q (m,)
     float64 the probability of each gather point per draw, draws).
 
     gp: the pass's gather points (one per pixel at most); radiance: (m, 3) the solver's radiance of
-    them (the importance; zeros give uniform draws); q_i = UNIFORM_SHARE/m + (1 − UNIFORM_SHARE) ·
-    L_i²/ΣL² with L the luminance; ``draws`` systematic draws along the Morton curve of the window.
-    With at most ``draws`` gather points, every one is taken once (q = 1/m, count 1, draws = m:
-    the estimate is then exact)."""
+    them; lights: the pass's lights (None: no near-light part). q_i = (1 − RADIANCE_SHARE − NEAR_SHARE)/m +
+    RADIANCE_SHARE · L_i²/ΣL² + NEAR_SHARE · N_i²/ΣN² with L the radiance's luminance and N
+    ``near_light``; without a near light anywhere its share goes to the radiance's part (½ uniform,
+    ½ L²: the draws of before it), without radiance both go to the uniform part; ``draws``
+    systematic draws along the Morton curve of the window. With at most ``draws`` gather points,
+    every one is taken once (q = 1/m, count 1, draws = m: the estimate is then exact)."""
     m = len(gp)
     if m == 0:
         return np.zeros(0, np.int64), np.zeros(0), 0
     if m <= max(draws, MIN_HELD_OUT):
         return np.arange(m, dtype=np.int64), np.full(m, 1.0 / m), m
-    lum2 = _luminance(np.asarray(radiance, np.float64)) ** 2
-    lum2 = np.where(np.isfinite(lum2), lum2, 0.0)
-    total = lum2.sum()
-    q = np.full(m, 1.0 / m)
-    if total > 0:
-        q = UNIFORM_SHARE * q + (1.0 - UNIFORM_SHARE) * lum2 / total
+
+    def part(p):
+        p = np.where(np.isfinite(p), p, 0.0)
+        total = p.sum()
+        return (p, total) if total > 0 and np.isfinite(total) else (None, 0.0)
+
+    lum2, lum_total = part(_luminance(np.asarray(radiance, np.float64)) ** 2)
+    near2, near_total = part(near_light(gp, lights) ** 2) if lights is not None else (None, 0.0)
+    near_share = NEAR_SHARE if near2 is not None else 0.0
+    radiance_share = RADIANCE_SHARE + NEAR_SHARE - near_share if lum2 is not None else 0.0
+    q = (1.0 - radiance_share - near_share) * np.full(m, 1.0 / m)  # the uniform part: what is left
+    if lum2 is not None:
+        q = q + radiance_share * lum2 / lum_total
+    if near2 is not None:
+        q = q + near_share * near2 / near_total
     order = morton_order(gp.pixel, width)
     cdf = np.cumsum(q[order])
     cdf /= cdf[-1]
@@ -353,7 +458,7 @@ def held_out(gp, radiance, width, lights, tracer, delta, rng, stats=None, draws:
              solver_rays: int | None = None) -> HeldOut:
     """Draw held-out gather points (``picks``) and estimate their exact radiance
     (``exact_radiance``) with ``ray_budget(solver_rays)`` rays shared by ``allot`` (None: exact)."""
-    pick, q, n_draws = picks(gp, radiance, width, rng, draws)
+    pick, q, n_draws = picks(gp, radiance, width, rng, draws, lights)
     index, count = np.unique(pick, return_counts=True)
     weight = count / (n_draws * q[index])
     per_point = allot(ray_budget(solver_rays), weight, np.asarray(radiance)[index], len(lights))

@@ -17,9 +17,16 @@ SWEEP = [("MRCS", dict(rows=20, columns=40)), ("MRCS", dict(rows=60, columns=120
 
 @pytest.fixture(scope="module", params=list(KINDS))
 def kind(request):
+    """(name, scene, light set, ref(seed)): brute force of the same seed, so of the same light set
+    (the seed also draws the light paths: the error estimated is the solver's against its own)."""
     scene, light_set = KINDS[request.param]()
-    ref = render(scene, RenderSettings(solver="BRUTE_FORCE", **light_set))
-    return request.param, scene, light_set, ref.combined
+    refs = {}
+
+    def ref(seed):
+        if seed not in refs:
+            refs[seed] = render(scene, RenderSettings(solver="BRUTE_FORCE", seed=seed, **light_set)).combined
+        return refs[seed]
+    return request.param, scene, light_set, ref
 
 
 @pytest.mark.parametrize("solver,budget", SWEEP)
@@ -27,7 +34,7 @@ def test_the_estimate_is_within_2x_of_the_true_error_over_seeds(kind, solver, bu
     name, scene, light_set, ref = kind
     for seed in range(3):
         out = render(scene, RenderSettings(solver=solver, seed=seed, **budget, **light_set))
-        true = rel_l2(out.combined, ref)
+        true = rel_l2(out.combined, ref(seed))
         est = out.stats.error_estimate
         assert true > 1e-3, (name, solver, seed)  # a sweep point with an error to estimate
         assert 0.5 * true <= est <= 2.0 * true, (name, solver, budget, seed, est, true)
@@ -145,3 +152,80 @@ def test_the_held_out_pixels_cost_a_tenth_of_the_solver_s_rays():
     assert st.estimate_rays < 0.02 * error_estimate.HELD_OUT * st.lights
     true = rel_l2(out.combined, ref)
     assert 0.5 * true <= st.error_estimate <= 2.0 * true, (st.error_estimate, true)
+
+
+@pytest.fixture(scope="module")
+def hot_spot():
+    """The box room of AUTO's bench (``kinds.refining``: 64×48, 3000 light paths) under MRCS 300×900,
+    whose error sits in a few pixels by the walls where a light path ended near the surface (the
+    worst pixel carries 86 % of the squared error, seed 0): (scene, light set, the pass's gather
+    points, the solver's radiance of them, its lights, the window width, each point's true
+    squared error against brute force)."""
+    import kinds
+    scene, light_set = kinds.refining("area light + bounce")
+    seen = {}
+    add_pass = error_estimate.ErrorEstimate.add_pass
+
+    def spy(self, gp, radiance, lights, *args, **kw):
+        seen.update(gp=gp, radiance=np.asarray(radiance), lights=lights, width=self.width)
+        return add_pass(self, gp, radiance, lights, *args, **kw)
+
+    ref = render(scene, RenderSettings(solver="BRUTE_FORCE", **light_set)).combined
+    mp = pytest.MonkeyPatch()
+    mp.setattr(error_estimate.ErrorEstimate, "add_pass", spy)
+    try:
+        out = render(scene, RenderSettings(solver="MRCS", rows=300, columns=900, **light_set))
+    finally:
+        mp.undo()
+    gp = seen["gp"]
+    err2 = np.sum((out.combined[..., :3].reshape(-1, 3)[gp.pixel].astype(np.float64)
+                   - ref[..., :3].reshape(-1, 3)[gp.pixel]) ** 2, 1)
+    return scene, light_set, gp, seen["radiance"], seen["lights"], seen["width"], err2
+
+
+def _pixel_estimates(hot_spot, seeds):
+    """Σ count/(h q) · err² over the held-out draws of each seed, ÷ the true Σ err²."""
+    _, _, gp, radiance, lights, width, err2 = hot_spot
+    out = []
+    for seed in seeds:
+        pick, q, n = error_estimate.picks(gp, radiance, width, np.random.default_rng(seed), lights=lights)
+        out.append(np.sum(err2[pick] / (n * q[pick])) / err2.sum())
+    return np.array(out)
+
+
+def test_near_light_draws_are_unbiased_and_find_the_hot_spots(hot_spot, monkeypatch):
+    """The held-out pixels' squared error with q's near-light part: over 300 draws its mean is the
+    true squared error (within 4 standard errors) and every draw is within 4× of it (the error
+    within 2×). Without that part (uniform and the solver's luminance², the draws before) the
+    mean is unbiased too but the hot spot is missed or over-counted: fewer than 1 draw in 5 is
+    within 4×."""
+    *_, err2 = hot_spot
+    assert np.sort(err2)[-1] > 0.5 * err2.sum()  # one pixel carries most of the squared error
+    est = _pixel_estimates(hot_spot, range(300))
+    assert abs(est.mean() - 1) <= 4 * est.std(ddof=1) / np.sqrt(len(est)), (est.mean(), est.std())
+    assert np.all((est >= 0.25) & (est <= 4)), (est.min(), est.max())
+    monkeypatch.setattr(error_estimate, "NEAR_SHARE", 0.0)  # ½ uniform, ½ luminance²: the draws of before
+    monkeypatch.setattr(error_estimate, "RADIANCE_SHARE", 0.5)
+    before = _pixel_estimates(hot_spot, range(100))
+    assert np.mean((before >= 0.25) & (before <= 4)) < 0.2
+
+
+def test_near_light_sees_the_light_paths_by_the_walls(hot_spot):
+    """``near_light`` is 0 away from every light and largest where a light sits by the surface:
+    the hot pixel has one of the largest values."""
+    _, _, gp, _, lights, _, err2 = hot_spot
+    near = error_estimate.near_light(gp, lights)
+    assert np.all(np.isfinite(near)) and np.all(near >= 0) and np.any(near == 0)
+    assert np.mean(near > near[np.argmax(err2)]) < 0.02
+
+
+def test_the_estimate_brackets_a_hot_spot_error_within_2x_over_seeds(hot_spot):
+    """The whole render's estimate (held-out pixels, their light subsample) on the hot-spot box for
+    three seeds, each against brute force of its own light set; the draws before q's near-light
+    part gave 0.32× and 2.25× of the truth at seeds 0 and 2."""
+    scene, light_set = hot_spot[:2]
+    for seed in range(3):
+        ref = render(scene, RenderSettings(solver="BRUTE_FORCE", seed=seed, **light_set)).combined
+        out = render(scene, RenderSettings(solver="MRCS", rows=300, columns=900, seed=seed, **light_set))
+        true = rel_l2(out.combined, ref)
+        assert 0.5 * true <= out.stats.error_estimate <= 2.0 * true, (seed, out.stats.error_estimate, true)

@@ -88,8 +88,9 @@ def fresnel_dielectric(cos, eta):
     cos = np.abs(cos)
     g2 = eta * eta - 1 + cos * cos
     g = np.sqrt(np.maximum(g2, 0))
-    a = (g - cos) / np.maximum(g + cos, 1e-30)
-    b = (cos * (g + cos) - 1) / (cos * (g - cos) + 1)
+    plus, minus = g + cos, g - cos  # each once (the same values as written out twice)
+    a = minus / np.maximum(plus, 1e-30)
+    b = (cos * plus - 1) / (cos * minus + 1)
     return np.where(g2 > 0, 0.5 * a * a * (1 + b * b), 1.0)
 
 
@@ -366,8 +367,12 @@ def lobe_terms(g, w, d2, normal, view, diffuse, f0, alpha):
     lobe = f0[rows]
     if lobe.shape[1] == 3:
         lobe = _schlick_lobe(lobe, np.asarray(alpha)[rows], n_dot_v[:, 0].astype(np.float64))
-    inv_d = 1 / np.sqrt(np.maximum(d2[rows], np.float32(1e-30)))
-    lx, ly, lz = (c[rows] * inv_d for c in w)
+    every = len(rows) == len(g)  # all receivers glossy: the block's own arrays, no gathers or scatters
+
+    def part(x):
+        return x if every else x[rows]
+    inv_d = 1 / np.sqrt(np.maximum(part(d2), np.float32(1e-30)))
+    lx, ly, lz = (part(c) * inv_d for c in w)
     hx, hy, hz = lx + v[:, 0:1], ly + v[:, 1:2], lz + v[:, 2:3]
     hn = np.sqrt(hx * hx + hy * hy + hz * hz)
     hn = np.where(hn > 0, 1 / np.maximum(hn, 1e-30), 0)
@@ -377,12 +382,19 @@ def lobe_terms(g, w, d2, normal, view, diffuse, f0, alpha):
               + (hx * n[:, 1:2] - hy * n[:, 0:1]) ** 2)  # |h × n|²
     n_dot_l = np.clip(lx * n[:, 0:1] + ly * n[:, 1:2] + lz * n[:, 2:3], 0, 1)
     v_dot_h = np.clip(hx * v[:, 0:1] + hy * v[:, 1:2] + hz * v[:, 2:3], 0, 1)
-    gr = g[rows]
+    gr = part(g)
 
     def term(weight, colour):
-        full = np.zeros_like(g)
-        full[rows] = weight
-        full[~np.isfinite(full)] = 0
+        """weight: a new array of this function's own (the D·Vis one is reused by the later terms
+        after its non-finite elements are zeroed in place: 0 · x is then 0 or non-finite, zeroed
+        again, as x times the non-finite element was), so no copy is made where every is set."""
+        if every:
+            full = weight
+        else:
+            full = np.zeros_like(g)
+            full[rows] = weight
+        if not np.isfinite(np.add.reduce(full, axis=None)):  # a NaN or ±∞ element (or a sum past float32)
+            full[~np.isfinite(full)] = 0
         out = np.zeros_like(diffuse, dtype=np.float64)
         out[rows] = colour
         terms.append((full, out))

@@ -180,6 +180,42 @@ def test_lobe_terms_are_the_principled_formula():
     np.testing.assert_allclose(got, expected, rtol=2e-4, atol=1e-7)
 
 
+def test_lobe_terms_bit_for_bit_with_and_without_plain_receivers():
+    """A block whose receivers are all glossy (its arrays used as they are) gives each receiver
+    the weights it gets in a block with Lambert receivers too (gathered and scattered rows), bit
+    for bit, and every term's weight is 0 (never NaN or ±∞) where an element's G is not finite."""
+    b, nl = 5, 30
+    view, light = _directions(b, nl)
+    diffuse, lobe, alpha = brdf.receiver_parameters(RNG.uniform(0.05, 1, (b, 3)), [0, 1, 0.5, 0, 0.3],
+                                                    [0.5, 0.3, 0.7, 0.2, 0.9], [0.04, 0.04, 0.02, 0.11, 0.0],
+                                                    view[:, 2], specular_tint=RNG.uniform(0.2, 1, (b, 3)),
+                                                    coat_weight=[0, 0, 0.7, 1, 0])
+    g = (light[..., 2] * RNG.uniform(0.5, 2, (b, nl))).astype(np.float32)
+    g[1, 3], g[2, 7], g[4, 0] = np.inf, np.nan, np.inf
+    d2 = RNG.uniform(0.5, 4, (b, nl)).astype(np.float32)
+    w = [(light[..., i] * np.sqrt(d2)).astype(np.float32) for i in range(3)]
+    normal = np.tile(np.float32([0, 0, 1]), (b, 1))
+    alpha = alpha.astype(np.float32)
+    with np.errstate(invalid="ignore"):  # ∞ · 0 in the non-finite elements, zeroed after
+        glossy = brdf.lobe_terms(g, w, d2, normal, view.astype(np.float32), diffuse, lobe, alpha)
+    assert len(glossy) == 6  # Lambert, D·Vis, (1 − c)⁵, c(1 − c)⁶, s(c; η), coat
+
+    def with_plain(x):  # each receiver twice, the copy made a Lambert one (no lobe) below
+        return np.repeat(x, 2, axis=0)
+    plain_lobe = np.repeat(lobe, 2, axis=0)
+    plain_lobe[1::2] = 0
+    with np.errstate(invalid="ignore"):
+        mixed = brdf.lobe_terms(with_plain(g), [with_plain(c) for c in w], with_plain(d2), with_plain(normal),
+                                with_plain(view.astype(np.float32)), with_plain(diffuse), plain_lobe,
+                                with_plain(alpha))
+    assert len(mixed) == len(glossy)
+    for (wa, ca), (wb, cb) in zip(glossy[1:], mixed[1:]):
+        np.testing.assert_array_equal(wa, wb[0::2])
+        assert not np.any(wb[1::2]) and not np.any(cb[1::2])
+        np.testing.assert_array_equal(ca, cb[0::2])
+        assert np.all(np.isfinite(wa)) and wa[1, 3] == 0 and wa[2, 7] == 0 and wa[4, 0] == 0
+
+
 def test_schlick_colour_layout_is_a_metal():
     # a (k, 3) F0 colour (the former layout) is read as a metal of that colour
     b, nl = 4, 16

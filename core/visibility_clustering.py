@@ -41,41 +41,75 @@ if TYPE_CHECKING:
 
 TERM_CHUNK = 4096  # lights per chunk while building RowTerms (bounds the float64 temporaries)
 SPLIT_CHUNK = 2048  # split points per chunk of the split costs' dot products (cache-sized pieces)
+SPLIT_PIECE = 1 << 15  # lights per piece of a cluster's gathered row terms (memory O(SPLIT_PIECE·r))
 
 
 @dataclass
 class RowTerms:
-    """Per-light sums over the sampled rows (r rows, n lights), float64.
+    """Per-light sums over the sampled rows (r rows, n lights).
 
-    q: (n, 2r) the two per-light rows the split costs take prefix sums of, side by side:
-    q[:, :r] = w_j v_j and q[:, r:] = b_j − 2 a_j with b_j = (S_ij²)_i (RGB summed),
-    a_j = b_j ⊙ v_j, v_j = (V_ij)_i; A: (n,) Σ_i a_ij; w: (n,) representative weight Σ_i S_ij."""
-    q: np.ndarray
+    The split costs take prefix sums of two per-light rows side by side, q_j = [w_j v_j | b_j − 2 a_j]
+    (2r float64), with b_j = (S_ij²)_i (RGB summed), a_j = b_j ⊙ v_j, v_j = (V_ij)_i; ``rows`` gathers
+    them for some lights. Stored: v (n, r) bool, B (n, r) float64 = b − 2a (= ±b), A: (n,) Σ_i a_ij,
+    w: (n,) representative weight Σ_i S_ij. w_j v_j is formed from w and v where it is gathered (the
+    same float64 values as storing it): 9·r bytes per light instead of 16·r."""
+    v: np.ndarray
+    B: np.ndarray
     A: np.ndarray
     w: np.ndarray
 
     @property
     def r(self) -> int:
-        return self.q.shape[1] // 2
+        return self.B.shape[1]
+
+    def rows(self, index) -> np.ndarray:
+        """q for the lights ``index`` (int array): (len(index), 2r) float64 [w v | b − 2a], a new array."""
+        r = self.r
+        out = np.empty((len(index), 2 * r))
+        np.multiply(self.w[index, None], self.v[index], out=out[:, :r])
+        np.take(self.B, index, axis=0, out=out[:, r:])
+        return out
 
     @staticmethod
-    def from_rows(S: np.ndarray, V: np.ndarray) -> "RowTerms":
-        """S: (r, n, 3) unoccluded RGB shading on the rows; V: (r, n) bool visibility. Built in
-        chunks of TERM_CHUNK lights: the only O(n·r) array is q."""
+    def from_rows(S, V: np.ndarray) -> "RowTerms":
+        """S: (r, n, 3) float32 unoccluded RGB shading on the rows, or a list of its pieces of TERM_CHUNK
+        lights (``rows_split(pieces=True)``: emptied here, each piece freed once its terms are
+        built); V: (r, n) bool visibility. Built in chunks of TERM_CHUNK lights."""
         r, n = V.shape
-        q = np.empty((n, 2 * r))
+        v = np.ascontiguousarray(V.T)
+        B = np.empty((n, r))
         A, w = np.empty(n), np.empty(n)
-        for a in range(0, n, TERM_CHUNK):
-            sl = slice(a, min(a + TERM_CHUNK, n))
-            s64 = S[:, sl].astype(np.float64)
+        pieces = S if isinstance(S, list) else None
+        a = 0
+        while a < n:
+            if pieces is not None:
+                s32 = pieces.pop(0)
+                sl = slice(a, a + s32.shape[1])
+            else:
+                sl = slice(a, min(a + TERM_CHUNK, n))
+                s32 = S[:, sl]
+            s64 = s32.astype(np.float64)
+            del s32
             b = np.einsum("rnc,rnc->nr", s64, s64)
-            v = V[:, sl].T.astype(np.float64)
+            vf = V[:, sl].T.astype(np.float64)  # F-ordered, as ab and so A's sums were before (bit-identical)
             w[sl] = s64.sum(axis=(0, 2))
-            ab = b * v
+            ab = b * vf
             A[sl] = ab.sum(1)
-            np.multiply(w[sl, None], v, out=q[sl, :r])
-            np.subtract(b, 2 * ab, out=q[sl, r:])
-        return RowTerms(q, A, w)
+            np.subtract(b, 2 * ab, out=B[sl])
+            a = sl.stop
+        return RowTerms(v, B, A, w)
+
+
+def _q_sum(t: RowTerms, members) -> np.ndarray:
+    """Σ_{j∈members} q_j (2r,) float64, one sequential sum in members' order (as q[members].sum(0)),
+    SPLIT_PIECE lights at a time."""
+    s = None
+    for a in range(0, len(members), SPLIT_PIECE):
+        Q = t.rows(members[a:a + SPLIT_PIECE])
+        if s is not None:
+            Q[0] += s
+        s = Q.sum(0)
+    return s if s is not None else np.zeros(2 * t.r)
 
 
 def cluster_cost(t: RowTerms, members) -> float:
@@ -83,7 +117,7 @@ def cluster_cost(t: RowTerms, members) -> float:
     W = float(t.w[members].sum())
     if not W > 0:
         return 0.0
-    s = t.q[members].sum(0)
+    s = _q_sum(t, members)
     c = t.A[members].sum() + s[:t.r] @ s[t.r:] / W
     return max(0.0, float(c))
 
@@ -100,24 +134,48 @@ def direct_cost(S: np.ndarray, V: np.ndarray, members) -> float:
     return float(per_rep @ (w / w.sum()))
 
 
+def _prefix_pieces(t: RowTerms, order, stop: int):
+    """(a, Q) for the pieces of SPLIT_PIECE lights (a multiple of SPLIT_CHUNK) of order[:stop]: Q the
+    running sums of q[order] over rows a:a + len(Q), one sequential sum carried between pieces."""
+    piece = max(1, SPLIT_PIECE // SPLIT_CHUNK) * SPLIT_CHUNK
+    carry = None
+    for a in range(0, stop, piece):
+        Q = t.rows(order[a:min(a + piece, stop)])
+        if carry is not None:
+            Q[0] += carry
+        clustering.prefix_sums(Q)  # [Σ w v | Σ (b − 2a)] of the first lights
+        carry = Q[-1]
+        yield a, Q
+
+
 def _split_costs(t: RowTerms, order):
     """Costs of the left and right parts for every split point of lights in ``order``: two
-    (len(order) − 1,) float64 arrays, clamped at 0. One gather and one prefix sum of q[order];
-    the dot products in chunks of SPLIT_CHUNK split points."""
+    (len(order) − 1,) float64 arrays, clamped at 0. Prefix sums of q[order], gathered SPLIT_PIECE
+    lights at a time (a larger cluster takes them twice: once for the totals, once for the dot
+    products, the same sums); the dot products in chunks of SPLIT_CHUNK split points."""
     r = t.r
     w = t.w[order]
     W = np.cumsum(w)[:-1]
-    Q = t.q[order]
-    clustering.prefix_sums(Q)  # [Σ w v | Σ (b − 2a)] of the first lights
     SA = np.cumsum(t.A[order])
-    WT, PT, BT, AT = w.sum(), Q[-1, :r].copy(), Q[-1, r:].copy(), SA[-1]
+    WT, AT = w.sum(), SA[-1]
     SA = SA[:-1]
+    n = len(order)
+    if n <= max(1, SPLIT_PIECE // SPLIT_CHUNK) * SPLIT_CHUNK:  # one piece: its last row is the total
+        pieces = list(_prefix_pieces(t, order, n))
+        Q = pieces[-1][1]
+    else:
+        for _, Q in _prefix_pieces(t, order, n):
+            pass  # only the last piece's last row, the totals, is kept
+        pieces = _prefix_pieces(t, order, n - 1)
+    PT, BT = Q[-1, :r].copy(), Q[-1, r:].copy()
     dot_left, dot_right = np.empty(len(W)), np.empty(len(W))
-    for a in range(0, len(W), SPLIT_CHUNK):
-        sl = slice(a, min(a + SPLIT_CHUNK, len(W)))
-        P, B = Q[sl, :r], Q[sl, r:]
-        dot_left[sl] = np.einsum("ij,ij->i", P, B)
-        dot_right[sl] = np.einsum("ij,ij->i", PT - P, BT - B)
+    for a0, Q in pieces:
+        for a in range(a0, min(a0 + len(Q), len(W)), SPLIT_CHUNK):
+            sl = slice(a, min(a + SPLIT_CHUNK, len(W)))
+            P, B = Q[sl.start - a0:sl.stop - a0, :r], Q[sl.start - a0:sl.stop - a0, r:]
+            dot_left[sl] = np.einsum("ij,ij->i", P, B)
+            dot_right[sl] = np.einsum("ij,ij->i", PT - P, BT - B)
+        del Q
     with np.errstate(divide="ignore", invalid="ignore"):
         left = SA + np.where(W > 0, dot_left / W, 0.0)
         WR = WT - W
@@ -435,23 +493,32 @@ def shade_with_clustered_visibility(gp: GatherPoints, lights: LightSet, labels, 
     return out, shaded
 
 
-def rows_split(gp: GatherPoints, lights: LightSet, tracer, delta, stats=None, progress=None):
+def rows_split(gp: GatherPoints, lights: LightSet, tracer, delta, stats=None, progress=None, pieces: bool = False):
     """Sampled rows as (S (r, n, 3) float32 unoccluded shading, V (r, n) bool visibility). V is
     traced for every element, also where S = 0: a representative lends its visibility to the
-    lights of its cluster wherever they shade, whether or not it shades there itself."""
-    S = np.zeros((len(gp), len(lights), 3), np.float32)
-    V = np.zeros((len(gp), len(lights)), bool)
+    lights of its cluster wherever they shade, whether or not it shades there itself.
+    pieces: S as a list of its light slices S[:, a:a + TERM_CHUNK] (the same values), so that
+    ``RowTerms.from_rows`` can free each once it is used (at 1M lights and 300 rows S is 3.6 GB)."""
+    r, n = len(gp), len(lights)
+    starts = list(range(0, n, TERM_CHUNK))
+    parts = [np.zeros((r, min(TERM_CHUNK, n - a), 3), np.float32) for a in starts]
+    V = np.zeros((r, n), bool)
 
     def shade(t, gi, ls, gv, seg, g, visible):  # in the block's thread: blocks write disjoint parts
         block = np.zeros((len(gi), g.shape[1], 3))
         for weight, colour in matrix.lobes(gp, gi, g, seg):
             block += weight[:, :, None] * colour[:, None, :]
-        S[gi, ls] = (block * lights.intensity[ls][None]).astype(np.float32)
+        values = (block * lights.intensity[ls][None]).astype(np.float32)
+        for p in range(ls.start // TERM_CHUNK, (ls.stop - 1) // TERM_CHUNK + 1):
+            lo, hi = max(ls.start, starts[p]), min(ls.stop, starts[p] + TERM_CHUNK)
+            parts[p][gi, lo - starts[p]:hi - starts[p]] = values[:, lo - ls.start:hi - ls.start]
         V[gi, ls] = visible
 
     matrix.evaluate(gp, [(None, lights)], tracer, delta, lambda *args: None, stats, progress, raw=True,
                     shade=shade)
-    return S, V
+    if pieces:
+        return parts, V
+    return (np.concatenate(parts, axis=1) if parts else np.zeros((r, 0, 3), np.float32)), V
 
 
 def solve(ctx: SolveContext) -> VCResult:
@@ -465,7 +532,7 @@ def solve(ctx: SolveContext) -> VCResult:
         stats.rows = len(rows)
     with phase(stats, "rows"):
         S, V = rows_split(gp.subset(rows), lights, tracer, delta, stats,
-                          sub_progress(progress, 0.0, 0.1, "Rows"))
+                          sub_progress(progress, 0.0, 0.1, "Rows"), pieces=True)
     with phase(stats, "cluster"):
         terms = RowTerms.from_rows(S, V)
         del S, V
@@ -473,6 +540,7 @@ def solve(ctx: SolveContext) -> VCResult:
                                     ctx.streams.clustering, tracer.check_cancel)
         reps = pick_representatives(terms, labels, lights, ctx.streams.representatives)
         cost = total_cost(terms, labels)
+        del terms  # 9·r bytes per light, not needed by the shading
     with phase(stats, "shade"):
         radiance, shaded = shade_with_clustered_visibility(gp, lights, labels, reps, tracer, delta, stats,
                                                            sub_progress(progress, 0.1, 1.0, "Shading"),

@@ -189,3 +189,56 @@ def test_lightslice_holds_one_reduced_matrix_and_no_rows_beside_it(monkeypatch, 
     assert len(res.rows) == 60 and np.all(np.isfinite(res.radiance)) and res.radiance.max() > 0
     rho_bytes = n * 3 * len(res.rows) * 4
     assert rho_bytes < peak < 1.35 * rho_bytes, (peak, rho_bytes)
+
+
+def test_visibility_clustering_is_bit_identical_for_any_split_piece(monkeypatch):
+    """VC's row terms gathered a few lights at a time (each cluster's prefix sums carried from piece
+    to piece, a large cluster's totals from a first pass) and its rows' shading kept in light
+    pieces give the same terms, clusters, representatives, cost and image, bit for bit."""
+    from core import visibility_clustering as vc
+    s = Prepared(mixed_scene(20), budget=4)
+    ref = s.vc(16, 20, seed=3)
+    for piece, chunk in ((5, 2), (8, 8), (64, 3), (1, 1)):
+        monkeypatch.setattr(vc, "SPLIT_PIECE", piece)
+        monkeypatch.setattr(vc, "SPLIT_CHUNK", chunk)
+        res = s.vc(16, 20, seed=3)
+        np.testing.assert_array_equal(res.labels, ref.labels)
+        np.testing.assert_array_equal(res.representatives, ref.representatives)
+        np.testing.assert_array_equal(res.radiance, ref.radiance)
+        assert res.cost == ref.cost
+    monkeypatch.setattr(vc, "TERM_CHUNK", 7)
+    gp = s.gp.subset(ref.rows)
+    parts, V = vc.rows_split(gp, s.lights, s.tracer, s.delta, pieces=True)
+    assert len(parts) == -(-len(s.lights) // 7)
+    S, V2 = vc.rows_split(gp, s.lights, s.tracer, s.delta)
+    np.testing.assert_array_equal(np.concatenate(parts, axis=1), S)
+    a, b = vc.RowTerms.from_rows(parts, V), vc.RowTerms.from_rows(S, V2)
+    assert parts == []  # consumed
+    for x, y in ((a.v, b.v), (a.B, b.B), (a.A, b.A), (a.w, b.w)):
+        np.testing.assert_array_equal(x, y)
+
+
+def test_visibility_clustering_holds_no_second_copy_of_its_row_terms(monkeypatch):
+    """VC's terms are v (n, r) bool and b − 2a (n, r) float64 (9 bytes per row and light, w v formed
+    where gathered), built while the rows S (r, n, 3) float32 are freed piece by piece, and no split
+    gathers a whole cluster's terms. tracemalloc counts b − 2a's allocation whole from its start, so
+    its peak is S + V + v + b − 2a ≈ 22·r·n bytes (the resident peak is lower: b − 2a's pages are
+    written as S's are freed); before, S, V and float64 terms [w v | b − 2a] side by side, and a
+    split's gathered copy of those terms, made ≥ 29·r·n (8.7 GB at 1M lights and 300 rows)."""
+    from core import visibility_clustering as vc
+    n = 60000
+    s = Prepared(occluded_scene(n, 24), budget=4)
+    monkeypatch.setattr(matrix, "BLOCK_ELEMENTS", 1 << 14)
+    monkeypatch.setattr(vc, "TERM_CHUNK", 512)
+    monkeypatch.setattr(vc, "SPLIT_PIECE", 1 << 12)
+    tracemalloc.start()
+    try:
+        tracemalloc.reset_peak()
+        base = tracemalloc.get_traced_memory()[0]
+        res = vc.solve(s.context(1, rows=60, visibility_clusters=100))
+        peak = tracemalloc.get_traced_memory()[1] - base
+    finally:
+        tracemalloc.stop()
+    assert len(res.representatives) == 100 and np.all(np.isfinite(res.radiance)) and res.radiance.max() > 0
+    rn = n * len(res.rows)
+    assert 22 * rn < peak < 24 * rn, (peak / rn)

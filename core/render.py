@@ -4,6 +4,7 @@
 """
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -238,6 +239,24 @@ def _unshadowed(gp, film, lights, tracer, delta, diagonal, settings, stats) -> n
     return np.asarray(SOLVERS[solver].solve(ctx).radiance, np.float64)
 
 
+def _adaptive_settings(settings: RenderSettings, res) -> RenderSettings | None:
+    """The settings of the adaptive passes (core/adaptive.py) after an AUTO pass 0 whose result is
+    ``res``: the solver AUTO kept there with the budget of its last refinement of that solver, or
+    brute force where AUTO made the pass exact, so that a pass at a few pixels does not refine (pilot,
+    held-out pixels, a refinement or two) all over again; None (AUTO again) for another solver or
+    when AUTO did not get as far as a refinement."""
+    if settings.solver != "AUTO" or not hasattr(res, "refinements"):
+        return None
+    if res.exact or res.solver == REFERENCE_SOLVER:
+        return dataclasses.replace(settings, solver=REFERENCE_SOLVER)
+    last = [r for r in res.refinements if r.solver == res.solver]
+    if res.solver not in SOLVERS or not last:
+        return None
+    budget = {k: (int(v) if isinstance(getattr(settings, k), int) else float(v)) for k, v in last[-1].budget.items()
+              if hasattr(settings, k)}
+    return dataclasses.replace(settings, solver=res.solver, **budget)
+
+
 class SamplePasses(Sequence):
     """The passes of N samples, PASS_SAMPLES (k) per pass: pass i is the range of sample indices
     k·i … min(k·(i + 1), N) − 1. A lazy sequence, so even 2²⁴ samples cost nothing to list."""
@@ -376,6 +395,7 @@ def render(scene: Scene, settings: RenderSettings | None = None, progress=None, 
         adaptive = bool(settings.adaptive_samples) and len(passes) > 1 and passes_only is None
         count = extra = None  # adaptive: (p,) samples per window pixel so far; (k,) the later passes' pixels
         first_lights = None  # adaptive: pass 0's (direct lights, all lights, VPLs, compensation)
+        masked_settings = None  # adaptive after an AUTO pass 0: the solver and budget AUTO reached there
         stats.adaptive = adaptive
         estimate = ErrorEstimate(win.width, streams.estimate)  # held-out pixels (core/error_estimate.py)
         pass_warnings: list[str] = []
@@ -427,16 +447,21 @@ def render(scene: Scene, settings: RenderSettings | None = None, progress=None, 
                     show(np.zeros((len(gp), 3)))  # the background as soon as the camera rays are traced
             progress_k = lambda f, m, lo=lo, hi=hi, label=label: say(lo + (hi - lo) * (0.05 + 0.95 * f),  # noqa: E731
                                                                      label + m)
-            radiance, solved, new_warnings, res = _solve_pass(gp, film, pass_lights, shadow, delta, diagonal, settings,
+            solve_settings = settings if not (adaptive and k) or masked_settings is None else masked_settings
+            radiance, solved, new_warnings, res = _solve_pass(gp, film, pass_lights, shadow, delta, diagonal,
+                                                              solve_settings,
                                                               streams, stats, progress_k, show,
                                                               None if solve is None else
                                                               lambda ctx, k=0 if reuse else k: solve(ctx, k),
                                                               vpl.light_identities(len(pass_direct), pass_vpls),
                                                               masked=adaptive and k > 0 and len(extra) < win.pixels)
-            solver = solved or solver
+            if not (adaptive and k):  # the stats name the solver chosen (AUTO), not the adaptive passes' own
+                solver = solved or solver
             pass_warnings += [w for w in new_warnings if k == 0 or w not in pass_warnings]
             stopped = getattr(res, "stopped", "")  # AUTO ended early (Esc): its last complete refinement
             rows_only = getattr(res, "rows_only", False)  # a tensor chunk's rows (core.tensor): no image
+            if adaptive and k == 0:
+                masked_settings = _adaptive_settings(settings, res)
             if solved is not None and not rows_only:
                 estimate.add_pass(gp, radiance, pass_lights, shadow, delta, stats,
                                   exact=solved == REFERENCE_SOLVER or getattr(res, "exact", False),

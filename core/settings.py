@@ -162,8 +162,9 @@ SETTINGS: tuple[Setting, ...] = (
         "pixel filter (Film > Pixel Filter); 1 = the pixel centre. Rendered in passes of one "
         "gather point per pixel, each a full solve with its own rows and clusters, so more "
         "samples anti-alias edges and average out the solver's error, cost samples × one pass's "
-        "time and no more memory. Older RowCol read a value N as N × N gather points: type N² "
-        "to keep an old file's anti-aliasing",
+        "time (with Adaptive Samples, the samples after the first only at edge pixels) and no more "
+        "memory. Older RowCol read a value N as N × N gather points: type N² to keep an old file's "
+        "anti-aliasing",
         min=1, max=1 << 24, soft_max=256, panel=SAMPLING, order=1),
     Setting(
         "adaptive_samples", bool, False, "Adaptive Samples",

@@ -1,5 +1,7 @@
 """Adaptive pixel samples (core/adaptive.py, core.render): pass 0 at every pixel, the later passes
 only at the pixels the probe and the contrast flag, each pixel the mean of its own samples."""
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -226,3 +228,27 @@ def test_the_adaptive_passes_reuse_pass_0s_light_set_and_light_paths(monkeypatch
     assert out.stats.adaptive_pixels > 0 and (len(traced), len(drawn)) == (1, 0)
     render(s, RenderSettings(**base))
     assert (len(traced), len(drawn)) == (1 + 6, 5)
+
+
+def test_after_an_auto_pass_0_the_adaptive_passes_take_what_auto_reached(monkeypatch):
+    # AUTO refines pass 0; a pass at a few pixels then renders with the solver and budget AUTO kept
+    # (or brute force where AUTO made pass 0 exact) instead of refining again
+    from core import auto
+    from core.solvers import SOLVERS
+    s = occluded_scene(2000, 24)
+    calls = []
+    original = SOLVERS["AUTO"].solve
+    monkeypatch.setitem(SOLVERS, "AUTO", dataclasses.replace(
+        SOLVERS["AUTO"], solve=lambda ctx: calls.append(len(ctx.gp)) or original(ctx)))
+    out = render(s, RenderSettings(solver="AUTO", target_error=0.05, pixel_samples=4, adaptive_samples=True))
+    assert len(calls) == 1 and out.stats.solver == "AUTO" and out.stats.adaptive_pixels > 0
+    assert out.stats.auto.startswith("AUTO:") and np.all(np.isfinite(out.combined))
+    res = auto.AutoResult(np.zeros((0, 3)), None, 0.1, False, "MRCS",
+                          [auto.Refinement("MRCS", dict(rows=100, columns=300), 0, 0.0, 0.0),
+                           auto.Refinement("LIGHTCUTS", dict(cut_size=64, cut_error=0.02), 0, 0.0, 0.0),
+                           auto.Refinement("MRCS", dict(rows=200, columns=600), 0, 0.0, 0.0)])
+    chosen = R._adaptive_settings(RenderSettings(solver="AUTO"), res)
+    assert (chosen.solver, chosen.rows, chosen.columns) == ("MRCS", 200, 600) and chosen.validate() == []
+    res.exact = True
+    assert R._adaptive_settings(RenderSettings(solver="AUTO"), res).solver == "BRUTE_FORCE"
+    assert R._adaptive_settings(RenderSettings(solver="MRCS"), res) is None

@@ -24,6 +24,7 @@ W = Σ_C w_k — sums over the cluster only, so prefix sums give every split poi
 from __future__ import annotations
 
 import heapq
+import mmap
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -42,6 +43,7 @@ if TYPE_CHECKING:
 TERM_CHUNK = 4096  # lights per chunk while building RowTerms (bounds the float64 temporaries)
 SPLIT_CHUNK = 2048  # split points per chunk of the split costs' dot products (cache-sized pieces)
 SPLIT_PIECE = 1 << 15  # lights per piece of a cluster's gathered row terms (memory O(SPLIT_PIECE·r))
+ROW_PIECE_BYTES = 1 << 26  # the rows' light pieces hold at least this much (whole TERM_CHUNKs): 64 MB, few maps
 
 
 @dataclass
@@ -72,24 +74,23 @@ class RowTerms:
 
     @staticmethod
     def from_rows(S, V: np.ndarray) -> "RowTerms":
-        """S: (r, n, 3) float32 unoccluded RGB shading on the rows, or a list of its pieces of TERM_CHUNK
-        lights (``rows_split(pieces=True)``: emptied here, each piece freed once its terms are
-        built); V: (r, n) bool visibility. Built in chunks of TERM_CHUNK lights."""
+        """S: (r, n, 3) float32 unoccluded RGB shading on the rows, or a list of its light pieces, each
+        a whole number of TERM_CHUNKs but the last (``rows_split(pieces=True)``: emptied here, each
+        piece freed once its terms are built); V: (r, n) bool visibility. Built in chunks of
+        TERM_CHUNK lights."""
         r, n = V.shape
         v = np.ascontiguousarray(V.T)
         B = np.empty((n, r))
         A, w = np.empty(n), np.empty(n)
         pieces = S if isinstance(S, list) else None
+        piece, p0 = None, 0  # the current piece of S (list path) and its first light
         a = 0
         while a < n:
-            if pieces is not None:
-                s32 = pieces.pop(0)
-                sl = slice(a, a + s32.shape[1])
-            else:
-                sl = slice(a, min(a + TERM_CHUNK, n))
-                s32 = S[:, sl]
-            s64 = s32.astype(np.float64)
-            del s32
+            if pieces is not None and (piece is None or a >= p0 + piece.shape[1]):
+                piece, p0 = None, a  # the used piece freed first
+                piece = pieces.pop(0)
+            sl = slice(a, min(a + TERM_CHUNK, n if piece is None else p0 + piece.shape[1]))
+            s64 = (S[:, sl] if piece is None else piece[:, sl.start - p0:sl.stop - p0]).astype(np.float64)
             b = np.einsum("rnc,rnc->nr", s64, s64)
             vf = V[:, sl].T.astype(np.float64)  # F-ordered, as ab and so A's sums were before (bit-identical)
             w[sl] = s64.sum(axis=(0, 2))
@@ -97,6 +98,7 @@ class RowTerms:
             A[sl] = ab.sum(1)
             np.subtract(b, 2 * ab, out=B[sl])
             a = sl.stop
+        del piece
         return RowTerms(v, B, A, w)
 
 
@@ -493,15 +495,28 @@ def shade_with_clustered_visibility(gp: GatherPoints, lights: LightSet, labels, 
     return out, shaded
 
 
+def _mapped_zeros(shape, dtype) -> np.ndarray:
+    """np.zeros(shape, dtype) in its own anonymous memory map (from 1 MB; smaller: np.zeros), unmapped
+    when the array is freed. A freed np.zeros of this size may stay in the process: glibc serves it
+    from the heap once a freed block has raised its mmap threshold (up to 32 MB), and then keeps it
+    (measured: the rows' 3.6 GB at 1M lights stayed resident beside the 2.4 GB of terms)."""
+    nbytes = int(np.prod(shape)) * np.dtype(dtype).itemsize
+    if nbytes < 1 << 20:
+        return np.zeros(shape, dtype)
+    return np.frombuffer(mmap.mmap(-1, nbytes), dtype).reshape(shape)
+
+
 def rows_split(gp: GatherPoints, lights: LightSet, tracer, delta, stats=None, progress=None, pieces: bool = False):
     """Sampled rows as (S (r, n, 3) float32 unoccluded shading, V (r, n) bool visibility). V is
     traced for every element, also where S = 0: a representative lends its visibility to the
     lights of its cluster wherever they shade, whether or not it shades there itself.
-    pieces: S as a list of its light slices S[:, a:a + TERM_CHUNK] (the same values), so that
-    ``RowTerms.from_rows`` can free each once it is used (at 1M lights and 300 rows S is 3.6 GB)."""
+    pieces: S as a list of its light slices S[:, a:a + k·TERM_CHUNK] (the same values) of at least
+    ROW_PIECE_BYTES each (``_mapped_zeros``), so that ``RowTerms.from_rows`` can free each once it
+    is used and the memory goes back to the system (at 1M lights and 300 rows S is 3.6 GB)."""
     r, n = len(gp), len(lights)
-    starts = list(range(0, n, TERM_CHUNK))
-    parts = [np.zeros((r, min(TERM_CHUNK, n - a), 3), np.float32) for a in starts]
+    width = TERM_CHUNK * max(1, -(-ROW_PIECE_BYTES // max(1, 12 * r * TERM_CHUNK)))  # lights per piece
+    starts = list(range(0, n, width))
+    parts = [_mapped_zeros((r, min(width, n - a), 3), np.float32) for a in starts]
     V = np.zeros((r, n), bool)
 
     def shade(t, gi, ls, gv, seg, g, visible):  # in the block's thread: blocks write disjoint parts
@@ -509,8 +524,8 @@ def rows_split(gp: GatherPoints, lights: LightSet, tracer, delta, stats=None, pr
         for weight, colour in matrix.lobes(gp, gi, g, seg):
             block += weight[:, :, None] * colour[:, None, :]
         values = (block * lights.intensity[ls][None]).astype(np.float32)
-        for p in range(ls.start // TERM_CHUNK, (ls.stop - 1) // TERM_CHUNK + 1):
-            lo, hi = max(ls.start, starts[p]), min(ls.stop, starts[p] + TERM_CHUNK)
+        for p in range(ls.start // width, (ls.stop - 1) // width + 1):
+            lo, hi = max(ls.start, starts[p]), min(ls.stop, starts[p] + width)
             parts[p][gi, lo - starts[p]:hi - starts[p]] = values[:, lo - ls.start:hi - ls.start]
         V[gi, ls] = visible
 

@@ -208,14 +208,17 @@ def test_visibility_clustering_is_bit_identical_for_any_split_piece(monkeypatch)
         assert res.cost == ref.cost
     monkeypatch.setattr(vc, "TERM_CHUNK", 7)
     gp = s.gp.subset(ref.rows)
-    parts, V = vc.rows_split(gp, s.lights, s.tracer, s.delta, pieces=True)
-    assert len(parts) == -(-len(s.lights) // 7)
-    S, V2 = vc.rows_split(gp, s.lights, s.tracer, s.delta)
-    np.testing.assert_array_equal(np.concatenate(parts, axis=1), S)
-    a, b = vc.RowTerms.from_rows(parts, V), vc.RowTerms.from_rows(S, V2)
-    assert parts == []  # consumed
-    for x, y in ((a.v, b.v), (a.B, b.B), (a.A, b.A), (a.w, b.w)):
-        np.testing.assert_array_equal(x, y)
+    S, V = vc.rows_split(gp, s.lights, s.tracer, s.delta)
+    b = vc.RowTerms.from_rows(S, V)
+    for piece_bytes, width in ((1, 7), (12 * len(gp) * 7 * 2 + 1, 21)):  # pieces of 1 and 3 TERM_CHUNKs
+        monkeypatch.setattr(vc, "ROW_PIECE_BYTES", piece_bytes)
+        parts, V2 = vc.rows_split(gp, s.lights, s.tracer, s.delta, pieces=True)
+        assert [p.shape[1] for p in parts[:-1]] == [width] * (len(parts) - 1) and len(parts) > 2
+        np.testing.assert_array_equal(np.concatenate(parts, axis=1), S)
+        a = vc.RowTerms.from_rows(parts, V2)
+        assert parts == []  # consumed
+        for x, y in ((a.v, b.v), (a.B, b.B), (a.A, b.A), (a.w, b.w)):
+            np.testing.assert_array_equal(x, y)
 
 
 def test_visibility_clustering_holds_no_second_copy_of_its_row_terms(monkeypatch):
@@ -230,6 +233,7 @@ def test_visibility_clustering_holds_no_second_copy_of_its_row_terms(monkeypatch
     s = Prepared(occluded_scene(n, 24), budget=4)
     monkeypatch.setattr(matrix, "BLOCK_ELEMENTS", 1 << 14)
     monkeypatch.setattr(vc, "TERM_CHUNK", 512)
+    monkeypatch.setattr(vc, "ROW_PIECE_BYTES", 1)  # pieces of S of one TERM_CHUNK
     monkeypatch.setattr(vc, "SPLIT_PIECE", 1 << 12)
     tracemalloc.start()
     try:

@@ -18,7 +18,8 @@ gather points by a registered solver at a budget that doubles from one refinemen
    error e_k² on them gives its efficiency 1 / (e_k² · work_k), work_k its CPU time predicted by
    the cost model (``cost``, in nanoseconds: rays × the scene's ray cost, which ``ray_cost``
    predicts from its shadow casters' triangle count (``scene_features``), MRCS's clustering,
-   Lightcuts' per-point overhead; weighted by constants a bench measured; counted, so
+   Lightcuts' overheads per point, analytic emitter and refinement; weighted by constants a bench
+   measured; counted, so
    deterministic): MRCS wins where the reduced matrix is low rank (a
    few clusters of lights explain every pixel: sky, sun, area lights, indirect light), Lightcuts
    where lights are local (a light matters to a few pixels only: the hall, the street). The more
@@ -37,9 +38,11 @@ gather points by a registered solver at a budget that doubles from one refinemen
 4. **It stops** when the estimated relative error of the pass's image (film included) is at most
    ``target_error``; when the next refinement, predicted to take twice the last one's time, would
    end after ``time_limit`` (seconds per render, shared evenly by the pixel-sample passes; 0 = no
-   limit); when brute force of what is left is predicted to be cheaper than refining to the target
-   (the pass is then finished by brute force: exact); or at Esc, after at least one complete
-   refinement: the result is then the last complete refinement (``AutoResult.stopped``).
+   limit); when brute force of the pass is predicted to be cheaper than the refinements still
+   needed to bring the estimate to the target (``remaining_work``, from the kept solver's measured
+   work growth and convergence; the pass is then finished by brute force: exact); or at Esc,
+   after at least one complete refinement: the result is then the last complete refinement
+   (``AutoResult.stopped``).
 
 The refinement budgets and the trial rule do not depend on the target, so a tighter target runs the
 same refinements as a looser one, and more, or finishes by brute force sooner (exact): its error is
@@ -72,24 +75,28 @@ IMPORTANCE_ROWS = 0.5                  # share of MRCS's rows drawn where the la
 # predicted from counted quantities and the scene's shadow-casting geometry only, so that the
 # choices do not depend on the machine's load or the thread count. A scene's ray cost, ``ray_ns``:
 # brute force's CPU time per shadow ray (its shading and skipped elements included), RAY_NS[0] +
-# RAY_NS[1] · √triangles (``scene_features``; measured 177-1060 ns, predicted within 0.81-1.28×).
-# Each solver's rays cost RAY_COST × that; its clustering and its per-point overheads are the same
-# in every scene. Fitted by examples/bench/auto_cost.py (relative least squares, non-negative, on
-# brute force and 4 refinements of each solver on the five quick bench scenes and the demo's
-# Cornell box, 2026-12-15 12:32-12:56 UTC, load 12-23; predictions 0.44-1.39× the measured CPU,
-# R² 0.97 of log CPU; docs/benchmarks.md).
-RAY_NS = (165.0, 1.38)                 # brute force's CPU per ray: base + per √triangle [ns]
-RAY_COST = {"MRCS": 1.34, "LIGHTCUTS": 1.0, "BRUTE_FORCE": 1.0}  # per shadow ray cast, × ray_ns
+# RAY_NS[1] · √triangles (``scene_features``; measured 108-475 ns, predicted within 0.89-1.13×).
+# Each solver's rays cost RAY_COST × that; its clustering and its overheads (per gather point, per
+# analytic emitter, per refinement) are the same in every scene. Fitted by
+# examples/bench/auto_cost.py (relative least squares, non-negative, on brute force and 4
+# refinements of each solver, Lightcuts' trial always run, on the five quick bench scenes and the
+# demo's Cornell box, 2026-12-15 15:23-15:27 UTC, load 8-11, after Lightcuts' pure cuts
+# (PURE_GROWTH 3); predictions 0.59-1.30× the measured CPU; docs/benchmarks.md).
+RAY_NS = (103.0, 0.623)                # brute force's CPU per ray: base + per √triangle [ns]
+RAY_COST = {"MRCS": 1.27, "LIGHTCUTS": 1.0, "BRUTE_FORCE": 1.0}  # per shadow ray cast, × ray_ns
 SKIP_COST = 0.0                        # per element evaluated without a ray [ns]
 BOUND_COST = 0.0                       # per light-tree node bound [ns] (the fit: nothing apart from the overhead)
-CLUSTER_COST = 0.348                   # per MRCS rows × lights × clusters (its clustering) [ns]
-POINT_COST = {"LIGHTCUTS": 93.0e3}     # per gather point (Lightcuts: pilot, slices, cuts, small tasks) [ns]
-ANALYTIC_POINT_COST = {"LIGHTCUTS": 394e3}  # per gather point of a pass with analytic emitters [ns]
-EMITTER_POINT_COST = {"LIGHTCUTS": 90.5e3}  # per gather point × analytic emitter (its exact factors per task) [ns]
+CLUSTER_COST = 0.167                   # per MRCS rows × lights × clusters (its clustering) [ns]
+POINT_COST = {"LIGHTCUTS": 32.9e3}     # per gather point (Lightcuts: pilot, slices, cuts, small tasks) [ns]
+ANALYTIC_POINT_COST = {"LIGHTCUTS": 0.0}  # per gather point of a pass with analytic emitters [ns] (the fit: 0)
+EMITTER_POINT_COST = {"LIGHTCUTS": 0.0}   # per gather point × analytic emitter [ns] (the fit: 0 since pure cuts)
+EMITTER_COST = {"LIGHTCUTS": 325e6}    # per analytic emitter and refinement (Lightcuts since pure cuts) [ns]
+REFINEMENT_COST = {"LIGHTCUTS": 104e6}  # per refinement (Lightcuts: its tree and tasks) [ns]
 TRIAL_ERROR = 0.01                     # Lightcuts' trial is skipped when MRCS reaches this error for less (below)
 PRIOR_ALPHA = {"MRCS": 2.0}            # error² ∝ work^(−α) before two refinements measure α (MRCS's bench
                                        # median 2; Lightcuts' ranges 0.7-4: none, its second measures it)
 WIDE_ABOVE = 0.5                       # ... or its rows' column locality is at least this and the trial is dear
+MIN_WORK_GROWTH = 1.05                 # the least work growth per refinement ``remaining_work`` assumes
 ROW_BYTES = 1 << 29                    # MRCS's rows grow while the reduced matrix stays below 512 MB
 LOCALITY_RULE = False                  # choose the solver by column locality instead of a step of each
 LOCAL_BELOW, DIRECTIONAL_ABOVE = 0.25, 0.95  # the rule's thresholds (docs/benchmarks.md)
@@ -186,9 +193,10 @@ def predicted_rays(solver: str, budget: dict, m: int, n: int) -> int:
 
 def _model_counts(solver: str, budget: dict, m: int, n: int, emitters: int) -> dict:
     """The cost model's counts a refinement has by its budget and the pass: MRCS's clustering (rows
-    × lights × clusters), the gather points (all; those of a pass with analytic emitters) and the
-    gather points × analytic emitters."""
-    counts = dict(points=m, emitter_points=m * emitters, analytic_points=m if emitters else 0)
+    × lights × clusters), the gather points (all; those of a pass with analytic emitters), the
+    gather points × analytic emitters, the analytic emitters, and the refinement itself (1)."""
+    counts = dict(points=m, emitter_points=m * emitters, analytic_points=m if emitters else 0, emitters=emitters,
+                  refinements=1)
     if solver == "MRCS":
         counts["cluster"] = min(budget["rows"], m) * n * min(budget["columns"], n)
     return counts
@@ -407,7 +415,7 @@ def solve(ctx: SolveContext) -> AutoResult:
                 solver, budget = plan.pop(0)
             else:
                 solver, budget = kept, SCHEDULES[kept](step[kept], n)
-                if _brute_force_is_cheaper(done, kept, target, brute_work):
+                if _brute_force_is_cheaper(done, kept, target, brute_work, estimate, MAX_REFINEMENTS - len(done)):
                     say(0.95, "Brute force (cheaper than refining further)")
                     t, r0, c0, k0 = time.perf_counter(), _rays(stats), time.process_time(), _counts(stats)
                     images, exact = [matrix.shade_sum(gp, lights, ctx.tracer, ctx.delta, stats)], True
@@ -524,7 +532,8 @@ def _counts(stats) -> dict:
 def cost(solver: str, counts: dict, ray_ns: float = RAY_NS[0]) -> float:
     """A refinement's work [ns] from its counts (rays, skipped, bounds, cluster: MRCS's rows ×
     lights × clusters; points: gather points; analytic_points: the same where the lights include
-    an analytic emitter, else 0; emitter_points: gather points × analytic emitters)
+    an analytic emitter, else 0; emitter_points: gather points × analytic emitters; emitters: the
+    analytic emitters; refinements: 1 a refinement)
     and the scene's ray cost ``ray_ns`` (``ray_cost``) by the calibrated model (the constants
     above): CPU time predicted from what was counted, not timed, so the same seed makes the same
     choices."""
@@ -532,7 +541,9 @@ def cost(solver: str, counts: dict, ray_ns: float = RAY_NS[0]) -> float:
             + BOUND_COST * counts.get("bounds", 0) + CLUSTER_COST * counts.get("cluster", 0)
             + POINT_COST.get(solver, 0.0) * counts.get("points", 0)
             + ANALYTIC_POINT_COST.get(solver, 0.0) * counts.get("analytic_points", 0)
-            + EMITTER_POINT_COST.get(solver, 0.0) * counts.get("emitter_points", 0))
+            + EMITTER_POINT_COST.get(solver, 0.0) * counts.get("emitter_points", 0)
+            + EMITTER_COST.get(solver, 0.0) * counts.get("emitters", 0)
+            + REFINEMENT_COST.get(solver, 0.0) * counts.get("refinements", 0))
 
 
 def _more_efficient(done: list) -> str:
@@ -553,15 +564,45 @@ def convergence(own: list) -> float:
     return float(np.clip(2 * np.log(a.relative / b.relative) / np.log(b.work / a.work), 0.5, 3.0))
 
 
-def _brute_force_is_cheaper(done, kept, target, brute_work) -> bool:
+def remaining_work(own: list, estimate: float, target: float, left: int) -> float:
+    """The work [ns] the kept solver is predicted to spend from here to bring the pass's estimated
+    error ``estimate`` to ``target`` (inf when ``left`` more refinements do not get there).
+
+    own: its refinements so far (the last one's work W and relative error e). Its k-th next
+    refinement is predicted to cost W g^k, g its measured work growth (the last two refinements'
+    ratio: Lightcuts' cut error stops its cuts early, so its work grows far less than the schedule's
+    GROWTH; GROWTH after one refinement), and to err e_k² = e² g^(−α k) (``convergence``: error² ∝
+    work^(−α)); AUTO's image being the inverse-variance combination of every refinement, its error
+    after K more is 1 / √(1/estimate² + Σ_k 1/e_k²). The sum of the K refinements' work for the
+    least K that reaches the target."""
+    last = own[-1]
+    if estimate <= target:
+        return 0.0
+    if not (last.relative > 0 and last.work > 0 and target > 0):
+        return np.inf
+    alpha = convergence(own)
+    g = GROWTH
+    if len(own) >= 2 and own[-2].work > 0:
+        g = float(np.clip(last.work / own[-2].work, MIN_WORK_GROWTH, GROWTH ** 2))
+    inv2 = 1.0 / estimate ** 2 if estimate > 0 else np.inf
+    work = 0.0
+    for k in range(1, left + 1):
+        work += last.work * g ** k
+        inv2 += g ** (alpha * k) / last.relative ** 2
+        if inv2 >= 1.0 / target ** 2:
+            return work
+    return np.inf
+
+
+def _brute_force_is_cheaper(done, kept, target, brute_work, estimate=np.inf, left=MAX_REFINEMENTS) -> bool:
     """Whether brute force of the pass (``brute_work``, from the held-out pixels' exact rows) costs
-    no more than the refinements the kept solver is predicted to need to reach the target, or than
-    its next refinement alone (twice its last). Prediction: one refinement of work W reaches the
-    target at W_t = W_last · (e_last/target)^(2/α) (``convergence``: measured by its last two
-    refinements; after its first, its ``PRIOR_ALPHA``: MRCS's, while Lightcuts, whose α ranged
-    0.7-4 on the bench scenes, waits for its second), and the doubling schedule spends about
-    2 W_t − W_last to get there. A tighter target may so finish by brute force sooner: exact, so
-    its error is still never larger."""
+    no more than the refinements the kept solver is predicted to need from here to bring the pass's
+    ``estimate`` to the target (``remaining_work``, at most ``left`` more), or than its next
+    refinement alone (twice its last): what is already spent does not count. The convergence is
+    measured by its last two refinements; after its first, its ``PRIOR_ALPHA`` (MRCS's), while
+    Lightcuts, whose α ranged 0.7-4 on the bench scenes, waits for its second. A tighter target
+    needs at least as much, so it may finish by brute force sooner: exact, so its error is still
+    never larger."""
     own = [r for r in done if r.solver == kept and np.isfinite(r.relative)]
     if not own or not np.isfinite(brute_work):
         return False
@@ -572,8 +613,7 @@ def _brute_force_is_cheaper(done, kept, target, brute_work) -> bool:
         return True
     if len(own) < 2 and kept not in PRIOR_ALPHA:  # no prior: its convergence measured first
         return False
-    w_t = last.work * (last.relative / target) ** (2.0 / convergence(own))
-    return brute_work <= max(GROWTH * last.work, 2.0 * w_t - last.work)
+    return brute_work <= remaining_work(own, estimate, target, left)
 
 
 def _describe(solver: str, budget: dict) -> str:

@@ -31,8 +31,6 @@ import os
 import sys
 import time
 
-import numpy as np
-
 from common import OUT, ROOT, RenderSettings, reference, rel_l2, render, write_csv
 
 # isort: split
@@ -83,18 +81,20 @@ SWEEP = [("MRCS", dict(rows=100, columns=300)), ("MRCS", dict(rows=300, columns=
          ("LIGHTCUTS", dict(cut_size=1000, cut_error=0.01))]
 
 
-# AUTO's cost model before the refit (session 6, core/auto.py before this commit): work in each
-# scene's brute-force rays (one ray cost for every scene), brute force from the start when m · n ≤ 2 ×
-# both first refinements' work, Lightcuts' trial always run, no brute-force finish before the kept
-# solver's second refinement; ``--model before`` restores it.
-BEFORE = dict(RAY_NS=(1.0, 0.0), RAY_COST={"MRCS": 1.9, "LIGHTCUTS": 1.0, "BRUTE_FORCE": 1.0}, CLUSTER_COST=0.0011,
-              POINT_COST={"LIGHTCUTS": 652.0}, ANALYTIC_POINT_COST={"LIGHTCUTS": 0.0},
-              EMITTER_POINT_COST={"LIGHTCUTS": 793.0}, TRIAL_ERROR=1e-12, WIDE_ABOVE=np.inf, PRIOR_ALPHA={})
+# AUTO's cost model before the refit after Lightcuts' pure cuts (main at 56aba16, fitted 12:32-12:56
+# UTC before PURE_GROWTH): its constants, and the brute-force finish compared with the doubling
+# schedule's 2 W_t - W_last for one refinement reaching the target alone (``remaining_work``
+# replaced); ``--model before`` restores it.
+def _doubling_remaining(own, estimate, target, left):
+    last = own[-1]
+    w_t = last.work * (last.relative / target) ** (2.0 / core_auto.convergence(own))
+    return max(core_auto.GROWTH * last.work, 2.0 * w_t - last.work)
 
 
-def _before_floor(m, n, emitters=0, ray_ns=1.0):
-    return sum(core_auto.predicted_work(s, b, m, n, emitters, ray_ns)
-               for s, b in [("MRCS", core_auto.mrcs_budget(0, n)), ("LIGHTCUTS", core_auto.lightcuts_budget(0, n))])
+BEFORE = dict(RAY_NS=(165.0, 1.38), RAY_COST={"MRCS": 1.34, "LIGHTCUTS": 1.0, "BRUTE_FORCE": 1.0}, CLUSTER_COST=0.348,
+              POINT_COST={"LIGHTCUTS": 93.0e3}, ANALYTIC_POINT_COST={"LIGHTCUTS": 394e3},
+              EMITTER_POINT_COST={"LIGHTCUTS": 90.5e3}, EMITTER_COST={}, REFINEMENT_COST={},
+              remaining_work=_doubling_remaining)
 
 
 def use_model(name: str, saved: dict) -> None:
@@ -104,7 +104,6 @@ def use_model(name: str, saved: dict) -> None:
     if name == "before":
         for k, v in BEFORE.items():
             setattr(core_auto, k, v)
-        core_auto.refining_floor = _before_floor
 
 
 def _timed(scene, settings):
@@ -156,7 +155,7 @@ def main(argv=None):
 
     SOLVERS["AUTO"] = dataclasses.replace(SOLVERS["AUTO"], solve=spy)
     rules = {"off": [False], "on": [True], "both": [False, True]}[a.locality_rule]
-    saved = {k: getattr(core_auto, k) for k in [*BEFORE, "refining_floor"]}
+    saved = {k: getattr(core_auto, k) for k in BEFORE}
     est_rows, auto_rows = [], []
     for name in a.scenes:
         scene, light_set = SCENES[name]()

@@ -6,7 +6,8 @@ POINT_COST, EMITTER_POINT_COST) on the quick bench scenes of examples/bench/auto
 
 For each scene: brute force (the solver alone timed: CPU seconds of the process, all threads, with
 its shadow rays and skipped elements), then AUTO twice with its solver forced, MRCS and Lightcuts,
-never finished by brute force, ``--refinements`` refinements each: every refinement's CPU time
+never finished by brute force and with Lightcuts' trial always run, ``--refinements`` refinements
+each: every refinement's CPU time
 and its counts (rays, skipped elements, light-tree bounds, MRCS's rows × lights × clusters, gather
 points, gather points × analytic emitters).
 
@@ -14,10 +15,12 @@ The fit (``fit``), by least squares with non-negative coefficients, of each solv
 nanoseconds. A scene's ray cost r_s (its brute force's CPU time per ray, skipped elements folded
 in) is fitted as RAY_NS[0] + RAY_NS[1] · √triangles (its shadow casters, ``auto.scene_features``:
 deterministic, so AUTO can use it before a ray is cast); then MRCS = a_m · r_s · rays + c ·
-cluster; Lightcuts = r_s · rays + p · points + e · emitter_points (gather points, and gather
-points × analytic emitters). Writes out/bench/auto_cost.csv (every timed solve, with the scene's
-triangles and depth complexity) and prints the constants to paste into core/auto.py, with each
-solve's predicted against measured CPU time, the ratio's range per scene, R² and the load.
+cluster; Lightcuts = r_s · rays + p · points + e · emitters + f (gather points, analytic
+emitters, and one per refinement: since pure cuts its overhead per emitter no longer grows with
+the points, and the gather point × emitter term of before fitted 0). Writes
+out/bench/auto_cost.csv (every timed solve, with the scene's triangles and depth complexity) and
+prints the constants to paste into core/auto.py, with each solve's predicted against measured CPU
+time, the ratio's range per scene, R² and the load.
 --fit-only refits the CSV.
 """
 from __future__ import annotations
@@ -64,7 +67,7 @@ def collect(names, threads: int, refinements: int, path: str | None = None) -> l
         res = original_brute(ctx)
         rows.append(dict(scene=ctx_name[0], solver="BRUTE_FORCE", cpu=time.process_time() - c0,
                          rays=st.rays_cast - r0, skipped=st.rays_skipped - s0, bounds=0, cluster=0, points=0,
-                         emitter_points=0, analytic_points=0,
+                         emitter_points=0, analytic_points=0, emitters=0, refinements=0,
                          m=len(ctx.gp), n=len(ctx.lights), load=os.getloadavg()[0], **features[0]))
         return res
 
@@ -76,6 +79,7 @@ def collect(names, threads: int, refinements: int, path: str | None = None) -> l
                              cluster=r.counts.get("cluster", 0), points=r.counts.get("points", 0),
                              emitter_points=r.counts.get("emitter_points", 0),
                              analytic_points=r.counts.get("analytic_points", 0),
+                             emitters=r.counts.get("emitters", 0), refinements=r.counts.get("refinements", 1),
                              m=len(ctx.gp), n=len(ctx.lights),
                              load=os.getloadavg()[0], **features[0]))
         return res
@@ -85,6 +89,7 @@ def collect(names, threads: int, refinements: int, path: str | None = None) -> l
     SOLVERS["AUTO"] = dataclasses.replace(SOLVERS["AUTO"], solve=spy)
     auto.MAX_REFINEMENTS = refinements
     auto._brute_force_is_cheaper = lambda *a, **k: False
+    auto.lightcuts_trial_pays = lambda *a, **k: True  # Lightcuts timed on every scene, analytic emitters too
     auto.BRUTE_FORCE_SHARE = 0.0
     for name in names:
         scene, light_set = SCENES[name]()
@@ -124,13 +129,14 @@ def fit(rows: list[dict]) -> dict:
                                       float(r["cluster"]) / (1e9 * r["cpu"])] for r in mrcs]), np.ones(len(mrcs)))
     lc = [r for r in rows if r["solver"] == "LIGHTCUTS" and r["scene"] in unit]
     lc_ns = np.array([1e9 * r["cpu"] for r in lc])
-    point, analytic_point, emitter_point = _nnls(
-        np.array([[float(r["points"]), float(r["analytic_points"]), float(r["emitter_points"])] for r in lc])
+    point, emitter, refinement = _nnls(
+        np.array([[float(r["points"]), float(r["emitters"]), float(r["refinements"])] for r in lc])
         / lc_ns[:, None], np.array([1.0 - float(r["rays"]) * ray_ns[r["scene"]] / c for r, c in zip(lc, lc_ns)]))
     return dict(unit=unit, ray_ns=ray_ns, RAY_NS=(base, per_root),
                 RAY_COST={"MRCS": ray_m, "LIGHTCUTS": 1.0, "BRUTE_FORCE": 1.0},
                 SKIP_COST=0.0, BOUND_COST=0.0, CLUSTER_COST=cluster, POINT_COST={"LIGHTCUTS": point},
-                ANALYTIC_POINT_COST={"LIGHTCUTS": analytic_point}, EMITTER_POINT_COST={"LIGHTCUTS": emitter_point})
+                ANALYTIC_POINT_COST={"LIGHTCUTS": 0.0}, EMITTER_POINT_COST={"LIGHTCUTS": 0.0},
+                EMITTER_COST={"LIGHTCUTS": emitter}, REFINEMENT_COST={"LIGHTCUTS": refinement})
 
 
 def _read_csv(path: str) -> list[dict]:
@@ -139,6 +145,8 @@ def _read_csv(path: str) -> list[dict]:
         rows = [{k: (v if k in ("scene", "solver") else float(v)) for k, v in r.items()} for r in csv.DictReader(f)]
     for r in rows:  # CSVs of before the count: a gather point with any analytic emitter
         r.setdefault("analytic_points", r["points"] if r["emitter_points"] > 0 else 0.0)
+        r.setdefault("emitters", r["emitter_points"] / r["points"] if r["points"] else 0.0)  # and the emitters
+        r.setdefault("refinements", 0.0 if r["solver"] == "BRUTE_FORCE" else 1.0)
     return rows
 
 
@@ -158,7 +166,7 @@ def main(argv=None):
     print("\nbrute force's CPU per ray, measured (predicted by RAY_NS from √triangles): "
           + ", ".join(f"{k} {v:.0f} ns ({model['ray_ns'][k]:.0f})" for k, v in model["unit"].items()))
     for key in ("RAY_NS", "RAY_COST", "SKIP_COST", "BOUND_COST", "CLUSTER_COST", "POINT_COST", "ANALYTIC_POINT_COST",
-                "EMITTER_POINT_COST"):
+                "EMITTER_POINT_COST", "EMITTER_COST", "REFINEMENT_COST"):
         v = model[key]
         print(f"  {key} = " + (repr({k: float(f'{x:.3g}') for k, x in v.items()}) if isinstance(v, dict)
                                else repr(tuple(float(f"{x:.3g}") for x in v)) if isinstance(v, tuple)

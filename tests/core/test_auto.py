@@ -281,22 +281,49 @@ def test_scene_features_and_the_ray_cost():
 
 def test_the_cost_model_weighs_what_a_refinement_counted():
     """work [ns] = Σ weight · count (core/auto.py's calibrated constants), rays × the scene's ray
-    cost: Lightcuts' rays and its overhead per gather point (more where analytic emitters are lit,
-    and per gather point and analytic emitter), MRCS's rays at their weight and its clustering,
+    cost: Lightcuts' rays and its overheads per gather point (more where analytic emitters are lit,
+    and per gather point and analytic emitter: both 0 since pure cuts), per analytic emitter and per
+    refinement, MRCS's rays at their weight and its clustering,
     brute force's rays at 1; a refinement's predicted work from its budget is the same sum over
     its predicted counts."""
     r = 300.0
     assert auto.cost("BRUTE_FORCE", dict(rays=1000, points=10), r) == pytest.approx(1000 * r)
     assert auto.cost("MRCS", dict(rays=1000, cluster=10 ** 6), r) == pytest.approx(
         auto.RAY_COST["MRCS"] * 1000 * r + auto.CLUSTER_COST * 10 ** 6)
-    lc = auto.cost("LIGHTCUTS", dict(rays=1000, bounds=500, points=10, analytic_points=10, emitter_points=20), r)
+    lc = auto.cost("LIGHTCUTS", dict(rays=1000, bounds=500, points=10, analytic_points=10, emitter_points=20,
+                                     emitters=2, refinements=1), r)
     assert lc == pytest.approx(auto.RAY_COST["LIGHTCUTS"] * 1000 * r + auto.BOUND_COST * 500
                                + (auto.POINT_COST["LIGHTCUTS"] + auto.ANALYTIC_POINT_COST["LIGHTCUTS"]) * 10
-                               + auto.EMITTER_POINT_COST["LIGHTCUTS"] * 20)
-    assert auto.POINT_COST["LIGHTCUTS"] > 0
+                               + auto.EMITTER_POINT_COST["LIGHTCUTS"] * 20 + auto.EMITTER_COST["LIGHTCUTS"] * 2
+                               + auto.REFINEMENT_COST["LIGHTCUTS"])
+    assert auto.POINT_COST["LIGHTCUTS"] > 0 and auto.EMITTER_COST["LIGHTCUTS"] > 0
     m, n, budget = 1000, 5000, auto.lightcuts_budget(0)
     assert auto.predicted_work("LIGHTCUTS", budget, m, n, 2, r) == pytest.approx(auto.cost(
         "LIGHTCUTS", dict(rays=auto.predicted_rays("LIGHTCUTS", budget, m, n), points=m, analytic_points=m,
-                          emitter_points=2 * m), r))
+                          emitter_points=2 * m, emitters=2, refinements=1), r))
     assert auto.predicted_work("LIGHTCUTS", budget, m, n, 0, r) == pytest.approx(auto.cost(
-        "LIGHTCUTS", dict(rays=auto.predicted_rays("LIGHTCUTS", budget, m, n), points=m), r))
+        "LIGHTCUTS", dict(rays=auto.predicted_rays("LIGHTCUTS", budget, m, n), points=m, refinements=1), r))
+
+
+def test_remaining_work_follows_the_measured_growth_and_convergence():
+    """``remaining_work``: the next refinements at the kept solver's measured work growth g and
+    convergence α, AUTO's combined error (1/E² + Σ 1/e_k²)^(−½), summed until it reaches the
+    target: here g = 1.2 and α = 2 (e falls by g a step), by hand; 0 at the target, more for a
+    tighter one, inf out of reach; brute force is then chosen only when it costs no more than
+    that (what was spent, the MRCS refinement, does not count)."""
+    a = auto.Refinement("LIGHTCUTS", {}, 0, 0.0, 0.0, work=1.0e9, relative=0.04)
+    b = auto.Refinement("LIGHTCUTS", {}, 0, 0.0, 0.0, work=1.2e9, relative=0.04 / 1.2)
+    assert auto.convergence([a, b]) == pytest.approx(2.0)
+    e = b.relative
+    inv2, work, k = 1 / 0.03 ** 2, 0.0, 0
+    while inv2 < 1 / 0.01 ** 2:
+        k += 1
+        work += b.work * 1.2 ** k
+        inv2 += 1.2 ** (2 * k) / e ** 2
+    assert k >= 2 and auto.remaining_work([a, b], 0.03, 0.01, 12) == pytest.approx(work)
+    assert auto.remaining_work([a, b], 0.01, 0.01, 12) == 0.0
+    assert auto.remaining_work([a, b], 0.03, 0.005, 12) > work
+    assert auto.remaining_work([a, b], 0.03, 0.01, k - 1) == np.inf
+    done = [auto.Refinement("MRCS", {}, 0, 0.0, 0.0, work=0.5e9, relative=0.3), a, b]
+    assert auto._brute_force_is_cheaper(done, "LIGHTCUTS", 0.01, 0.99 * work, 0.03, 12)
+    assert not auto._brute_force_is_cheaper(done, "LIGHTCUTS", 0.01, 1.01 * work, 0.03, 12)

@@ -517,7 +517,8 @@ def solve(ctx: SolveContext) -> LightSliceResult:
                                        with_cost=False)
         tasks = []
         before = after = 0.0
-        members = np.split(np.argsort(labels, kind="stable"),
+        # each slice's gather points in index order (a radix sort where the slices fit 16 bits)
+        members = np.split(np.argsort(labels.astype(np.uint16) if len(rows) <= 1 << 16 else labels, kind="stable"),
                            np.cumsum(np.bincount(labels, minlength=len(rows)))[:-1])
         bits = rows_seen(rho, len(rows)) if slice_columns > n_columns and len(rows) > 1 else None
         spread = GlobalClusters(glabels, norms) if bits is not None else None

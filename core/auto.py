@@ -96,7 +96,8 @@ TRIAL_ERROR = 0.01                     # Lightcuts' trial is skipped when MRCS r
 PRIOR_ALPHA = {"MRCS": 2.0}            # error² ∝ work^(−α) before two refinements measure α (MRCS's bench
                                        # median 2; Lightcuts' ranges 0.7-4: none, its second measures it)
 WIDE_ABOVE = 0.5                       # ... or its rows' column locality is at least this and the trial is dear
-MIN_WORK_GROWTH = 1.05                 # the least work growth per refinement ``remaining_work`` assumes
+MIN_WORK_GROWTH = 1.05                 # the least work growth per refinement ``remaining_work`` assumes,
+MIN_ERROR_FALL, MAX_ERROR_FALL = 1.25, 16.0  # and the range of its fall of error² per refinement
 ROW_BYTES = 1 << 29                    # MRCS's rows grow while the reduced matrix stays below 512 MB
 LOCALITY_RULE = False                  # choose the solver by column locality instead of a step of each
 LOCAL_BELOW, DIRECTIONAL_ABOVE = 0.25, 0.95  # the rule's thresholds (docs/benchmarks.md)
@@ -569,26 +570,28 @@ def remaining_work(own: list, estimate: float, target: float, left: int) -> floa
     error ``estimate`` to ``target`` (inf when ``left`` more refinements do not get there).
 
     own: its refinements so far (the last one's work W and relative error e). Its k-th next
-    refinement is predicted to cost W g^k, g its measured work growth (the last two refinements'
-    ratio: Lightcuts' cut error stops its cuts early, so its work grows far less than the schedule's
-    GROWTH; GROWTH after one refinement), and to err e_k² = e² g^(−α k) (``convergence``: error² ∝
-    work^(−α)); AUTO's image being the inverse-variance combination of every refinement, its error
-    after K more is 1 / √(1/estimate² + Σ_k 1/e_k²). The sum of the K refinements' work for the
-    least K that reaches the target."""
+    refinement is predicted to cost W g^k and to err e_k² = e² ρ^(−k), g and ρ measured by its
+    last two refinements: g their work's ratio (Lightcuts' cut error stops its cuts early, so its
+    work grows far less than the schedule's GROWTH), ρ their squared errors' (per refinement, not
+    per work: with g near 1 an exponent of work would be large and ill-measured); after one
+    refinement g = GROWTH and ρ = GROWTH^α with its ``PRIOR_ALPHA``. AUTO's image being the
+    inverse-variance combination of every refinement, its error after K more is
+    1 / √(1/estimate² + Σ_k 1/e_k²). Returns the sum of the K refinements' work for the least K
+    that reaches the target."""
     last = own[-1]
     if estimate <= target:
         return 0.0
     if not (last.relative > 0 and last.work > 0 and target > 0):
         return np.inf
-    alpha = convergence(own)
-    g = GROWTH
-    if len(own) >= 2 and own[-2].work > 0:
+    g, rho = float(GROWTH), float(GROWTH) ** PRIOR_ALPHA.get(last.solver, 1.0)
+    if len(own) >= 2 and own[-2].work > 0 and own[-2].relative > 0:
         g = float(np.clip(last.work / own[-2].work, MIN_WORK_GROWTH, GROWTH ** 2))
+        rho = float(np.clip((own[-2].relative / last.relative) ** 2, MIN_ERROR_FALL, MAX_ERROR_FALL))
     inv2 = 1.0 / estimate ** 2 if estimate > 0 else np.inf
     work = 0.0
     for k in range(1, left + 1):
         work += last.work * g ** k
-        inv2 += g ** (alpha * k) / last.relative ** 2
+        inv2 += rho ** k / last.relative ** 2
         if inv2 >= 1.0 / target ** 2:
             return work
     return np.inf

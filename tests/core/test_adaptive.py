@@ -66,9 +66,10 @@ def test_one_sample_is_unchanged():
         assert on.stats.summary().split(" | ")[1:] == off.stats.summary().split(" | ")[1:]
 
 
-@pytest.mark.parametrize("solver", ["BRUTE_FORCE", "MRCS"])
-def test_the_mask_of_every_pixel_is_the_uniform_render(monkeypatch, solver):
+@pytest.mark.parametrize("solver, border", [("BRUTE_FORCE", None), ("MRCS", None), ("MRCS", (0.2, 0.1, 0.8, 0.7))])
+def test_the_mask_of_every_pixel_is_the_uniform_render(monkeypatch, solver, border):
     s = occluded_scene(60, 16)
+    s.border = border
     base = dict(solver=solver, rows=10, columns=20, pixel_samples=4, seed=1)
     uniform = render(s, RenderSettings(**base))
     force_mask(monkeypatch, lambda p: np.ones(p, bool))

@@ -9,11 +9,13 @@ footprint: a silhouette, a change of material, a crease, a step in depth (all se
 alone) and the edges of hard shadows and textures (seen only after shading). So the mask is the
 union of two detectors:
 
-* :func:`probe`: PROBE_RAYS camera rays per pixel through the render's own pixel pattern (the
-  positions of samples 0 … PROBE_RAYS − 1, so with N ≤ PROBE_RAYS exactly the samples the passes
-  will trace), closest hits only, no shading: a pixel is an edge where its rays do not all hit,
-  hit different materials, hit faces whose normals differ by more than PROBE_ANGLE, or hit points
-  that leave the first hit's plane by more than PROBE_SLOPE of their distance (a step in depth);
+* :func:`probe`: min(N, PROBE_RAYS) camera rays per pixel through the render's own pixel pattern
+  (the positions, and with depth of field the aperture points, of its first samples, so with
+  N ≤ PROBE_RAYS exactly the rays the passes will trace), closest hits only, no shading: a pixel
+  is an edge where its rays do not all hit, hit different materials, hit faces whose normals
+  differ by more than PROBE_ANGLE, or hit points that leave the first hit's plane by more than
+  PROBE_SLOPE of their distance (a step in depth), or where their hits do not all see the same of
+  the PROBE_SUNS brightest suns (one shadow ray each: a hard shadow's edge, sub-pixel or not);
 * :func:`contrast`: the luminance of pass 0's image against its 8 neighbours, a pixel flagged
   where |L_p − L_q| > threshold · (max(L_p, L_q) + FLOOR · mean L) for some neighbour q (FLOOR
   keeps the noise of dark regions out); only with a pixel filter at least CONTRAST_FOOTPRINT wide.
@@ -30,7 +32,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .gather import PIXEL_CHUNK, PixelPattern, Window, camera_rays
+from .gather import PIXEL_CHUNK, PixelPattern, Window, camera_rays, lens_unit
 
 PROBE_RAYS = 16       # camera rays per pixel of the geometric probe (at most N)
 PROBE_ANGLE = 25.0    # degrees between two probe hits' face normals that make an edge
@@ -78,7 +80,8 @@ def probe(scene, tracer, camera_triangles, pattern: PixelPattern, window: Window
         first = None
         for s in range(rays):
             ox, oy = pattern.offsets(s, a, b)
-            o, d, _ = camera_rays(scene, window.x0 + ix + 0.5 + ox, window.y0 + iy + 0.5 + oy)
+            lens = lens_unit(pattern, s, a, b) if cam.has_dof else None  # the sample's own aperture point
+            o, d, _ = camera_rays(scene, window.x0 + ix + 0.5 + ox, window.y0 + iy + 0.5 + oy, lens)
             o = o + d * float(cam.clip_start)
             prim, t, _, _ = tracer.intersect(o.astype(np.float32), d.astype(np.float32))
             hit = (prim >= 0) & (t + cam.clip_start <= cam.clip_end)

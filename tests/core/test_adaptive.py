@@ -253,3 +253,44 @@ def test_after_an_auto_pass_0_the_adaptive_passes_take_what_auto_reached(monkeyp
     res.exact = True
     assert R._adaptive_settings(RenderSettings(solver="AUTO"), res).solver == "BRUTE_FORCE"
     assert R._adaptive_settings(RenderSettings(solver="MRCS"), res) is None
+
+
+def test_shadow_catchers_sum_their_layers_over_the_adaptive_passes(monkeypatch):
+    # the catcher's layers are sums over the passes like the RGBA: every pixel's mean of its own
+    from test_film import catcher_scene
+    s, floor = catcher_scene(occluder_seen=False, res=24, light="sun")
+    s.shadow_catcher = floor
+    s.film_transparent = True
+    base = dict(solver="BRUTE_FORCE", pixel_samples=4)
+    out = render(s, RenderSettings(**base, adaptive_samples=True))
+    assert 0 < out.stats.adaptive_pixels < 24 * 24  # the box's sun shadow edge
+    assert np.all(np.isfinite(out.combined)) and out.combined[..., 3].min() >= 0 and out.combined[..., 3].max() <= 1
+    uniform = render(s, RenderSettings(**base))
+    force_mask(monkeypatch, lambda p: np.ones(p, bool))
+    np.testing.assert_array_equal(render(s, RenderSettings(**base, adaptive_samples=True)).combined, uniform.combined)
+
+
+def test_the_probe_follows_depth_of_field():
+    # out of focus, a post's silhouette spreads over many pixels' apertures: the probe's rays leave
+    # from the samples' own aperture points, so it flags them where pinhole rays would not
+    s = posts_scene(filter_width=0.01)
+    s.camera.aperture_size, s.camera.focal_distance = 0.15, 2.0
+    assert s.camera.has_dof
+    ref = render(s, RenderSettings(**BF, pixel_samples=64))
+    one = render(s, RenderSettings(**BF, pixel_samples=64), passes=[0])
+    err2 = np.sum((ref.combined[..., :3] - 64 * one.combined[..., :3]) ** 2, -1).reshape(-1)
+    flagged = {}
+    original = A.mask
+
+    def spy(*args, **kwargs):
+        flagged["m"] = original(*args, **kwargs)
+        return flagged["m"]
+
+    R.adaptive_mask.mask = spy
+    try:
+        render(s, RenderSettings(**BF, pixel_samples=64, adaptive_samples=True))
+    finally:
+        R.adaptive_mask.mask = original
+    m = flagged["m"]
+    print(m.sum(), err2[m].sum() / err2.sum())
+    assert m.sum() > 20 and err2[m].sum() >= 0.95 * err2.sum()

@@ -54,6 +54,10 @@ frame, :func:`chunk_frames`), as matrix row-column sampling (``core.mrcs``) exte
    the same numbers in every chunk, so that the representatives carry over chunk boundaries.
 5. **Frames** (:func:`render_frame`): each frame is rendered by ``core.render.render``, whose solve
    hook shades the representatives of the clusters that hold the frame (``matrix.shade_sum``).
+   Analytic emitters take the shadow ratio over those representatives, as MRCS's columns
+   (``mrcs.RATIO_FROM_REPRESENTATIVES``; :meth:`FrameColumns.shares`): a light is carried by the
+   emitter of its cluster's representative, weighed by its slot's luminance on the chunk's
+   sampled rows (``RATIO_ROWS``), so no pixel sums D_e over all of an emitter's samples.
 
 A chunk of one frame is MRCS itself (rendered as ``'PER_FRAME'``). With solver AUTO the chunk's
 first frame is rendered by AUTO (:func:`auto_choice`), and the chunk is clustered as MRCS with the
@@ -90,7 +94,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import matrix
+from . import matrix, mrcs
 from .errors import RenderCancelled
 from .render import RenderOutput, render
 from .settings import RenderSettings
@@ -104,6 +108,10 @@ INTERLEAVE = True  # the frames of a chunk sample different tiles (``tile_groups
 # the clustering's centres and split lines drawn by the slots' own numbers (tensor_clustering.SlotDraws),
 # the same in every chunk, instead of in sequence from the clustering stream
 SLOT_DRAWS = True
+# analytic emitters (mrcs.RATIO_FROM_REPRESENTATIVES): the rows whose luminance weighs each light in the
+# emitter shares β_e of a frame's representatives (FrameColumns): "CHUNK", all the chunk's rows (the
+# clustering's own, so a static chunk renders the same image at every frame), or "FRAME", the frame's
+RATIO_ROWS = "CHUNK"
 AUTO = "AUTO"  # chooses once per chunk, on its first frame: MRCS's rows and columns, or frames on their own
 
 
@@ -235,6 +243,10 @@ class PassPlan:
     time_splits: int = 0
     seen: int = 0
     split_in_time: bool = False
+    # per cluster, its (k_c,) int64 slots; and each slot's luminance on each frame's sampled rows (n, T)
+    # float64 (``mrcs.light_luminance``; None when no frame has analytic emitters): the emitter shares
+    members: list = field(default_factory=list)
+    sums: np.ndarray | None = None
 
     def at(self, t: int):
         """(slots (k_t,), weights (k_t,)) of the clusters that hold frame t."""
@@ -287,7 +299,7 @@ class _Rows:
 
     def __init__(self, settings: RenderSettings, pass_index: int, frame: int = 0, frames: int = 1):
         self.settings, self.pass_index, self.frame, self.frames = settings, pass_index, frame, frames
-        self.rho, self.luminance, self.ids = None, None, None
+        self.rho, self.luminance, self.ids, self.sums = None, None, None, None
         self.n_lights = 0
 
     def __call__(self, ctx, pass_index):
@@ -303,6 +315,8 @@ class _Rows:
             self.rho = matrix.reduced_matrix(ctx.gp.subset(rows), ctx.lights, ctx.tracer, ctx.delta, ctx.stats,
                                              sub_progress(ctx.progress, 0.0, 1.0, "Tensor rows"))
         self.luminance = ctx.lights.power_luminance()
+        if mrcs.RATIO_FROM_REPRESENTATIVES and ctx.lights.emitters is not None and np.any(ctx.lights.emitter >= 0):
+            self.sums = mrcs.light_luminance(self.rho)  # the frames' emitter shares (FrameColumns)
         self.ids = identities(ctx)
         self.n_lights = len(ctx.lights)
         return _Radiance(np.zeros((len(ctx.gp), 3)))
@@ -344,6 +358,19 @@ def _stack(parts: list) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
                 brightness[at] = np.maximum(brightness[at], lum)
         parts[t] = None
     return R, offsets, brightness, ids
+
+
+def _slot_sums(frames: list, ids: np.ndarray) -> np.ndarray | None:
+    """(n, T) float64: each slot's luminance on each frame's sampled rows, from the frames' (sums_t
+    (n_t,) or None, identities_t (n_t,) or None) (0 where the frame does not hold the slot's light);
+    None when no frame has any (no analytic emitters)."""
+    if all(sums is None for sums, _ in frames):
+        return None
+    out = np.zeros((len(ids), len(frames)))
+    for t, (sums, own) in enumerate(frames):
+        if sums is not None and own is not None and len(own):
+            out[np.searchsorted(ids, own), t] = sums
+    return out
 
 
 class _AutoProbe:
@@ -430,7 +457,7 @@ def _plan_chunk(scenes: Sequence, settings: RenderSettings, frames: Sequence | N
     plan = ChunkPlan(frames, [], [], settings)
     t0 = time.perf_counter()
     for k in range(passes):
-        parts, rows, lights = [], [], []
+        parts, rows, lights, sums = [], [], [], []
         for t in range(T):
             def say(f, message, t=t, k=k):
                 if progress is not None:
@@ -445,6 +472,7 @@ def _plan_chunk(scenes: Sequence, settings: RenderSettings, frames: Sequence | N
             plan.camera_rays += out.stats.camera_rays
             plan.path_rays += out.stats.path_rays
             parts.append((hook.rho, hook.luminance, hook.ids))
+            sums.append((hook.sums, hook.ids))
             rows.append(0 if hook.rho is None else hook.rho.shape[1] // 3)
             lights.append(hook.n_lights)
             hook.rho = None  # parts holds the one reference, freed as the tensor is stacked
@@ -453,6 +481,7 @@ def _plan_chunk(scenes: Sequence, settings: RenderSettings, frames: Sequence | N
         if progress is not None:
             progress((k + 1) / passes * 0.95, "Tensor: clustering")
         R, offsets, brightness, ids = _stack(parts)
+        slot_sums = _slot_sums(sums, ids)
         Q = frame_norms2(R, offsets)
         def check():
             if cancelled is not None and cancelled():
@@ -464,7 +493,8 @@ def _plan_chunk(scenes: Sequence, settings: RenderSettings, frames: Sequence | N
         del R
         slot, weight = tensor_representatives(tc, Q, slot_uniforms(representative_salt(settings.seed, k), ids))
         plan.passes.append(PassPlan(slot, weight, tc.first, tc.last, np.array(rows), np.array(lights), ids,
-                                    float(tc.cost.sum()), tc.light_splits, tc.time_splits, tc.seen, in_time))
+                                    float(tc.cost.sum()), tc.light_splits, tc.time_splits, tc.seen, in_time,
+                                    tc.members, slot_sums))
         plan.seconds["tensor cluster"] = plan.seconds.get("tensor cluster", 0.0) + time.perf_counter() - t1
         t0 = time.perf_counter()
     return plan
@@ -485,10 +515,12 @@ class FrameColumns:
 
     def __init__(self, plan: ChunkPlan, index: int):
         self.plan, self.index = plan, index
+        self.pass_index = 0
 
     def __call__(self, ctx, pass_index):
         p = self.plan.passes[pass_index]
         t = self.index
+        self.pass_index = pass_index
         if len(ctx.lights) != p.lights[t]:
             raise RuntimeError(f"frame {self.plan.frames[t]} has {len(ctx.lights)} lights, its chunk was "
                                f"clustered with {p.lights[t]}: render it with the scene it was planned from")
@@ -498,6 +530,9 @@ class FrameColumns:
         at = np.minimum(np.searchsorted(own, p.ids[slot], sorter=order), max(len(own) - 1, 0))
         here = own[order[at]] == p.ids[slot] if len(own) else np.zeros(len(slot), bool)
         reps = ctx.lights.scaled(order[at[here]], weight[here])
+        if p.sums is not None and mrcs.RATIO_FROM_REPRESENTATIVES and ctx.lights.emitters is not None and \
+                np.any(reps.emitter >= 0):
+            reps.ratio = self.shares(ctx.lights, own, reps.emitter, here)
         stats = ctx.stats
         if stats is not None:
             stats.rows, stats.clusters = int(p.rows[t]), len(reps)
@@ -511,6 +546,26 @@ class FrameColumns:
                             f"{len(reps)} brightest were rendered and the image may miss light: raise Rows (or "
                             "Columns), or use Brute Force")
         return TensorResult(radiance, reps, warnings)
+
+    def shares(self, lights, own: np.ndarray, rep_emitter: np.ndarray, here: np.ndarray) -> np.ndarray:
+        """β (E,) of ``LightSet.ratio`` for this frame's representatives (``mrcs.emitter_shares``): each
+        light of the frame (identities ``own``) is carried by the emitter of the representative of the
+        cluster that holds its slot at this frame (the clusters that hold a frame are disjoint; −1 when
+        that representative is of no emitter or not in this frame, ``here`` False, or the slot is in
+        no cluster), weighed by its slot's luminance on the chunk's sampled rows (``RATIO_ROWS``
+        "CHUNK") or on this frame's ("FRAME"). rep_emitter: (Σ here,) the representatives'
+        emitters, in the order of ``PassPlan.at``'s clusters that are here."""
+        p, t = self.plan.passes[self.pass_index], self.index
+        on = np.flatnonzero((p.first <= t) & (p.last >= t))
+        carrier_of = np.full(on.shape, -1, np.int64)
+        carrier_of[here] = rep_emitter
+        slot_carrier = np.full(len(p.ids), -1, np.int64)
+        if len(on):
+            members = [p.members[c] for c in on]
+            slot_carrier[np.concatenate(members)] = np.repeat(carrier_of, [len(m) for m in members])
+        slot = np.searchsorted(p.ids, own)
+        weigh = p.sums[:, t] if RATIO_ROWS == "FRAME" else p.sums.sum(1)
+        return mrcs.emitter_shares(lights, slot_carrier[slot], weigh[slot])
 
 
 def render_frame(scene, settings: RenderSettings, plan: ChunkPlan | None, index: int = 0, progress=None,

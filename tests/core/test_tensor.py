@@ -9,7 +9,7 @@ import pytest
 from core import clustering, tensor, tensor_clustering, vpl
 from core.errors import RenderCancelled
 from core.render import render
-from core.scene import Camera
+from core.scene import AreaLights, Camera
 from core.settings import RenderSettings
 
 from scenes import mixed_scene, occluded_scene
@@ -435,3 +435,79 @@ def test_cancel_is_polled_while_planning(animation):
 
     with pytest.raises(RenderCancelled):
         tensor.plan_chunk(animation, tensor_settings(), cancelled=cancelled)
+
+
+# -- analytic emitters: the frames' ratio over their representatives -----------------------------
+
+def lit_animation(frames=3, res=16, dx=0.6, sky=True):
+    """``frames`` scenes of a plane under a square area light (and a uniform sky), a box moving
+    along x under the light (dx per frame; its shadow's umbra and penumbrae move)."""
+    base = occluded_scene(1, res)
+    base.point_lights = dataclasses.replace(base.point_lights, position=np.zeros((0, 3), np.float32),
+                                            power=np.zeros((0, 3), np.float32))
+    m = np.eye(4)
+    m[:3, 3] = [0.3, 0.2, 2.6]
+    base.area_lights = AreaLights(matrix=[m], shape=[0], size=[[1.2, 1.2]], power=[[160, 150, 140]])
+    if sky:
+        base.world_color = np.float32([0.25, 0.3, 0.4])
+    return moving(base, frames, dx=dx)
+
+
+def test_the_frames_ratio_over_representatives_converges_and_is_exact_with_a_column_per_light():
+    """A square light and a sky over a moving box, chunks of 3 frames: each frame's representatives
+    carry the emitters' shadow ratio (``LightSet.ratio``, as MRCS's), the error falls to brute force
+    as the columns grow (mean over seeds), and a column per light is brute force."""
+    frames = lit_animation()
+    extra = dict(light_budget=48, rows=12, frame_chunk=3)
+    refs = [render(s, RenderSettings(solver="BRUTE_FORCE", **extra)).combined for s in frames]
+    ratios = []
+
+    def error(columns, seeds=4):
+        errs = []
+        for seed in range(seeds):
+            settings = tensor_settings(columns=columns, seed=seed, **extra)
+            plan = tensor.plan_chunk(frames, settings)
+            cheap = dataclasses.replace(settings, rows=1, columns=1)  # the hook, not brute force
+            for t, s in enumerate(frames):
+                hook = tensor.FrameColumns(plan, t)
+
+                def keep(ctx, k, hook=hook):
+                    res = hook(ctx, k)
+                    ratios.append(res.representatives.ratio)
+                    return res
+                errs.append(rel(render(s, cheap, solve=keep).combined, refs[t]))
+        return float(np.mean(errs))
+
+    errors = [error(c) for c in (4, 10, 24)]
+    assert all(r is not None and len(r) == 2 and np.all(np.isfinite(r)) and np.all(r >= 0) for r in ratios)
+    assert errors[0] > errors[1] > errors[2] and errors[2] < 0.03, errors
+    assert error(100_000, seeds=1) < 2e-5
+
+
+def test_the_frames_ratio_is_exact_for_an_unoccluded_emitter():
+    """One square light over a plane, the box moved away out of its light and the view: N̂_e = D̂_e
+    for every pixel, so each frame is brute force at 3 columns of its 64 samples (the exact-D path,
+    ``mrcs.RATIO_FROM_REPRESENTATIVES`` False, carries the clusters' error instead)."""
+    frames = lit_animation(res=12, dx=0.0, sky=False)
+    for s in frames:
+        s.vertices = s.vertices.copy()
+        s.vertices[PLANE_VERTICES:PLANE_VERTICES + 8, :2] += np.float32([40, 40])
+    settings = tensor_settings(rows=8, columns=3, frame_chunk=3, light_budget=64)
+    ref = [render(s, dataclasses.replace(settings, solver="BRUTE_FORCE")).combined for s in frames]
+    outs = images(tensor.render_animation(frames, settings))
+    for o, r in zip(outs, ref):
+        np.testing.assert_allclose(o, r, rtol=1e-5, atol=1e-9)
+    from core import mrcs
+    try:
+        mrcs.RATIO_FROM_REPRESENTATIVES = False
+        old = images(tensor.render_animation(frames, settings))
+    finally:
+        mrcs.RATIO_FROM_REPRESENTATIVES = True
+    assert rel(old[0], ref[0]) > 1e-3
+
+
+def test_a_static_chunk_lit_by_emitters_is_clustered_once_and_renders_one_image():
+    frames = lit_animation(dx=0.0)
+    outs = tensor.render_animation(frames, tensor_settings(columns=10, rows=12, frame_chunk=3, light_budget=48))
+    assert [o.stats.clusterings for o in outs] == [1, 0, 0]
+    assert all(np.array_equal(o.combined, outs[0].combined) for o in outs)  # the chunk's rows weigh β_e

@@ -108,7 +108,10 @@ INTERLEAVE = True  # the frames of a chunk sample different tiles (``tile_groups
 # the clustering's centres and split lines drawn by the slots' own numbers (tensor_clustering.SlotDraws),
 # the same in every chunk, instead of in sequence from the clustering stream
 SLOT_DRAWS = True
-# analytic emitters (mrcs.RATIO_FROM_REPRESENTATIVES): the rows whose luminance weighs each light in the
+# analytic emitters: the frames take the shadow ratio over their representatives, as MRCS's columns
+# (with mrcs.RATIO_FROM_REPRESENTATIVES; False: each pixel sums D_e over all of an emitter's samples)
+RATIO_FROM_REPRESENTATIVES = True
+# the rows whose luminance weighs each light in the
 # emitter shares β_e of a frame's representatives (FrameColumns): "CHUNK", all the chunk's rows (the
 # clustering's own, so a static chunk renders the same image at every frame), or "FRAME", the frame's
 RATIO_ROWS = "CHUNK"
@@ -315,7 +318,7 @@ class _Rows:
             self.rho = matrix.reduced_matrix(ctx.gp.subset(rows), ctx.lights, ctx.tracer, ctx.delta, ctx.stats,
                                              sub_progress(ctx.progress, 0.0, 1.0, "Tensor rows"))
         self.luminance = ctx.lights.power_luminance()
-        if mrcs.RATIO_FROM_REPRESENTATIVES and ctx.lights.emitters is not None and np.any(ctx.lights.emitter >= 0):
+        if _ratio() and ctx.lights.emitters is not None and np.any(ctx.lights.emitter >= 0):
             self.sums = mrcs.light_luminance(self.rho)  # the frames' emitter shares (FrameColumns)
         self.ids = identities(ctx)
         self.n_lights = len(ctx.lights)
@@ -329,6 +332,11 @@ class _Radiance:
     radiance: np.ndarray
     warnings: list = field(default_factory=list)
     rows_only: bool = True
+
+
+def _ratio() -> bool:
+    """Whether the frames take the ratio over their representatives (both switches on)."""
+    return RATIO_FROM_REPRESENTATIVES and mrcs.RATIO_FROM_REPRESENTATIVES
 
 
 def identities(ctx) -> np.ndarray:
@@ -530,8 +538,7 @@ class FrameColumns:
         at = np.minimum(np.searchsorted(own, p.ids[slot], sorter=order), max(len(own) - 1, 0))
         here = own[order[at]] == p.ids[slot] if len(own) else np.zeros(len(slot), bool)
         reps = ctx.lights.scaled(order[at[here]], weight[here])
-        if p.sums is not None and mrcs.RATIO_FROM_REPRESENTATIVES and ctx.lights.emitters is not None and \
-                np.any(reps.emitter >= 0):
+        if p.sums is not None and _ratio() and ctx.lights.emitters is not None and np.any(reps.emitter >= 0):
             reps.ratio = self.shares(ctx.lights, own, reps.emitter, here)
         stats = ctx.stats
         if stats is not None:

@@ -1,10 +1,12 @@
 """Animation benchmark: Temporal = Tensor against Per Frame MRCS and per-frame brute force on the hall
-with a moving occluder (core only, no Blender).
+with a moving occluder, or (``--scene courtyard``) on stone blocks lit by four square area lights and a
+sky with a moving wall (core only, no Blender).
 
     python examples/bench/animation.py [--lights 20000] [--width 320 --height 240] [--frames 24]
                                        [--chunk 8] [--columns 450,900,1800] [--rows 300]
                                        [--configs TEMPORAL:rows:columns,…] [--reference-share 1]
                                        [--seeds 0] [--threads 2] [--brute-force-cpu] [--refs-only]
+                                       [--scene hall|courtyard] [--exact-d] [--ratio-rows CHUNK|FRAME]
 
 The scene is the hall (examples/scenes/hall.py: n point lights low between stone blocks) with a
 5 m tall wall segment, 4 m wide, sliding across the hall in front of the camera over the frames, so
@@ -50,6 +52,7 @@ for _p in (HERE, os.path.join(HERE, "..", ".."), os.path.join(HERE, "..", "scene
     sys.path.insert(0, os.path.abspath(_p))
 from core import matrix, shapes, tensor  # noqa: E402
 from core.render import render  # noqa: E402
+from core.scene import AreaLights, Camera, Materials, Scene  # noqa: E402
 from core.settings import RenderSettings  # noqa: E402
 
 import hall  # noqa: E402  (examples/scenes)
@@ -75,6 +78,40 @@ def frames(n_lights: int, width: int, height: int, count: int) -> list:
         s.holdout = np.concatenate([s.holdout, np.zeros(len(tri), bool)])
         s.shadow_catcher = np.concatenate([s.shadow_catcher, np.zeros(len(tri), bool)])
         out.append(s)
+    return out
+
+
+def courtyard_frames(width: int, height: int, count: int) -> list:
+    """``count`` scenes of a courtyard lit by analytic emitters only (``--scene courtyard``): a 16 m
+    ground with a grid of 3 × 3 stone blocks (1–2.5 m tall), four square area lights (1 m, facing
+    down, 2.5–3.5 m high, 300–500 W) and a uniform sky, with a 3 m × 0.4 m × 2.5 m wall sliding
+    across the blocks (x from −6 m to 6 m over the frames, at y = −1 m): every frame's soft shadows
+    change. The light set is the default's (light budget 0: each emitter's own sample count)."""
+    rng = np.random.default_rng(7)
+    meshes = [(*shapes.plane(16), 0)]
+    for ix in (-1, 0, 1):
+        for iy in (-1, 0, 1):
+            hgt = 1.0 + 1.5 * rng.random()
+            meshes.append((*shapes.box((3 * ix - 0.6, 3 * iy + 0.9, 0), (3 * ix + 0.6, 3 * iy + 2.1, hgt)), 1))
+    v0, t0, m0 = shapes.merge(meshes)
+    mats = []
+    for (x, y, z) in ((-3.5, -2.5, 3.0), (3.0, -3.0, 2.5), (-2.0, 3.5, 3.5), (2.5, 2.0, 3.2)):
+        m = np.eye(4)
+        m[:3, 3] = [x, y, z]
+        mats.append(m)
+    lights = AreaLights(matrix=mats, shape=[0] * 4, size=[[1.0, 1.0]] * 4,
+                        power=[[500, 450, 400], [300, 320, 360], [420, 400, 380], [350, 350, 350]])
+    out = []
+    for t in range(count):
+        x = -6.0 + 12.0 * t / max(count - 1, 1)
+        v, tri = shapes.box((x - 1.5, -1.2, 0.0), (x + 1.5, -0.8, 2.5))
+        out.append(Scene(vertices=np.concatenate([v0, v]).astype(np.float32),
+                         triangles=np.concatenate([t0, tri + len(v0)]).astype(np.int32),
+                         material_index=np.concatenate([m0, np.full(len(tri), 1, np.int32)]).astype(np.int32),
+                         materials=Materials([[0.6, 0.6, 0.55], [0.55, 0.45, 0.4]], np.zeros((2, 3)),
+                                             ["ground", "stone"]),
+                         area_lights=lights, camera=Camera.look_at([0, -13, 8], [0, 0, 0.5], fov_y=0.75),
+                         resolution=(width, height), world_color=np.float32([0.3, 0.35, 0.45])))
     return out
 
 
@@ -395,16 +432,32 @@ def main():
     ap.add_argument("--sequence-draws", action="store_true",
                     help="Tensor's clustering draws in sequence from the clustering stream, not the slots' own "
                          "numbers (core.tensor.SLOT_DRAWS = False; kept under the tag <tag>_seqdraws)")
+    ap.add_argument("--scene", default="hall", choices=("hall", "courtyard"),
+                    help="hall: point lights and a moving wall (--lights of them); courtyard: four square area "
+                         "lights and a sky over stone blocks, a moving wall (analytic emitters only, "
+                         ":func:`courtyard_frames`)")
+    ap.add_argument("--exact-d", action="store_true",
+                    help="Tensor's frames sum each analytic emitter's D_e over all of its samples, the path before "
+                         "they took the ratio over their representatives (core.tensor.RATIO_FROM_REPRESENTATIVES = "
+                         "False; kept under the tag <tag>_exactd)")
+    ap.add_argument("--ratio-rows", default="CHUNK", choices=("CHUNK", "FRAME"),
+                    help="the rows that weigh the lights in the emitter shares of Tensor's frames "
+                         "(core.tensor.RATIO_ROWS; FRAME is kept under the tag <tag>_framerows)")
     ap.add_argument("--plot", default="", help="also plot error and flicker against CPU time into this PNG")
     a = ap.parse_args()
-    scenes = frames(a.lights, a.width, a.height, a.frames)
-    print(f"hall, {a.lights} lights, {a.width}×{a.height}, {a.frames} frames, chunks of {a.chunk}, seeds {a.seeds}",
-          flush=True)
+    if a.scene == "courtyard":
+        scenes = courtyard_frames(a.width, a.height, a.frames)
+        name = "courtyard"
+    else:
+        scenes = frames(a.lights, a.width, a.height, a.frames)
+        name = f"hall_{a.lights}"
+    print(f"{a.scene}, {a.lights if a.scene == 'hall' else 'area'} lights, {a.width}×{a.height}, {a.frames} "
+          f"frames, chunks of {a.chunk}, seeds {a.seeds}", flush=True)
     base = RenderSettings(solver="MRCS", rows=a.rows, threads=a.threads, frame_chunk=a.chunk)
     refs, ref_seconds, ref_cpu = [], [], []
     mask = None if a.reference_share >= 1 else pixel_subset(a.width, a.height, a.reference_share)
     for t, s in enumerate([] if a.render_only or a.time_frames else scenes):
-        key = f"anim_hall_{a.lights}_{a.width}x{a.height}"
+        key = f"anim_{name}_{a.width}x{a.height}"
         if mask is None:
             # the light set's settings (the defaults): the reference does not depend on rows, chunks or temporal
             img, sec, _, _ = reference(s, key, a.threads, RenderSettings())
@@ -439,11 +492,14 @@ def main():
     else:
         configs = [(t, a.rows, int(c)) for t in ("PER_FRAME", "TENSOR") for c in a.columns.split(",")]
     measured = a.width * a.height if mask is None else int(mask.sum())
-    key = f"hall_{a.lights}_{a.width}x{a.height}_{a.frames}f_share{measured}"
+    key = f"{name}_{a.width}x{a.height}_{a.frames}f_share{measured}"
     if a.measured_only and mask is None:
         ap.error("--measured-only needs --reference-share < 1")
-    tag = a.tag + ("_measured" if a.measured_only else "") + ("_seqdraws" if a.sequence_draws else "")
+    tag = a.tag + ("_measured" if a.measured_only else "") + ("_seqdraws" if a.sequence_draws else "") + \
+        ("_exactd" if a.exact_d else "") + ("_framerows" if a.ratio_rows == "FRAME" else "")
     tensor.SLOT_DRAWS = not a.sequence_draws
+    tensor.RATIO_FROM_REPRESENTATIVES = not a.exact_d
+    tensor.RATIO_ROWS = a.ratio_rows
     if a.report:  # every kept configuration of the tag
         folder = os.path.join(CACHE, "anim_runs", key, tag)
         found = set()
@@ -470,8 +526,9 @@ def main():
         return
     write_csv(os.path.join(OUT, "animation.csv"), rows)
     if a.plot:
-        plot(a.plot, rows, brute_cpu, f"hall with a moving wall, {a.lights} lights, {a.width}×{a.height}, "
-                                      f"{a.frames} frames, Tensor chunks of {a.chunk}")
+        what = f"hall with a moving wall, {a.lights} lights" if a.scene == "hall" else \
+            "courtyard with a moving wall, 4 area lights and a sky"
+        plot(a.plot, rows, brute_cpu, f"{what}, {a.width}×{a.height}, {a.frames} frames, Tensor chunks of {a.chunk}")
     print("\n| configuration | s/frame | CPU s/frame | M rays/frame | error | flicker | at boundaries | inside |")
     print("| --- | --- | --- | --- | --- | --- | --- | --- |")
     for r in rows:

@@ -6,7 +6,8 @@ sky with a moving wall (core only, no Blender).
                                        [--chunk 8] [--columns 450,900,1800] [--rows 300]
                                        [--configs TEMPORAL:rows:columns,…] [--reference-share 1]
                                        [--seeds 0] [--threads 2] [--brute-force-cpu] [--refs-only]
-                                       [--scene hall|courtyard] [--exact-d] [--ratio-rows CHUNK|FRAME]
+                                       [--scene hall|courtyard] [--light-budget 0] [--exact-d]
+                                       [--ratio-rows CHUNK|FRAME]
 
 The scene is the hall (examples/scenes/hall.py: n point lights low between stone blocks) with a
 5 m tall wall segment, 4 m wide, sliding across the hall in front of the camera over the frames, so
@@ -176,7 +177,7 @@ def pixel_subset(width: int, height: int, share: float) -> np.ndarray:
     return np.random.default_rng(20261215).random(width * height) < share
 
 
-def subset_reference(scene, key: str, threads: int, mask: np.ndarray):
+def subset_reference(scene, key: str, threads: int, mask: np.ndarray, light_budget: int = 0):
     """(P, 4) brute force at the pixels of ``mask`` (the rest 0), its wall and CPU seconds, cached
     in .cache/bench/ like ``common.reference``."""
     share = int(mask.sum())
@@ -185,7 +186,8 @@ def subset_reference(scene, key: str, threads: int, mask: np.ndarray):
         z = np.load(path)
         return z["image"], float(z["seconds"]), float(z["cpu"])
     t, c = time.perf_counter(), time.process_time()
-    cheap = RenderSettings(solver="MRCS", rows=1, columns=1, threads=threads)  # so that the hook runs
+    # so that the hook runs; the light set of the renders (light_budget)
+    cheap = RenderSettings(solver="MRCS", rows=1, columns=1, threads=threads, light_budget=light_budget)
     out = render(scene, cheap, solve=_BruteForceAt(mask))
     sec, cpu = time.perf_counter() - t, time.process_time() - c
     os.makedirs(CACHE, exist_ok=True)
@@ -436,6 +438,9 @@ def main():
                     help="hall: point lights and a moving wall (--lights of them); courtyard: four square area "
                          "lights and a sky over stone blocks, a moving wall (analytic emitters only, "
                          ":func:`courtyard_frames`)")
+    ap.add_argument("--light-budget", type=int, default=0,
+                    help="samples per analytic emitter (RenderSettings.light_budget; 0, the default: automatic), "
+                         "for the renders and the references")
     ap.add_argument("--exact-d", action="store_true",
                     help="Tensor's frames sum each analytic emitter's D_e over all of its samples, the path before "
                          "they took the ratio over their representatives (core.tensor.RATIO_FROM_REPRESENTATIVES = "
@@ -447,22 +452,23 @@ def main():
     a = ap.parse_args()
     if a.scene == "courtyard":
         scenes = courtyard_frames(a.width, a.height, a.frames)
-        name = "courtyard"
+        name = "courtyard" + (f"_lb{a.light_budget}" if a.light_budget else "")
     else:
         scenes = frames(a.lights, a.width, a.height, a.frames)
-        name = f"hall_{a.lights}"
+        name = f"hall_{a.lights}" + (f"_lb{a.light_budget}" if a.light_budget else "")
     print(f"{a.scene}, {a.lights if a.scene == 'hall' else 'area'} lights, {a.width}×{a.height}, {a.frames} "
           f"frames, chunks of {a.chunk}, seeds {a.seeds}", flush=True)
-    base = RenderSettings(solver="MRCS", rows=a.rows, threads=a.threads, frame_chunk=a.chunk)
+    base = RenderSettings(solver="MRCS", rows=a.rows, threads=a.threads, frame_chunk=a.chunk,
+                          light_budget=a.light_budget)
     refs, ref_seconds, ref_cpu = [], [], []
     mask = None if a.reference_share >= 1 else pixel_subset(a.width, a.height, a.reference_share)
     for t, s in enumerate([] if a.render_only or a.time_frames else scenes):
         key = f"anim_{name}_{a.width}x{a.height}"
         if mask is None:
             # the light set's settings (the defaults): the reference does not depend on rows, chunks or temporal
-            img, sec, _, _ = reference(s, key, a.threads, RenderSettings())
+            img, sec, _, _ = reference(s, key, a.threads, RenderSettings(light_budget=a.light_budget))
         else:
-            img, sec, cpu = subset_reference(s, key, a.threads, mask)
+            img, sec, cpu = subset_reference(s, key, a.threads, mask, a.light_budget)
             # the whole image's brute force, extrapolated from the share's
             img, sec = img[mask], sec * len(mask) / mask.sum()
             ref_cpu.append(cpu * len(mask) / mask.sum())

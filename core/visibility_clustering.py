@@ -42,7 +42,7 @@ if TYPE_CHECKING:
 
 TERM_CHUNK = 4096  # lights per chunk while building RowTerms (bounds the float64 temporaries)
 SPLIT_CHUNK = 2048  # split points per chunk of the split costs' dot products (cache-sized pieces)
-SPLIT_PIECE = 1 << 15  # lights per piece of a cluster's gathered row terms (memory O(SPLIT_PIECE·r))
+SPLIT_PIECE_BYTES = 1 << 29  # a cluster's row terms are gathered at most this much at a time (whole SPLIT_CHUNKs)
 ROW_PIECE_BYTES = 1 << 26  # the rows' light pieces hold at least this much (whole TERM_CHUNKs): 64 MB, few maps
 
 
@@ -52,8 +52,8 @@ class RowTerms:
 
     The split costs take prefix sums of two per-light rows side by side, q_j = [w_j v_j | b_j − 2 a_j]
     (2r float64), with b_j = (S_ij²)_i (RGB summed), a_j = b_j ⊙ v_j, v_j = (V_ij)_i; ``rows`` gathers
-    them for some lights. Stored: v (n, r) bool, B (n, r) float64 = b − 2a (= ±b), A: (n,) Σ_i a_ij,
-    w: (n,) representative weight Σ_i S_ij. w_j v_j is formed from w and v where it is gathered (the
+    them for some lights (as two (k, r) arrays). Stored: v (n, r) bool, B (n, r) float64 = b − 2a
+    (= ±b), A: (n,) Σ_i a_ij, w: (n,) representative weight Σ_i S_ij. w_j v_j is formed from w and v where it is gathered (the
     same float64 values as storing it): 9·r bytes per light instead of 16·r."""
     v: np.ndarray
     B: np.ndarray
@@ -64,13 +64,13 @@ class RowTerms:
     def r(self) -> int:
         return self.B.shape[1]
 
-    def rows(self, index) -> np.ndarray:
-        """q for the lights ``index`` (int array): (len(index), 2r) float64 [w v | b − 2a], a new array."""
-        r = self.r
-        out = np.empty((len(index), 2 * r))
-        np.multiply(self.w[index, None], self.v[index], out=out[:, :r])
-        np.take(self.B, index, axis=0, out=out[:, r:])
-        return out
+    def rows(self, index) -> tuple[np.ndarray, np.ndarray]:
+        """q for the lights ``index`` (int array): (w v, b − 2a), two new (len(index), r) float64 arrays."""
+        return self.v[index] * self.w[index, None], self.B[index]
+
+    def piece(self) -> int:
+        """Lights per gathered piece of row terms: SPLIT_PIECE_BYTES of them, whole SPLIT_CHUNKs."""
+        return max(1, SPLIT_PIECE_BYTES // (16 * max(1, self.r) * SPLIT_CHUNK)) * SPLIT_CHUNK
 
     @staticmethod
     def from_rows(S, V: np.ndarray) -> "RowTerms":
@@ -102,16 +102,17 @@ class RowTerms:
         return RowTerms(v, B, A, w)
 
 
-def _q_sum(t: RowTerms, members) -> np.ndarray:
-    """Σ_{j∈members} q_j (2r,) float64, one sequential sum in members' order (as q[members].sum(0)),
-    SPLIT_PIECE lights at a time."""
+def _q_sum(t: RowTerms, members) -> tuple[np.ndarray, np.ndarray]:
+    """Σ_{j∈members} q_j as (Σ w v, Σ (b − 2a)), each (r,) float64, one sequential sum in members'
+    order (as q[members].sum(0)), ``RowTerms.piece`` lights at a time."""
     s = None
-    for a in range(0, len(members), SPLIT_PIECE):
-        Q = t.rows(members[a:a + SPLIT_PIECE])
+    for a in range(0, len(members), t.piece()):
+        Q = t.rows(members[a:a + t.piece()])
         if s is not None:
-            Q[0] += s
-        s = Q.sum(0)
-    return s if s is not None else np.zeros(2 * t.r)
+            for x, c in zip(Q, s):
+                x[0] += c
+        s = tuple(x.sum(0) for x in Q)
+    return s if s is not None else (np.zeros(t.r), np.zeros(t.r))
 
 
 def cluster_cost(t: RowTerms, members) -> float:
@@ -119,8 +120,8 @@ def cluster_cost(t: RowTerms, members) -> float:
     W = float(t.w[members].sum())
     if not W > 0:
         return 0.0
-    s = _q_sum(t, members)
-    c = t.A[members].sum() + s[:t.r] @ s[t.r:] / W
+    p, b = _q_sum(t, members)
+    c = t.A[members].sum() + p @ b / W
     return max(0.0, float(c))
 
 
@@ -137,47 +138,49 @@ def direct_cost(S: np.ndarray, V: np.ndarray, members) -> float:
 
 
 def _prefix_pieces(t: RowTerms, order, stop: int):
-    """(a, Q) for the pieces of SPLIT_PIECE lights (a multiple of SPLIT_CHUNK) of order[:stop]: Q the
-    running sums of q[order] over rows a:a + len(Q), one sequential sum carried between pieces."""
-    piece = max(1, SPLIT_PIECE // SPLIT_CHUNK) * SPLIT_CHUNK
+    """(a, P, B) for the pieces of ``RowTerms.piece`` lights of order[:stop]: P and B the running
+    sums of w v and b − 2a in that order over its rows a:a + len(P), one sequential sum carried
+    from piece to piece."""
     carry = None
-    for a in range(0, stop, piece):
-        Q = t.rows(order[a:min(a + piece, stop)])
-        if carry is not None:
-            Q[0] += carry
-        clustering.prefix_sums(Q)  # [Σ w v | Σ (b − 2a)] of the first lights
-        carry = Q[-1]
-        yield a, Q
+    for a in range(0, stop, t.piece()):
+        Q = t.rows(order[a:min(a + t.piece(), stop)])
+        for k, x in enumerate(Q):
+            if carry is not None:
+                x[0] += carry[k]
+            clustering.prefix_sums(x)
+        carry = (Q[0][-1], Q[1][-1])
+        yield (a, *Q)
 
 
 def _split_costs(t: RowTerms, order):
     """Costs of the left and right parts for every split point of lights in ``order``: two
-    (len(order) − 1,) float64 arrays, clamped at 0. Prefix sums of q[order], gathered SPLIT_PIECE
-    lights at a time (a larger cluster takes them twice: once for the totals, once for the dot
-    products, the same sums); the dot products in chunks of SPLIT_CHUNK split points."""
-    r = t.r
+    (len(order) − 1,) float64 arrays, clamped at 0. Prefix sums of q[order], gathered
+    ``RowTerms.piece`` lights at a time (a larger cluster takes them twice: once for the totals,
+    once for the dot products, the same sums); the dot products in chunks of SPLIT_CHUNK split
+    points."""
     w = t.w[order]
     W = np.cumsum(w)[:-1]
     SA = np.cumsum(t.A[order])
     WT, AT = w.sum(), SA[-1]
     SA = SA[:-1]
     n = len(order)
-    if n <= max(1, SPLIT_PIECE // SPLIT_CHUNK) * SPLIT_CHUNK:  # one piece: its last row is the total
+    if n <= t.piece():  # one piece: its last row is the total
         pieces = list(_prefix_pieces(t, order, n))
-        Q = pieces[-1][1]
+        last = pieces[-1]
     else:
-        for _, Q in _prefix_pieces(t, order, n):
+        for last in _prefix_pieces(t, order, n):
             pass  # only the last piece's last row, the totals, is kept
         pieces = _prefix_pieces(t, order, n - 1)
-    PT, BT = Q[-1, :r].copy(), Q[-1, r:].copy()
+    PT, BT = last[1][-1].copy(), last[2][-1].copy()
+    del last
     dot_left, dot_right = np.empty(len(W)), np.empty(len(W))
-    for a0, Q in pieces:
-        for a in range(a0, min(a0 + len(Q), len(W)), SPLIT_CHUNK):
+    for a0, Pp, Bp in pieces:
+        for a in range(a0, min(a0 + len(Pp), len(W)), SPLIT_CHUNK):
             sl = slice(a, min(a + SPLIT_CHUNK, len(W)))
-            P, B = Q[sl.start - a0:sl.stop - a0, :r], Q[sl.start - a0:sl.stop - a0, r:]
+            P, B = Pp[sl.start - a0:sl.stop - a0], Bp[sl.start - a0:sl.stop - a0]
             dot_left[sl] = np.einsum("ij,ij->i", P, B)
             dot_right[sl] = np.einsum("ij,ij->i", PT - P, BT - B)
-        del Q
+        del Pp, Bp
     with np.errstate(divide="ignore", invalid="ignore"):
         left = SA + np.where(W > 0, dot_left / W, 0.0)
         WR = WT - W

@@ -199,7 +199,7 @@ def test_visibility_clustering_is_bit_identical_for_any_split_piece(monkeypatch)
     s = Prepared(mixed_scene(20), budget=4)
     ref = s.vc(16, 20, seed=3)
     for piece, chunk in ((5, 2), (8, 8), (64, 3), (1, 1)):
-        monkeypatch.setattr(vc, "SPLIT_PIECE", piece)
+        monkeypatch.setattr(vc, "SPLIT_PIECE_BYTES", piece * 16 * len(ref.rows))  # pieces of `piece` lights
         monkeypatch.setattr(vc, "SPLIT_CHUNK", chunk)
         res = s.vc(16, 20, seed=3)
         np.testing.assert_array_equal(res.labels, ref.labels)
@@ -234,7 +234,7 @@ def test_visibility_clustering_holds_no_second_copy_of_its_row_terms(monkeypatch
     monkeypatch.setattr(matrix, "BLOCK_ELEMENTS", 1 << 14)
     monkeypatch.setattr(vc, "TERM_CHUNK", 512)
     monkeypatch.setattr(vc, "ROW_PIECE_BYTES", 1)  # pieces of S of one TERM_CHUNK
-    monkeypatch.setattr(vc, "SPLIT_PIECE", 1 << 12)
+    monkeypatch.setattr(vc, "SPLIT_PIECE_BYTES", 1 << 20)
     tracemalloc.start()
     try:
         tracemalloc.reset_peak()

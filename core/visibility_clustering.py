@@ -53,8 +53,8 @@ class RowTerms:
     The split costs take prefix sums of two per-light rows side by side, q_j = [w_j v_j | b_j − 2 a_j]
     (2r float64), with b_j = (S_ij²)_i (RGB summed), a_j = b_j ⊙ v_j, v_j = (V_ij)_i; ``rows`` gathers
     them for some lights (as two (k, r) arrays). Stored: v (n, r) bool, B (n, r) float64 = b − 2a
-    (= ±b), A: (n,) Σ_i a_ij, w: (n,) representative weight Σ_i S_ij. w_j v_j is formed from w and v where it is gathered (the
-    same float64 values as storing it): 9·r bytes per light instead of 16·r."""
+    (= ±b), A: (n,) Σ_i a_ij, w: (n,) representative weight Σ_i S_ij. w_j v_j is formed from w and
+    v where it is gathered (the same float64 values as storing it): 9·r bytes per light, not 16·r."""
     v: np.ndarray
     B: np.ndarray
     A: np.ndarray

@@ -42,6 +42,8 @@ FLOOR = 0.1           # the contrast's floor, a share of the image's mean lumina
 DILATE = 0            # pixels the mask grows by (8-neighbourhood)
 CONTRAST_FOOTPRINT = 0.5  # the pixel filter width [px] from which the contrast detector is used
 REUSE_FIRST_PASS_LIGHTS = True  # the adaptive passes shade with pass 0's light set, VPLs and compensation
+REUSE_FIRST_PASS_CLUSTERING = True  # with it and MRCS (AUTO's too), they shade from pass 0's clustering
+FRESH_REPRESENTATIVES = True  # each such pass draws its own representatives (False: pass 0's)
 LUMA = np.array([0.2126, 0.7152, 0.0722])
 
 

@@ -127,7 +127,8 @@ class AutoResult:
     exact: brute force made it exact; solver: the solver AUTO kept; refinements: what ran, in order;
     stopped: '' when it reached its target, else why it stopped ('Esc', 'time limit');
     warnings: user-facing messages; measure: MRCS's first rows' column locality, directional share
-    and the locality rule's choice (``locality_choice``)."""
+    and the locality rule's choice (``locality_choice``); clustering: the last MRCS refinement's
+    (None without one), which the adaptive passes shade from (``mrcs.columns``)."""
     radiance: np.ndarray
     held_out: error_estimate.HeldOut | None
     estimate: float
@@ -137,6 +138,7 @@ class AutoResult:
     stopped: str = ""
     warnings: list = field(default_factory=list)
     measure: dict = field(default_factory=dict)
+    clustering: mrcs.Clustering | None = None
 
 
 FEATURE_CHUNK = 1 << 20                # triangles whose areas are summed at once (scene_features)
@@ -278,14 +280,16 @@ def locality_choice(locality: float, directional: float) -> str | None:
     return None
 
 
-def _mrcs_refinement(ctx: SolveContext, budget: dict, disagreement, measure: dict | None = None):
+def _mrcs_refinement(ctx: SolveContext, budget: dict, disagreement, measure: dict | None = None,
+                     kept: list | None = None):
     """One MRCS refinement (``mrcs.solve``'s steps with AUTO's rows): radiance (m, 3) float64.
+    kept: a list that gets its clustering (``mrcs.Clustering``) in place of what it held.
     measure: a dict that gets the rows' ``locality`` and ``directional`` share and the rule's
     ``choice`` (``locality_choice``); with LOCALITY_RULE and the choice Lightcuts, the refinement
     stops after its rows and returns None (no clustering, no columns)."""
     gp, lights, tracer, delta, stats = ctx.gp, ctx.lights, ctx.tracer, ctx.delta, ctx.stats
     rows, weight = _mrcs_rows(ctx, budget["rows"], disagreement)
-    with phase(stats, "rows"):
+    with phase(stats, "rows"), mrcs.row_rays(stats):
         rho = matrix.reduced_matrix(gp.subset(rows), lights, tracer, delta, stats)
     if measure is not None:
         measure["locality"] = lightcuts.column_locality(rho)
@@ -305,6 +309,8 @@ def _mrcs_refinement(ctx: SolveContext, budget: dict, disagreement, measure: dic
         chosen, w = mrcs.representatives(lights, labels, norms, ctx.streams.representatives)
     if stats is not None:
         stats.rows, stats.clusters = len(rows), len(chosen)
+    if kept is not None:
+        kept[:] = [mrcs.Clustering(labels, norms, light_sums, len(lights), chosen, w)]  # the last only
     with phase(stats, "columns"):
         return matrix.shade_sum(gp, mrcs.column_lights(lights, labels, chosen, w, light_sums), tracer, delta, stats)
 
@@ -363,6 +369,7 @@ def solve(ctx: SolveContext) -> AutoResult:
     measure: dict = {}  # MRCS's first rows: column locality, directional share, the rule's choice
     rule = None         # the solver the locality rule chose (LOCALITY_RULE)
     trial = True        # Lightcuts' first refinement runs (``lightcuts_trial_pays``)
+    clusterings: list = []  # the last MRCS refinement's clustering (AutoResult.clustering)
 
     def combine():
         """Images weighted by 1/ê_k², their errors over the whole image (``image_errors``), and the
@@ -429,7 +436,8 @@ def solve(ctx: SolveContext) -> AutoResult:
                     break
             say(1.0 - 0.5 ** (len(done) + 1), f"Refinement {len(done) + 1}: {_describe(solver, budget)}")
             t, r0, c0, k0 = time.perf_counter(), _rays(stats), time.process_time(), _counts(stats)
-            image = (_mrcs_refinement(ctx, budget, disagreement, measure if not done and not measure else None)
+            image = (_mrcs_refinement(ctx, budget, disagreement, measure if not done and not measure else None,
+                                      clusterings)
                      if solver == "MRCS" else _lightcuts_refinement(ctx, budget))
             if LOCALITY_RULE and measure.get("choice") and not rule:
                 rule = kept = measure["choice"]  # the rows' locality chose: the other solver's step is skipped
@@ -492,7 +500,7 @@ def solve(ctx: SolveContext) -> AutoResult:
         held = dataclasses.replace(held, estimate=estimate)  # the render reports AUTO's own (combine())
     return AutoResult(combined, None if exact else held, 0.0 if exact else estimate, exact,
                       "BRUTE_FORCE" if exact and done[-1].solver == "BRUTE_FORCE" else kept, done, stopped,
-                      measure=measure)
+                      measure=measure, clustering=clusterings[-1] if clusterings else None)
 
 
 def _shadow_geometry(tracer) -> tuple[np.ndarray, np.ndarray]:

@@ -22,6 +22,7 @@ all of e's samples (``matrix.exact_factor``), n_e more G evaluations per pixel a
 """
 from __future__ import annotations
 
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -45,7 +46,8 @@ class MRCSResult:
     labels: (n,) int64 cluster of every light, −1 for lights dropped (zero reduced column);
     cost: Σ cluster costs on the sampled rows (an estimate of the squared error there);
     seen: lights with a non-zero reduced column (0: the rows saw no light, and ``warnings`` says so);
-    warnings: user-facing messages about this solve."""
+    warnings: user-facing messages about this solve; clustering: what :func:`columns` needs to shade
+    other gather points of the same light set from this solve's clustering (None: not kept)."""
     radiance: np.ndarray
     rows: np.ndarray
     representatives: LightSet
@@ -53,6 +55,22 @@ class MRCSResult:
     cost: float
     seen: int = 0
     warnings: list = field(default_factory=list)
+    clustering: Clustering | None = None
+
+
+@dataclass
+class Clustering:
+    """A solve's clustering of its light set, kept for :func:`columns`: labels (n,) int64 (−1 = not
+    clustered), norms (n,) float64 the reduced columns' norms (what representatives are drawn by),
+    light_sums (n,) float64 ``light_luminance`` or None (no analytic emitters, or the ratio over
+    representatives is off), lights: how many lights it clusters (the light set's length),
+    chosen, weight: the representatives the solve itself drew (``representatives``)."""
+    labels: np.ndarray
+    norms: np.ndarray
+    light_sums: np.ndarray | None
+    lights: int
+    chosen: np.ndarray
+    weight: np.ndarray
 
 
 def pick_rows(gp: GatherPoints, window: Window, n_rows: int, rng: np.random.Generator) -> np.ndarray:
@@ -198,7 +216,7 @@ def solve(ctx: SolveContext) -> MRCSResult:
     rows = pick_rows(gp, ctx.window, ctx.settings.rows, ctx.streams.rows)
     if stats is not None:
         stats.rows = len(rows)
-    with phase(stats, "rows"):
+    with phase(stats, "rows"), row_rays(stats):
         rho = matrix.reduced_matrix(gp.subset(rows), lights, tracer, delta, stats,
                                     sub_progress(progress, 0.0, 0.2, "Rows"))
     if progress is not None:
@@ -224,4 +242,41 @@ def solve(ctx: SolveContext) -> MRCSResult:
         warnings.append(f"MRCS: the {len(rows)} sampled rows see none of the {len(lights)} lights, so only "
                         f"the {len(reps)} brightest were rendered and the image may miss light: raise Rows "
                         "(or Columns), or use Brute Force")
-    return MRCSResult(radiance, rows, reps, labels, cost, len(nonzero), warnings)
+    return MRCSResult(radiance, rows, reps, labels, cost, len(nonzero), warnings,
+                      Clustering(labels, norms, light_sums, len(lights), chosen, weight))
+
+
+@contextmanager
+def row_rays(stats):
+    """Count the shadow rays cast inside the block in ``stats.row_rays`` (a solve's rows)."""
+    before = 0 if stats is None else stats.rays_cast
+    try:
+        yield
+    finally:
+        if stats is not None:
+            stats.row_rays += stats.rays_cast - before
+
+
+def columns(ctx: SolveContext, kept: Clustering, fresh: bool = True) -> MRCSResult:
+    """MRCS's columns alone for ``ctx.gp`` from a clustering ``kept`` of the same light set
+    (``ctx.lights``, as long as ``kept.lights``): no rows, no clustering. fresh: one representative per
+    cluster drawn anew from ``ctx.streams.representatives`` (``representatives``), so estimates of
+    different gather-point sets are independent given the clustering and each unbiased given it;
+    False: the representatives the clustering's own solve drew. c × m rays (c clusters, m gather
+    points). Used by the adaptive passes (``core.adaptive``), which shade pass 0's light set."""
+    gp, lights, stats = ctx.gp, ctx.lights, ctx.stats
+    if len(lights) != kept.lights:
+        raise ValueError(f"a clustering of {kept.lights} lights cannot shade a light set of {len(lights)}")
+    with phase(stats, "cluster"):
+        if fresh:
+            chosen, weight = representatives(lights, kept.labels, kept.norms, ctx.streams.representatives)
+        else:
+            chosen, weight = kept.chosen, kept.weight
+        reps = column_lights(lights, kept.labels, chosen, weight, kept.light_sums)
+    if stats is not None:
+        stats.clusters = len(chosen)
+    with phase(stats, "columns"):
+        radiance = matrix.shade_sum(gp, reps, ctx.tracer, ctx.delta, stats,
+                                    sub_progress(ctx.progress, 0.0, 1.0, "Columns"), ctx.preview)
+    return MRCSResult(radiance, np.zeros(0, np.int64), reps, kept.labels, 0.0,
+                      int(np.count_nonzero(kept.norms > 0)), [], kept)

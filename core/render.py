@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import adaptive as adaptive_mask
-from . import geometry, vpl, vpl_compensation
+from . import geometry, mrcs, vpl, vpl_compensation
 from .error_estimate import ErrorEstimate
 from .errors import RenderCancelled, SceneError
 from .gather import PixelPattern, gather, render_window
@@ -257,6 +257,19 @@ def _adaptive_settings(settings: RenderSettings, res) -> RenderSettings | None:
     return dataclasses.replace(settings, solver=res.solver, **budget)
 
 
+def _kept_clustering(settings: RenderSettings, masked_settings: RenderSettings | None, res):
+    """The clustering the adaptive passes shade from (``mrcs.columns``; core/adaptive.py), or None
+    (each pass solves on its own): an MRCS pass 0's, or the last MRCS refinement's of an AUTO pass 0
+    that kept MRCS (``_adaptive_settings``), with REUSE_FIRST_PASS_CLUSTERING. Lightcuts, LightSlice
+    and visibility clustering pass 0s keep nothing: their adaptive passes solve again."""
+    if not adaptive_mask.REUSE_FIRST_PASS_CLUSTERING or res is None:
+        return None
+    solver = masked_settings.solver if masked_settings is not None else settings.solver
+    if solver != "MRCS" or settings.solver not in ("MRCS", "AUTO"):
+        return None
+    return getattr(res, "clustering", None)
+
+
 class SamplePasses(Sequence):
     """The passes of N samples, PASS_SAMPLES (k) per pass: pass i is the range of sample indices
     k·i … min(k·(i + 1), N) − 1. A lazy sequence, so even 2²⁴ samples cost nothing to list."""
@@ -396,6 +409,7 @@ def render(scene: Scene, settings: RenderSettings | None = None, progress=None, 
         count = extra = None  # adaptive: (p,) samples per window pixel so far; (k,) the later passes' pixels
         first_lights = None  # adaptive: pass 0's (direct lights, all lights, VPLs, compensation)
         masked_settings = None  # adaptive after an AUTO pass 0: the solver and budget AUTO reached there
+        kept = None  # adaptive: pass 0's MRCS clustering, which the later passes shade from (mrcs.columns)
         stats.adaptive = adaptive
         estimate = ErrorEstimate(win.width, streams.estimate)  # held-out pixels (core/error_estimate.py)
         pass_warnings: list[str] = []
@@ -448,13 +462,19 @@ def render(scene: Scene, settings: RenderSettings | None = None, progress=None, 
             progress_k = lambda f, m, lo=lo, hi=hi, label=label: say(lo + (hi - lo) * (0.05 + 0.95 * f),  # noqa: E731
                                                                      label + m)
             solve_settings = settings if not (adaptive and k) or masked_settings is None else masked_settings
+            pass_solve = None
+            if reuse and kept is not None and len(extra) < win.pixels:  # columns only, pass 0's clustering
+                def pass_solve(ctx, kept=kept):
+                    return mrcs.columns(ctx, kept, adaptive_mask.FRESH_REPRESENTATIVES)
+            elif solve is not None:
+                def pass_solve(ctx, k=0 if reuse else k):
+                    return solve(ctx, k)
             radiance, solved, new_warnings, res = _solve_pass(gp, film, pass_lights, shadow, delta, diagonal,
                                                               solve_settings,
-                                                              streams, stats, progress_k, show,
-                                                              None if solve is None else
-                                                              lambda ctx, k=0 if reuse else k: solve(ctx, k),
+                                                              streams, stats, progress_k, show, pass_solve,
                                                               vpl.light_identities(len(pass_direct), pass_vpls),
-                                                              masked=adaptive and k > 0 and len(extra) < win.pixels)
+                                                              masked=adaptive and k > 0 and len(extra) < win.pixels
+                                                              and (kept is None or not reuse))
             if not (adaptive and k):  # the stats name the solver chosen (AUTO), not the adaptive passes' own
                 solver = solved or solver
             pass_warnings += [w for w in new_warnings if k == 0 or w not in pass_warnings]
@@ -462,6 +482,8 @@ def render(scene: Scene, settings: RenderSettings | None = None, progress=None, 
             rows_only = getattr(res, "rows_only", False)  # a tensor chunk's rows (core.tensor): no image
             if adaptive and k == 0:
                 masked_settings = _adaptive_settings(settings, res)
+                if solve is None and adaptive_mask.REUSE_FIRST_PASS_LIGHTS:
+                    kept = _kept_clustering(settings, masked_settings, res)
             if solved is not None and not rows_only:
                 estimate.add_pass(gp, radiance, pass_lights, shadow, delta, stats,
                                   exact=solved == REFERENCE_SOLVER or getattr(res, "exact", False),
@@ -499,7 +521,7 @@ def render(scene: Scene, settings: RenderSettings | None = None, progress=None, 
                 so_far = n / done if not adaptive else (n / count).reshape(win.height, win.width, 1)
                 image(finish_film(total * so_far, scene.film_transparent))  # the image so far, after a pass
                 shown = time.perf_counter()
-        first_lights = None
+        first_lights = kept = None
         stats.solver = solver
         warnings += pass_warnings
         if stats.vpl_dropped:  # over every pass's light paths

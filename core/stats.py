@@ -27,6 +27,7 @@ class RenderStats:
     adaptive: the passes after the first traced only the pixels that need them (``core.adaptive``);
     adaptive_pixels: those pixels, of window_pixels
     rays_cast: occlusion rays traced (shadow rays); camera_rays: primary rays
+    row_rays: the shadow rays of MRCS's sampled rows (AUTO's MRCS refinements' too), in ``rays_cast``
     rays_skipped: matrix elements whose unoccluded term was 0, so no ray was cast
     shading_evaluations: unoccluded terms computed without a ray (visibility clustering)
     bound_evaluations: light-tree node bounds computed without a ray (lightcuts' cuts)
@@ -64,6 +65,7 @@ class RenderStats:
     clusters: int = 0
     camera_rays: int = 0
     rays_cast: int = 0
+    row_rays: int = 0
     rays_skipped: int = 0
     ray_seconds: float = 0.0
     shading_evaluations: int = 0

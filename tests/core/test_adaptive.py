@@ -6,14 +6,15 @@ import numpy as np
 import pytest
 
 from core import adaptive as A
+from core import mrcs, shapes
 from core import render as R
-from core import shapes
 from core.errors import RenderCancelled
 from core.render import render
 from core.scene import Camera, Materials, Scene, SunLights
 from core.settings import RenderSettings
+from core.streams import Streams
 
-from scenes import occluded_scene
+from scenes import Prepared, mixed_scene, occluded_scene
 
 
 def posts_scene(res=(32, 24), filter_width=0.01) -> Scene:
@@ -294,3 +295,78 @@ def test_the_probe_follows_depth_of_field():
     m = flagged["m"]
     print(m.sum(), err2[m].sum() / err2.sum())
     assert m.sum() > 20 and err2[m].sum() >= 0.95 * err2.sum()
+
+
+def test_columns_from_a_kept_clustering_are_exact_with_a_column_per_light():
+    # mrcs.columns shades other gather points from a solve's clustering: with a column per light
+    # every light is its own cluster of weight 1, so it is brute force, as a fresh MRCS solve is
+    for scene in (occluded_scene(120, 16), mixed_scene(16)):  # mixed: analytic emitters' ratio too
+        s = Prepared(scene)
+        n = len(s.lights)
+        first = mrcs.solve(s.context(1, rows=12, columns=n + 3))
+        part = np.arange(0, len(s.gp), 3)
+        ctx = dataclasses.replace(s.context(2, rows=12, columns=n + 3), gp=s.gp.subset(part))
+        out = mrcs.columns(ctx, first.clustering)
+        fresh = mrcs.solve(ctx)
+        np.testing.assert_allclose(out.radiance, fresh.radiance, rtol=1e-5, atol=1e-9)
+        np.testing.assert_allclose(out.radiance, s.reference[part], rtol=1e-5, atol=1e-9)
+        with pytest.raises(ValueError):
+            mrcs.columns(dataclasses.replace(ctx, lights=s.lights.scaled(np.arange(n - 1), np.ones(n - 1))),
+                         first.clustering)
+
+
+def test_columns_from_a_kept_clustering_are_unbiased_given_it():
+    # fresh representatives per call: the mean over their draws is brute force of the gather points,
+    # whatever the (coarse) clustering they come from
+    s = Prepared(occluded_scene(300, 24))
+    kept = mrcs.solve(s.context(0, rows=16, columns=12)).clustering
+    part = np.arange(1, len(s.gp), 5)
+    ref = s.reference[part]
+    base = dataclasses.replace(s.context(0, rows=16, columns=12), gp=s.gp.subset(part))
+    draws = np.array([mrcs.columns(dataclasses.replace(base, streams=Streams.from_seed(seed)), kept).radiance
+                      for seed in range(80)])
+    totals = draws.sum(1)
+    mean, se = totals.mean(0), totals.std(0, ddof=1) / np.sqrt(len(totals))
+    assert np.all(se > 0) and np.all(np.abs(mean - ref.sum(0)) < 4 * se), (mean, ref.sum(0), se)
+    assert _rel(draws.mean(0), ref) < 0.5 * _rel(draws[0], ref)
+    same = mrcs.columns(base, kept, fresh=False)  # pass 0's own representatives
+    np.testing.assert_array_equal(same.representatives.position, kept_reps(s, kept).position)
+
+
+def kept_reps(s, kept):
+    return mrcs.column_lights(s.lights, kept.labels, kept.chosen, kept.weight, kept.light_sums)
+
+
+@pytest.mark.parametrize("solver", ["MRCS", "AUTO"])
+def test_the_adaptive_passes_cast_no_row_rays_and_do_not_cluster(monkeypatch, solver):
+    # with MRCS (and AUTO settled on it) the adaptive passes shade pass 0's clustering: every row ray
+    # and clustering of the render is pass 0's
+    from core import auto
+    monkeypatch.setattr(auto, "BRUTE_FORCE_SHARE", 0.0)  # AUTO refines (this scene is small)
+    s = occluded_scene(4000, 32)
+    base = dict(solver=solver, rows=40, columns=60, target_error=0.1, pixel_samples=4, seed=1)
+    first = render(s, RenderSettings(**base), passes=[0])  # pass 0 alone, as the adaptive render traces it
+    out = render(s, RenderSettings(**base, adaptive_samples=True))
+    assert out.stats.adaptive_pixels > 0 and first.stats.row_rays > 0
+    assert solver == "MRCS" or out.stats.auto.startswith("AUTO: MRCS") and "brute" not in out.stats.auto
+    assert out.stats.row_rays == first.stats.row_rays and out.stats.clusterings == first.stats.clusterings == 1
+    assert out.stats.rays_cast > first.stats.rays_cast  # the passes' columns
+    monkeypatch.setattr(R.adaptive_mask, "REUSE_FIRST_PASS_CLUSTERING", False)
+    again = render(s, RenderSettings(**base, adaptive_samples=True))
+    assert again.stats.row_rays > first.stats.row_rays and again.stats.clusterings > 1
+
+
+def test_adaptive_mrcs_with_the_kept_clustering_is_unbiased():
+    # at each seed the adaptive MRCS render traces the gather points adaptive brute force does (the
+    # probe decides the mask: filter 0.01 px); their difference averages to zero over the seeds
+    s = occluded_scene(200, 12)
+    diffs = []
+    for seed in range(24):
+        base = dict(pixel_samples=4, adaptive_samples=True, seed=seed, light_budget=4)
+        m = render(s, RenderSettings(solver="MRCS", rows=8, columns=10, **base))
+        b = render(s, RenderSettings(solver="BRUTE_FORCE", **base))
+        assert m.stats.adaptive_pixels == b.stats.adaptive_pixels > 0
+        diffs.append((m.combined[..., :3].astype(np.float64) - b.combined[..., :3]).sum((0, 1)))
+    diffs = np.array(diffs)
+    mean, se = diffs.mean(0), diffs.std(0, ddof=1) / np.sqrt(len(diffs))
+    assert np.all(se > 0) and np.all(np.abs(mean) < 4 * se), (mean, se)

@@ -275,6 +275,7 @@ def columns(ctx: SolveContext, kept: Clustering, fresh: bool = True) -> MRCSResu
         reps = column_lights(lights, kept.labels, chosen, weight, kept.light_sums)
     if stats is not None:
         stats.clusters = len(chosen)
+        stats.reused_clusterings += 1
     with phase(stats, "columns"):
         radiance = matrix.shade_sum(gp, reps, ctx.tracer, ctx.delta, stats,
                                     sub_progress(ctx.progress, 0.0, 1.0, "Columns"), ctx.preview)

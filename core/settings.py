@@ -172,9 +172,10 @@ SETTINGS: tuple[Setting, ...] = (
         "where something crosses the pixel's filter footprint: a silhouette, a change of material, a "
         "crease or step in depth, a sun's shadow edge (up to 16 probe camera rays per pixel and their shadow "
         "rays to the suns), and with a Pixel Filter of 0.5 px or more contrast with a neighbour in the "
-        "first sample's image; every other pixel keeps its one sample. Anti-aliases edges for a "
-        "fraction of the time, but does not average out noise away from edges (indirect light's, "
-        "the solver's)",
+        "first sample's image; every other pixel keeps its one sample. The later samples shade the "
+        "first's lights and light paths, and with MRCS (or Auto on MRCS) its clusters, with "
+        "representatives of their own. Anti-aliases edges for a fraction of the time, but does not "
+        "average out noise away from edges (indirect light's, the solver's)",
         panel=SAMPLING, order=2),
     Setting(
         "adaptive_threshold", float, 0.05, "Adaptive Threshold",

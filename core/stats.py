@@ -42,6 +42,8 @@ class RenderStats:
     peak_traced_bytes: the largest traced memory seen from the first phase on (0 untraced)
     clusterings: light clusterings this render computed (one per solve of a clustering solver; a
         tensor chunk's, shared by its frames, counts in the first of them rendered: ``core.tensor``)
+    reused_clusterings: solves that shaded a kept clustering instead of clustering (``mrcs.columns``:
+        the adaptive passes with MRCS)
     temporal: how frames shared work, for the stats line ('' for a frame rendered on its own)
     error_estimate: the render's estimated relative L2 error against brute force of its light set
         (core/error_estimate.py; 0 for brute force, None when nothing was solved);
@@ -81,6 +83,7 @@ class RenderStats:
     phase_peak_bytes: dict = field(default_factory=dict)
     peak_traced_bytes: int = 0
     clusterings: int = 0
+    reused_clusterings: int = 0
     temporal: str = ""
     error_estimate: float | None = None
     estimate_rays: int = 0
@@ -157,7 +160,8 @@ class RenderStats:
                  f"{self.lights} lights" + (f" ({self.vpls} VPLs)" if self.vpls else "")]
         if self.structure:
             parts.append(self.structure.format(rows=self.rows, clusters=self.clusters)
-                         + (" per pass" if self.passes > 1 else ""))
+                         + (" in pass 0, its clusters in the adaptive passes" if self.reused_clusterings
+                            else " per pass" if self.passes > 1 else ""))
         if self.pixel_samples > 1 and self.adaptive:
             parts.append(f"{self.pixel_samples} samples at {self.adaptive_pixels} of {self.window_pixels} pixels "
                          "(adaptive), 1 elsewhere")

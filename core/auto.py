@@ -310,7 +310,7 @@ def _mrcs_refinement(ctx: SolveContext, budget: dict, disagreement, measure: dic
     if stats is not None:
         stats.rows, stats.clusters = len(rows), len(chosen)
     if kept is not None:
-        kept[:] = [mrcs.Clustering(labels, norms, light_sums, len(lights), chosen, w)]  # the last only
+        kept[:] = [mrcs.Clustering(labels, norms, light_sums, len(lights), chosen, w, len(rows))]  # the last only
     with phase(stats, "columns"):
         return matrix.shade_sum(gp, mrcs.column_lights(lights, labels, chosen, w, light_sums), tracer, delta, stats)
 

@@ -64,13 +64,15 @@ class Clustering:
     clustered), norms (n,) float64 the reduced columns' norms (what representatives are drawn by),
     light_sums (n,) float64 ``light_luminance`` or None (no analytic emitters, or the ratio over
     representatives is off), lights: how many lights it clusters (the light set's length),
-    chosen, weight: the representatives the solve itself drew (``representatives``)."""
+    chosen, weight: the representatives the solve itself drew (``representatives``); rows: the
+    sampled rows it was made from (for the stats line)."""
     labels: np.ndarray
     norms: np.ndarray
     light_sums: np.ndarray | None
     lights: int
     chosen: np.ndarray
     weight: np.ndarray
+    rows: int = 0
 
 
 def pick_rows(gp: GatherPoints, window: Window, n_rows: int, rng: np.random.Generator) -> np.ndarray:
@@ -243,7 +245,7 @@ def solve(ctx: SolveContext) -> MRCSResult:
                         f"the {len(reps)} brightest were rendered and the image may miss light: raise Rows "
                         "(or Columns), or use Brute Force")
     return MRCSResult(radiance, rows, reps, labels, cost, len(nonzero), warnings,
-                      Clustering(labels, norms, light_sums, len(lights), chosen, weight))
+                      Clustering(labels, norms, light_sums, len(lights), chosen, weight, len(rows)))
 
 
 @contextmanager
@@ -274,7 +276,7 @@ def columns(ctx: SolveContext, kept: Clustering, fresh: bool = True) -> MRCSResu
             chosen, weight = kept.chosen, kept.weight
         reps = column_lights(lights, kept.labels, chosen, weight, kept.light_sums)
     if stats is not None:
-        stats.clusters = len(chosen)
+        stats.rows, stats.clusters = kept.rows, len(chosen)
         stats.reused_clusterings += 1
     with phase(stats, "columns"):
         radiance = matrix.shade_sum(gp, reps, ctx.tracer, ctx.delta, stats,

@@ -352,6 +352,7 @@ def test_the_adaptive_passes_cast_no_row_rays_and_do_not_cluster(monkeypatch, so
     assert out.stats.row_rays == first.stats.row_rays and out.stats.clusterings == first.stats.clusterings == 1
     assert out.stats.rays_cast > first.stats.rays_cast  # the passes' columns
     assert out.stats.reused_clusterings == 3 and "clusters in the adaptive passes" in out.stats.summary()
+    assert solver == "AUTO" or out.stats.rows == first.stats.rows  # pass 0's rows (AUTO: its last MRCS's)
     monkeypatch.setattr(R.adaptive_mask, "REUSE_FIRST_PASS_CLUSTERING", False)
     again = render(s, RenderSettings(**base, adaptive_samples=True))
     assert again.stats.row_rays > first.stats.row_rays and again.stats.clusterings > 1

@@ -104,15 +104,12 @@ def test_a_pixel_is_the_mean_of_its_samples_and_unflagged_pixels_keep_pass_0(mon
     assert f"4 samples at {int(flag.sum())} of 256 pixels (adaptive)" in out.stats.summary()
 
 
-@pytest.mark.parametrize("filter_width", [0.01, 1.5])
-def test_the_flagged_pixels_hold_the_error_of_one_sample(filter_width):
-    # posts, a step and their sun shadows: the pixels the detector flags (probe; with the 1.5 px
-    # filter the contrast too) hold nearly all of one sample's squared error against 64 samples
-    s = posts_scene(filter_width=filter_width)
-    w, h = s.resolution
-    ref = render(s, RenderSettings(**BF, pixel_samples=64))
-    one = render(s, RenderSettings(**BF, pixel_samples=64), passes=[0])
-    err2 = np.sum((ref.combined[..., :3] - 64 * one.combined[..., :3]) ** 2, -1).reshape(-1)
+def flagged_and_error(s, monkeypatch, samples=64):
+    """(the mask an adaptive brute-force render of ``samples`` flags (p,) bool, each pixel's squared
+    error (p,) of one sample against ``samples`` uniform ones)."""
+    ref = render(s, RenderSettings(**BF, pixel_samples=samples))
+    one = render(s, RenderSettings(**BF, pixel_samples=samples), passes=[0])
+    err2 = np.sum((ref.combined[..., :3] - samples * one.combined[..., :3]) ** 2, -1).reshape(-1)
     flagged = {}
     original = A.mask
 
@@ -120,12 +117,19 @@ def test_the_flagged_pixels_hold_the_error_of_one_sample(filter_width):
         flagged["m"] = original(*args, **kwargs)
         return flagged["m"]
 
-    R.adaptive_mask.mask = spy
-    try:
-        render(s, RenderSettings(**BF, pixel_samples=64, adaptive_samples=True))
-    finally:
-        R.adaptive_mask.mask = original
-    m = flagged["m"]
+    monkeypatch.setattr(R.adaptive_mask, "mask", spy)
+    render(s, RenderSettings(**BF, pixel_samples=samples, adaptive_samples=True))
+    monkeypatch.setattr(R.adaptive_mask, "mask", original)
+    return flagged["m"], err2
+
+
+@pytest.mark.parametrize("filter_width", [0.01, 1.5])
+def test_the_flagged_pixels_hold_the_error_of_one_sample(filter_width, monkeypatch):
+    # posts, a step and their sun shadows: the pixels the detector flags (probe; with the 1.5 px
+    # filter the contrast too) hold nearly all of one sample's squared error against 64 samples
+    s = posts_scene(filter_width=filter_width)
+    w, h = s.resolution
+    m, err2 = flagged_and_error(s, monkeypatch)
     print(filter_width, m.sum(), err2[m].sum() / err2.sum(), np.count_nonzero(err2 > 1e-8))
     assert err2[m].sum() >= 0.99 * err2.sum()
     assert m.sum() < 0.35 * w * h  # and few others
@@ -271,28 +275,13 @@ def test_shadow_catchers_sum_their_layers_over_the_adaptive_passes(monkeypatch):
     np.testing.assert_array_equal(render(s, RenderSettings(**base, adaptive_samples=True)).combined, uniform.combined)
 
 
-def test_the_probe_follows_depth_of_field():
+def test_the_probe_follows_depth_of_field(monkeypatch):
     # out of focus, a post's silhouette spreads over many pixels' apertures: the probe's rays leave
     # from the samples' own aperture points, so it flags them where pinhole rays would not
     s = posts_scene(filter_width=0.01)
     s.camera.aperture_size, s.camera.focal_distance = 0.15, 2.0
     assert s.camera.has_dof
-    ref = render(s, RenderSettings(**BF, pixel_samples=64))
-    one = render(s, RenderSettings(**BF, pixel_samples=64), passes=[0])
-    err2 = np.sum((ref.combined[..., :3] - 64 * one.combined[..., :3]) ** 2, -1).reshape(-1)
-    flagged = {}
-    original = A.mask
-
-    def spy(*args, **kwargs):
-        flagged["m"] = original(*args, **kwargs)
-        return flagged["m"]
-
-    R.adaptive_mask.mask = spy
-    try:
-        render(s, RenderSettings(**BF, pixel_samples=64, adaptive_samples=True))
-    finally:
-        R.adaptive_mask.mask = original
-    m = flagged["m"]
+    m, err2 = flagged_and_error(s, monkeypatch)
     print(m.sum(), err2[m].sum() / err2.sum())
     assert m.sum() > 20 and err2[m].sum() >= 0.95 * err2.sum()
 

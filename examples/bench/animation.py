@@ -135,6 +135,8 @@ def time_at_error(points, e):
     """CPU time of a curve [(seconds, error)] at error e, log–log interpolated over the points
     sorted by error (None outside it)."""
     pts = sorted((p[1], p[0]) for p in points)
+    if not pts:  # no Per Frame configuration
+        return None
     es, ts = np.log([max(p[0], 1e-9) for p in pts]), np.log([p[1] for p in pts])
     if not (es[0] <= np.log(e) <= es[-1]):
         return None

@@ -26,6 +26,20 @@ def tiny_chunks(monkeypatch):
     return set_chunks
 
 
+def traced_peak(call):
+    """(call()'s result, the peak of the memory tracemalloc traced during it above what was traced
+    before it) [bytes]."""
+    tracemalloc.start()
+    try:
+        tracemalloc.reset_peak()
+        base = tracemalloc.get_traced_memory()[0]
+        res = call()
+        peak = tracemalloc.get_traced_memory()[1] - base
+    finally:
+        tracemalloc.stop()
+    return res, peak
+
+
 @pytest.mark.parametrize("make", [lambda: occluded_scene(120, 20), lambda: mixed_scene(20)])
 def test_mrcs_image_does_not_depend_on_chunks_or_threads(make, tiny_chunks):
     scene = make()
@@ -67,14 +81,7 @@ def test_mrcs_holds_one_reduced_matrix_and_no_copy_of_it(monkeypatch):
     s = Prepared(occluded_scene(n, 24), budget=4)
     monkeypatch.setattr(matrix, "BLOCK_ELEMENTS", 1 << 14)  # blocks of ~0.2 MB each
     monkeypatch.setattr(clustering, "CHUNK", 256)  # and float64 chunks of 0.4 MB while clustering
-    tracemalloc.start()
-    try:
-        tracemalloc.reset_peak()
-        base = tracemalloc.get_traced_memory()[0]
-        res = mrcs.solve(s.context(1, rows=60, columns=200))
-        peak = tracemalloc.get_traced_memory()[1] - base
-    finally:
-        tracemalloc.stop()
+    res, peak = traced_peak(lambda: mrcs.solve(s.context(1, rows=60, columns=200)))
     assert res.labels.max() + 1 == 200
     rho_bytes = n * 3 * len(res.rows) * 4
     # the rest: blocks in flight and a few (n,) index and norm arrays
@@ -235,14 +242,7 @@ def test_visibility_clustering_holds_no_second_copy_of_its_row_terms(monkeypatch
     monkeypatch.setattr(vc, "TERM_CHUNK", 512)
     monkeypatch.setattr(vc, "ROW_PIECE_BYTES", 1)  # pieces of S of one TERM_CHUNK
     monkeypatch.setattr(vc, "SPLIT_PIECE_BYTES", 1 << 20)
-    tracemalloc.start()
-    try:
-        tracemalloc.reset_peak()
-        base = tracemalloc.get_traced_memory()[0]
-        res = vc.solve(s.context(1, rows=60, visibility_clusters=100))
-        peak = tracemalloc.get_traced_memory()[1] - base
-    finally:
-        tracemalloc.stop()
+    res, peak = traced_peak(lambda: vc.solve(s.context(1, rows=60, visibility_clusters=100)))
     assert len(res.representatives) == 100 and np.all(np.isfinite(res.radiance)) and res.radiance.max() > 0
     rn = n * len(res.rows)
     assert 22 * rn < peak < 24 * rn, (peak / rn)
